@@ -1,0 +1,82 @@
+"""FlappyBirdBatch: many FlappyBirdEnv episodes stepped at once with numpy.
+
+The evaluator runs 100 episodes of 1000 steps. Stepping 100 Python envs costs ~100x the
+numpy call overhead of stepping one batch, so evaluation uses this class. It calls the same
+physics functions as `FlappyBirdEnv` and draws pipes from one generator per episode seeded
+exactly as `FlappyBirdEnv.reset(seed=...)` seeds its own, so episode `i` here is
+bit-for-bit the episode that `FlappyBirdEnv` plays with `seeds[i]`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium.utils import seeding
+
+from env.flappy import (DEFAULT_PIPE_SPEED, DIFFICULTIES, FIRST_PIPE_X, MAX_EPISODE_STEPS,
+                        PIPE_SPACING, bird_dynamics, draw_gaps, draw_start, pipe_collision,
+                        pipe_distance, pipe_passed)
+
+
+class FlappyBirdBatch:
+    """A batch of independent episodes with no auto-reset: finished episodes stay finished.
+
+    Args:
+        difficulty: "easy" or "hard".
+        seeds: one int seed per episode, length N.
+        pipe_speed: units per step, as in `FlappyBirdEnv`.
+
+    Attributes:
+        done: bool (N,), True once an episode terminated or was truncated.
+        steps: int64 (N,), the episode lengths so far (frozen once done).
+        pipes_passed: int64 (N,).
+    """
+
+    def __init__(self, difficulty: str, seeds, pipe_speed: float = DEFAULT_PIPE_SPEED):
+        if difficulty not in DIFFICULTIES:
+            raise ValueError(f"difficulty must be one of {DIFFICULTIES}, got {difficulty!r}")
+        self.difficulty = difficulty
+        self.pipe_speed = float(pipe_speed)
+        # seeding.np_random is what gym.Env.reset(seed=...) uses, so the draws match.
+        self._rngs = [seeding.np_random(int(seed))[0] for seed in seeds]
+        bird_y, gap1_y, gap2_y, gusts = zip(*(draw_start(rng, difficulty) for rng in self._rngs))
+        n = len(self._rngs)
+        self.bird_y = np.array(bird_y)
+        self.bird_v = np.zeros(n)
+        self.gap1_y = np.array(gap1_y)
+        self.gap2_y = np.array(gap2_y)
+        self._gusts = np.array(gusts).reshape(n, MAX_EPISODE_STEPS)  # (N, steps)
+        self.pipe_x = np.full(n, FIRST_PIPE_X)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.pipes_passed = np.zeros(n, dtype=np.int64)
+        self.done = np.zeros(n, dtype=bool)
+
+    def obs(self) -> np.ndarray:
+        """The current observations, float32 (N, 4), in `FlappyBirdEnv`'s order."""
+        columns = (self.bird_y, self.gap1_y, self.gap2_y, pipe_distance(self.pipe_x))
+        return np.stack(columns, axis=1).astype(np.float32)
+
+    def step(self, target_y: np.ndarray) -> None:
+        """Advance every unfinished episode by one step.
+
+        Args:
+            target_y: float (N,), the target heights; entries of finished episodes are
+                ignored. Clipped to [0, 1] like `FlappyBirdEnv`'s actions.
+        """
+        live = ~self.done
+        target_y = np.clip(np.asarray(target_y, dtype=np.float64), 0.0, 1.0)
+        # Finished episodes read a clamped index; their result is discarded below anyway.
+        step_index = np.minimum(self.steps, MAX_EPISODE_STEPS - 1)
+        gust = self._gusts[np.arange(len(self.steps)), step_index]
+        new_y, new_v = bird_dynamics(self.bird_y, self.bird_v, target_y, gust)
+        self.bird_y = np.where(live, new_y, self.bird_y)
+        self.bird_v = np.where(live, new_v, self.bird_v)
+        self.pipe_x = np.where(live, self.pipe_x - self.pipe_speed, self.pipe_x)
+        crashed = pipe_collision(self.bird_y, self.pipe_x, self.gap1_y, self.gap2_y) & live
+        # New pipes appear rarely (every ~150 steps), so a Python loop here is cheap.
+        for i in np.flatnonzero(pipe_passed(self.pipe_x) & live):
+            self.pipes_passed[i] += 1
+            self.pipe_x[i] += PIPE_SPACING
+            self.gap1_y[i], self.gap2_y[i] = draw_gaps(self._rngs[i], self.difficulty,
+                                                       int(self.pipes_passed[i]))
+        self.steps += live
+        self.done |= crashed | (self.steps >= MAX_EPISODE_STEPS)

@@ -1,0 +1,48 @@
+"""Draw a FlappyBirdEnv frame as an RGB uint8 array with numpy only (no window, no pygame)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from env.flappy import BIRD_RADIUS, BIRD_X, GAP_HALF_HEIGHT, PIPE_WIDTH
+
+FRAME_SIZE = 256                      # pixels per screen unit, width and height
+SKY = np.array([135, 206, 235], np.uint8)
+PIPE = np.array([60, 160, 60], np.uint8)
+BIRD = np.array([250, 200, 30], np.uint8)
+PLAN = np.array([200, 40, 40], np.uint8)
+
+# Pixel-centre coordinates in screen units, y pointing up (row 0 is the top of the screen).
+_X = (np.arange(FRAME_SIZE) + 0.5) / FRAME_SIZE
+_Y = 1.0 - (np.arange(FRAME_SIZE) + 0.5) / FRAME_SIZE
+
+
+def draw_frame(bird_y: float, pipes, plan=None, pipe_speed: float | None = None) -> np.ndarray:
+    """Draw one frame.
+
+    Args:
+        bird_y: the bird's height.
+        pipes: iterable of (pipe_x, (gap1_y, gap2_y)) for every pipe to draw.
+        plan: optional float array (T,) of target heights the policy will execute next,
+            drawn as dots ahead of the bird, one per step (needs `pipe_speed`).
+        pipe_speed: screen units per step, to space the plan's dots.
+
+    Returns:
+        uint8 array of shape (FRAME_SIZE, FRAME_SIZE, 3).
+    """
+    frame = np.empty((FRAME_SIZE, FRAME_SIZE, 3), np.uint8)
+    frame[:] = SKY
+    for pipe_x, (gap1_y, gap2_y) in pipes:
+        cols = (_X >= pipe_x) & (_X <= pipe_x + PIPE_WIDTH)
+        open_rows = (np.abs(_Y - gap1_y) <= GAP_HALF_HEIGHT) | (np.abs(_Y - gap2_y) <= GAP_HALF_HEIGHT)
+        frame[np.ix_(~open_rows, cols)] = PIPE
+    if plan is not None:
+        for k, target_y in enumerate(plan):
+            _disc(frame, BIRD_X + (k + 1) * pipe_speed, float(target_y), BIRD_RADIUS / 3, PLAN)
+    _disc(frame, BIRD_X, bird_y, BIRD_RADIUS, BIRD)
+    return frame
+
+
+def _disc(frame: np.ndarray, x: float, y: float, radius: float, colour: np.ndarray) -> None:
+    inside = (_X[None, :] - x) ** 2 + (_Y[:, None] - y) ** 2 <= radius ** 2
+    frame[inside] = colour
