@@ -56,3 +56,17 @@ def check_budget(demo_episodes: int, rollout_episodes: int, eval_episodes: int, 
                          f"{(EVAL_OFFSET - ROLLOUT_OFFSET) // ROLLOUT_ROUND_STRIDE} rounds")
     if eval_episodes > RUN_STRIDE - EVAL_OFFSET:
         raise ValueError(f"at most {RUN_STRIDE - EVAL_OFFSET} evaluation episodes")
+
+
+def seed_ranges(seed: int, demo_episodes: int, eval_episodes: int, rounds: int = 1,
+                episodes_per_round: int = 0) -> dict:
+    """Every env seed range a run uses, as "first-last" strings for the results metadata."""
+    demo = demo_seed(seed)
+    ranges = {"demo_seeds": f"{demo}-{demo + demo_episodes - 1}"}
+    if rounds > 1 and episodes_per_round > 0:
+        ranges["rollout_seeds"] = ", ".join(
+            f"{rollout_seed(seed, r)}-{rollout_seed(seed, r) + episodes_per_round - 1}"
+            for r in range(2, rounds + 1))
+    evals = eval_seeds(seed, eval_episodes)
+    ranges["eval_seeds"] = f"{evals.start}-{evals.stop - 1}"
+    return ranges

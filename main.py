@@ -1,0 +1,138 @@
+"""flappy-dagger: train and evaluate an imitation-learning method, or plot the results.
+
+    python main.py --method dagger --env hard
+    python main.py --plot
+
+This file only parses arguments and calls library functions (methods.py, results.py,
+plots.py), so everything it does can be imported and tested.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+DEFAULT_RESULTS_DIR = Path(__file__).resolve().parent / "results"
+DIFFICULTIES = ("easy", "hard")  # checked against env.flappy.DIFFICULTIES in the tests
+METHOD_NAMES = ("bc_reg", "bc_flow", "dagger")  # checked against methods.METHODS in the tests
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer")
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite float > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number")
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        description="Imitation learning on Flappy Bird: BC regression (bc_reg), flow matching "
+                    "(bc_flow) and DAgger (dagger). Writes results/<method>_<env>.txt.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--method", choices=METHOD_NAMES,
+                        help="method to train and evaluate (required unless --plot)")
+    parser.add_argument("--env", choices=DIFFICULTIES, default="hard",
+                        help="easy: single-gap pipes; hard: single- and double-gap pipes alternate")
+    parser.add_argument("--plot", action="store_true",
+                        help="plot whatever results exist in --results-dir instead of training")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="training seed; demo, rollout and evaluation env seeds derive from it")
+    parser.add_argument("--rounds", type=positive_int, default=None,
+                        help="DAgger rounds; round 1 is BC on demonstrations (default 5)")
+    parser.add_argument("--episodes-per-round", type=positive_int, default=None,
+                        help="DAgger policy rollouts relabelled per round (default 30)")
+    parser.add_argument("--demo-episodes", type=positive_int, default=None,
+                        help="expert demonstration episodes (default: 50 bc_reg, 100 bc_flow, 20 dagger)")
+    parser.add_argument("--epochs", type=positive_int, default=None,
+                        help="training epochs (DAgger: of round 1) (default: 20 bc_reg, 5 bc_flow, 20 dagger)")
+    parser.add_argument("--eval-episodes", type=positive_int, default=None,
+                        help="held-out evaluation episodes per evaluated policy (default 100)")
+    parser.add_argument("--pipe-speed", type=positive_float, default=None,
+                        help="pipe speed in screen units per step (default: the env's)")
+    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="cpu",
+                        help="where to train and evaluate; auto picks cuda when available")
+    parser.add_argument("--threads", type=positive_int, default=2,
+                        help="torch CPU threads (results are reproducible for a fixed value)")
+    parser.add_argument("--results-dir", type=Path, default=DEFAULT_RESULTS_DIR,
+                        help="folder for results files and plots")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.plot:
+        from plots import make_plots  # lazy: matplotlib is only needed here
+
+        return make_plots(args.results_dir)
+    if args.method is None:
+        parser.error("choose a --method (bc_reg, bc_flow or dagger), or pass --plot")
+
+    import torch
+
+    from env.flappy import DEFAULT_PIPE_SPEED
+    from methods import run_method, settings_for
+    from results import results_path, write_results
+    from seeds import seed_everything, seed_ranges
+
+    if args.device == "cuda" and not torch.cuda.is_available():
+        parser.error("--device cuda: no CUDA device is available here; use --device cpu")
+    device = torch.device("cuda" if args.device == "auto" and torch.cuda.is_available()
+                          else "cpu" if args.device == "auto" else args.device)
+    settings = settings_for(args.method, {
+        "rounds": args.rounds, "episodes_per_round": args.episodes_per_round,
+        "demo_episodes": args.demo_episodes, "epochs": args.epochs,
+        "eval_episodes": args.eval_episodes})
+    pipe_speed = args.pipe_speed or DEFAULT_PIPE_SPEED
+    seed_everything(args.seed, args.threads)
+    path = results_path(args.results_dir, args.method, args.env)
+    meta = {"method": args.method, "env": args.env, "seed": args.seed,
+            "settings": json.dumps(settings, sort_keys=True), "pipe_speed": pipe_speed,
+            "device": str(device), "threads": args.threads,
+            **seed_ranges(args.seed, settings["demo_episodes"], settings["eval_episodes"],
+                          settings.get("rounds", 1), settings.get("episodes_per_round", 0)),
+            "versions": f"python={platform.python_version()} torch={torch.__version__} "
+                        f"numpy={__import__('numpy').__version__} "
+                        f"gymnasium={__import__('gymnasium').__version__}"}
+    rows, start = [], time.perf_counter()
+
+    def on_row(row: dict) -> None:
+        # Rewrite the whole file after every evaluation: an interrupted DAgger run keeps
+        # a valid file with the rounds it finished.
+        rows.append(row)
+        write_results(path, {**meta, "wall_time_s": f"{time.perf_counter() - start:.2f}"}, rows)
+        print(f"{args.method} {args.env} round {row['round']}: mean episode length "
+              f"{row['mean']:.1f} +- {row['std']:.1f} over {row['n_episodes']} episodes")
+
+    try:
+        run_method(args.method, args.env, args.seed, settings, device, pipe_speed, on_row,
+                   progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"interrupted; {path} keeps the {len(rows)} finished evaluation(s)", file=sys.stderr)
+        return 130
+    print(f"wrote {path} ({time.perf_counter() - start:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
