@@ -1,0 +1,224 @@
+"""Autograder for Problem 3 (dagger.py): DeterministicExpert.act, rollout_episode,
+rollout_and_relabel. Spy policies and envs show what the code did, step by step."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import dagger
+from chunks import ACTION_CHUNK
+from dagger import EXECUTE_STEPS, DeterministicExpert, rollout_and_relabel, rollout_episode
+from env.flappy import DOUBLE_GAP_CENTRES, FlappyBirdEnv
+from evaluation import rollout_batch
+from policy import ChunkPolicy
+
+UPPER, LOWER = DOUBLE_GAP_CENTRES
+
+
+class ScriptedPolicy(ChunkPolicy):
+    """Stateless chunk policy: aim at obs[gap_index] for the whole chunk, plus a tiny ramp
+    (k * 1e-4 at chunk position k) so the executed actions reveal which position ran.
+    Counts its queries."""
+
+    def __init__(self, gap_index=1):
+        super().__init__()
+        self.gap_index = gap_index
+        self.queries = 0
+
+    def predict(self, states):
+        self.queries += len(states)
+        ramp = torch.arange(ACTION_CHUNK, dtype=torch.float32, device=states.device) * 1e-4
+        return (states[:, self.gap_index:self.gap_index + 1] + ramp).clamp(0, 1)
+
+    def forward(self, states):
+        return self.predict(states)
+
+
+class SpyEnv(gym.Wrapper):
+    """Records every action it is given and every observation it returns. With
+    reuse_buffer=True it returns the *same* array object each time, as some simulators do."""
+
+    def __init__(self, env, reuse_buffer=False):
+        super().__init__(env)
+        self.reuse_buffer = reuse_buffer
+        self.buffer = np.zeros(4, np.float32)
+        self.actions, self.observations = [], []
+
+    def _out(self, obs):
+        self.observations.append(obs.copy())
+        if self.reuse_buffer:
+            self.buffer[:] = obs
+            return self.buffer
+        return obs
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        return self._out(obs), info
+
+    def step(self, action):
+        self.actions.append(float(np.asarray(action).reshape(())))
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self._out(obs), reward, terminated, truncated, info
+
+
+def fresh_labels(states):
+    """What a freshly reset DeterministicExpert says for these states, in order."""
+    expert = DeterministicExpert()
+    return [expert.act(s) for s in states]
+
+
+def play(policy=None, seed=0, difficulty="hard", reuse_buffer=False, expert=None):
+    env = SpyEnv(FlappyBirdEnv(difficulty), reuse_buffer=reuse_buffer)
+    policy = ScriptedPolicy(gap_index=2) if policy is None else policy
+    states, labels = rollout_episode(env, policy, seed, ACTION_CHUNK, "cpu", expert=expert)
+    return env, policy, states, labels
+
+
+def test_rollout_episode_returns_one_state_and_label_per_step():
+    env, _, states, labels = play()
+    assert len(states) == len(labels) == len(env.actions), (
+        f"rollout_episode returned {len(states)} states and {len(labels)} labels for an episode "
+        f"of {len(env.actions)} steps; store exactly one (state, expert action) pair per step")
+    assert all(np.asarray(s).shape == (4,) for s in states)
+
+
+def test_relabel_uses_expert_not_policy_actions():
+    # The policy flies through the lower gap; the deterministic expert would take the upper one.
+    env, _, states, labels = play(ScriptedPolicy(gap_index=2))
+    expected = fresh_labels(states)
+    executed = np.array(env.actions)
+    assert not np.allclose(labels, executed, atol=1e-3), (
+        "rollout_episode stored the policy's actions as labels; DAgger labels must come from "
+        "the expert at the visited state (expert.act(obs))")
+    np.testing.assert_allclose(labels, expected, rtol=0, atol=1e-7, err_msg=(
+        "the labels are not what a freshly reset DeterministicExpert says at the stored states, "
+        "in order: label each state before stepping, reset the expert first, and call "
+        "expert.act exactly once per step"))
+
+
+def test_labels_belong_to_the_state_before_the_step():
+    env, _, states, labels = play()
+    np.testing.assert_array_equal(states[0], env.observations[0], err_msg=(
+        "the first stored state must be the observation returned by env.reset"))
+    np.testing.assert_array_equal(np.array(states), np.array(env.observations[:len(states)]), err_msg=(
+        "stored states are shifted: store the observation the action was chosen for, "
+        "not the one returned after env.step"))
+
+
+def test_states_are_copied_when_the_env_reuses_its_observation_buffer():
+    env, _, states, _ = play(reuse_buffer=True)
+    stored = np.array(states)
+    assert len({s.tobytes() for s in stored}) > len(stored) // 2, (
+        "all stored states are the same array: the env reuses its observation buffer, so "
+        "append obs.copy(), not obs")
+    np.testing.assert_array_equal(stored, np.array(env.observations[:len(states)]))
+
+
+def test_policy_actions_are_executed_and_requeried_every_execute_steps():
+    policy = ScriptedPolicy(gap_index=1)
+    env, policy, states, _ = play(policy)
+    T = len(env.actions)
+    expected_queries = -(-T // EXECUTE_STEPS)
+    assert policy.queries == expected_queries, (
+        f"the policy was queried {policy.queries} times in {T} steps; re-query every "
+        f"EXECUTE_STEPS={EXECUTE_STEPS} steps (at t % EXECUTE_STEPS == 0), which is "
+        f"{expected_queries} queries")
+    for t, action in enumerate(env.actions):
+        query_state = states[t - t % EXECUTE_STEPS]
+        expected = min(float(query_state[1]) + (t % EXECUTE_STEPS) * 1e-4, 1.0)
+        assert action == pytest.approx(expected, abs=1e-6), (
+            f"step {t} executed {action:.5f}, expected chunk[{t % EXECUTE_STEPS}] = {expected:.5f} "
+            f"of the chunk queried at step {t - t % EXECUTE_STEPS}: execute the policy's chunk "
+            f"position t % EXECUTE_STEPS (not the expert's action)")
+
+
+def test_expert_is_reset_at_the_start_of_each_episode():
+    stale = DeterministicExpert()
+    stale.act(np.array([0.9, UPPER, LOWER, 0.01], np.float32))  # committed, smoothed towards 0.72
+    stale.act(np.array([0.9, 0.95, 0.95, 0.01], np.float32))
+    _, _, states, labels = play(expert=stale)
+    np.testing.assert_allclose(labels, fresh_labels(states), rtol=0, atol=1e-7, err_msg=(
+        "labels depend on what the expert saw before this episode: call expert.reset() "
+        "at the start of rollout_episode"))
+
+
+def test_rollout_episode_runs_until_the_episode_ends():
+    _, _, states, _ = play(ScriptedPolicy(gap_index=1), difficulty="easy")
+    assert len(states) == 1000, "a policy that follows the gap should survive to truncation"
+
+
+def test_rollout_episode_matches_the_vectorised_evaluator():
+    for seed in (3, 4):
+        _, _, states, _ = play(ScriptedPolicy(gap_index=2), seed=seed)
+        lengths, batch_states = rollout_batch(ScriptedPolicy(gap_index=2), "hard", [seed],
+                                              record_states=True)
+        assert len(states) == lengths[0], "rollout_episode and the evaluator disagree on the episode length"
+        np.testing.assert_array_equal(np.array(states), batch_states[0])
+
+
+def test_rollout_and_relabel_windows_each_episode_separately():
+    policy = ScriptedPolicy(gap_index=2)
+    states, actions = rollout_and_relabel(policy, "hard", 2, seed=10)
+    episodes = [play(ScriptedPolicy(gap_index=2), seed=10 + ep)[2:] for ep in range(2)]
+    expected_states, expected_actions = [], []
+    for ep_states, ep_labels in episodes:
+        for i in range(len(ep_states) - ACTION_CHUNK + 1):
+            expected_states.append(ep_states[i])
+            expected_actions.append(ep_labels[i:i + ACTION_CHUNK])
+    assert states.shape == (len(expected_states), 4), (
+        f"expected {len(expected_states)} windows (T - {ACTION_CHUNK} + 1 per episode), got "
+        f"{states.shape[0]}: window each episode separately, dropping the last "
+        f"{ACTION_CHUNK - 1} states")
+    assert actions.shape == (len(expected_states), ACTION_CHUNK)
+    np.testing.assert_array_equal(states, np.array(expected_states, np.float32), err_msg=(
+        "window i must start at state i of its episode, episodes in order with seeds seed + ep"))
+    np.testing.assert_allclose(actions, np.array(expected_actions, np.float32), rtol=0, atol=1e-7,
+                               err_msg="chunk i must be the labels i .. i + action_chunk - 1 of the same episode")
+
+
+def test_rollout_and_relabel_returns_float32_arrays():
+    states, actions = rollout_and_relabel(ScriptedPolicy(), "hard", 1, seed=0)
+    assert isinstance(states, np.ndarray) and isinstance(actions, np.ndarray)
+    assert states.dtype == np.float32 and actions.dtype == np.float32, (
+        f"got {states.dtype} and {actions.dtype}; return float32 arrays")
+    assert states.ndim == 2 and states.shape[1] == 4 and actions.shape[1] == ACTION_CHUNK
+
+
+def test_rollout_and_relabel_uses_seed_plus_episode_index():
+    states, _ = rollout_and_relabel(ScriptedPolicy(), "hard", 3, seed=20)
+    starts = [np.flatnonzero((states == FlappyBirdEnv("hard").reset(seed=20 + ep)[0]).all(axis=1))
+              for ep in range(3)]
+    assert all(len(s) >= 1 for s in starts), (
+        "each episode ep must start from env.reset(seed=seed + ep)")
+    assert starts[0][0] < starts[1][0] < starts[2][0], "episodes must be played in order"
+    other, _ = rollout_and_relabel(ScriptedPolicy(), "hard", 1, seed=21)
+    assert not np.array_equal(other[0], states[0]), "the seed argument must change the episodes"
+
+
+def test_rollout_and_relabel_resets_the_expert_between_episodes():
+    states, actions = rollout_and_relabel(ScriptedPolicy(), "hard", 2, seed=0)
+    episode_two = play(ScriptedPolicy(), seed=1)[2:]
+    n = len(episode_two[0]) - ACTION_CHUNK + 1
+    np.testing.assert_allclose(actions[-n:][0], fresh_labels(episode_two[0])[:ACTION_CHUNK], atol=1e-7,
+                               err_msg="episode 2's labels depend on episode 1: reset the expert per episode")
+
+
+def test_deterministic_expert_commits_to_gap_one_every_time():
+    for _ in range(50):
+        expert = DeterministicExpert(smoothing=0.0)
+        far = expert.act(np.array([0.5, UPPER, LOWER, expert.commit_dist + 0.05], np.float32))
+        assert far == pytest.approx(0.5 * (UPPER + LOWER), abs=1e-6), "far from the pipe, hover at the midpoint"
+        near = expert.act(np.array([0.5, UPPER, LOWER, expert.commit_dist - 0.05], np.float32))
+        assert near == pytest.approx(UPPER, abs=1e-6), (
+            f"once committed the DeterministicExpert must target gap 1 ({UPPER}), got {near:.3f}: "
+            f"set raw_target = float(gap1_y), never gap 2, a random gap or the midpoint")
+        assert isinstance(near, float)
+
+
+def test_run_dagger_aggregates_every_round():
+    rows = dagger.run_dagger("hard", rounds=3, demo_episodes=1, episodes_per_round=1, eval_episodes=2,
+                             first_epochs=1, epochs_per_round=1)
+    assert [r["round"] for r in rows] == [1, 2, 3]
+    samples = [r["n_samples"] for r in rows]
+    assert samples[0] < samples[1] < samples[2], "each round adds data and keeps the old"

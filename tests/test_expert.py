@@ -1,0 +1,118 @@
+import numpy as np
+import pytest
+
+from chunks import ACTION_CHUNK, window_chunks
+from dagger import DeterministicExpert
+from env.flappy import DOUBLE_GAP_CENTRES, MAX_EPISODE_STEPS, FlappyBirdEnv
+from expert import Expert, collect_expert_data
+
+UPPER, LOWER = DOUBLE_GAP_CENTRES
+
+
+def committed_gaps(expert, episodes, seed=0):
+    """Play hard episodes with `expert`; return the target it committed to at each double pipe."""
+    e = FlappyBirdEnv("hard")
+    choices = []
+    for ep in range(episodes):
+        obs, _ = e.reset(seed=seed + ep)
+        expert.reset()
+        done = False
+        while not done:
+            action = expert.act(obs)
+            if obs[1] != obs[2] and expert._committed_gap is not None:
+                choices.append(expert._committed_gap)
+            obs, _, terminated, truncated, _ = e.step(np.array([action], np.float32))
+            done = terminated or truncated
+    return np.array(choices)
+
+
+@pytest.mark.parametrize("difficulty", ["easy", "hard"])
+def test_expert_survives_whole_episodes(difficulty):
+    states, _ = collect_expert_data(difficulty, 5, seed=100)
+    windows_per_full_episode = MAX_EPISODE_STEPS - ACTION_CHUNK + 1
+    assert len(states) == 5 * windows_per_full_episode, "the expert should never crash"
+
+
+def test_expert_picks_both_gaps_over_many_double_pipes():
+    choices = committed_gaps(Expert(seed=0), episodes=10)
+    assert len(choices) >= 20
+    upper = np.mean(np.isclose(choices, UPPER, atol=1e-6))
+    lower = np.mean(np.isclose(choices, LOWER, atol=1e-6))
+    assert upper + lower == pytest.approx(1.0)
+    assert 0.25 < upper < 0.75, f"the multimodal expert should take each gap about half the time, took the upper one {upper:.0%}"
+
+
+def test_expert_choice_is_reproducible_with_its_own_seed():
+    np.testing.assert_array_equal(committed_gaps(Expert(seed=7), 3), committed_gaps(Expert(seed=7), 3))
+    assert not np.array_equal(committed_gaps(Expert(seed=7), 6), committed_gaps(Expert(seed=8), 6))
+
+
+def test_reset_clears_commitment_signature_and_smoothing():
+    expert = Expert(seed=0)
+    obs, _ = FlappyBirdEnv("hard").reset(seed=0)
+    expert.act(np.array([0.5, UPPER, LOWER, 0.01], np.float32))  # commit on a double pipe
+    assert expert._committed_gap is not None
+    expert.reset()
+    assert expert._committed_gap is None and expert._last_gap_sig is None and expert._ema is None
+    fresh = Expert(seed=0)
+    assert expert.act(obs) == fresh.act(obs)
+
+
+def test_expert_hovers_at_the_midpoint_until_it_commits():
+    expert = Expert(seed=0, smoothing=0.0)
+    far = np.array([0.5, UPPER, LOWER, expert.commit_dist + 0.1], np.float32)
+    assert expert.act(far) == pytest.approx(0.5 * (UPPER + LOWER), abs=1e-6)
+    near = far.copy()
+    near[3] = expert.commit_dist - 0.01
+    assert expert.act(near) in (pytest.approx(UPPER, abs=1e-6), pytest.approx(LOWER, abs=1e-6))
+
+
+def test_act_returns_a_plain_float_in_the_action_range():
+    action = Expert(seed=0).act(np.array([0.5, 0.9, 0.9, 0.5], np.float32))
+    assert type(action) is float and 0.0 <= action <= 1.0
+
+
+def test_collect_expert_data_windows_like_the_guide():
+    states, actions = collect_expert_data("hard", 2, seed=3)
+    assert states.dtype == np.float32 and actions.dtype == np.float32
+    assert states.shape[1] == 4 and actions.shape[1] == ACTION_CHUNK
+    # Rebuild episode 0 by hand and window it exactly as the guide does.
+    e, expert = FlappyBirdEnv("hard"), Expert(seed=3)
+    obs, _ = e.reset(seed=3)
+    ep_states, ep_actions, done = [], [], False
+    while not done:
+        a = expert.act(obs)
+        ep_states.append(obs)
+        ep_actions.append(a)
+        obs, _, terminated, truncated, _ = e.step(np.array([a], np.float32))
+        done = terminated or truncated
+    n = len(ep_states) - ACTION_CHUNK + 1
+    np.testing.assert_array_equal(states[:n], np.array(ep_states[:n]))
+    np.testing.assert_allclose(actions[:n], np.array([ep_actions[i:i + ACTION_CHUNK] for i in range(n)]),
+                               rtol=0, atol=1e-7)
+
+
+def test_window_chunks_drops_the_tail_and_handles_short_episodes():
+    s, a = window_chunks(list(range(25)), list(range(25)), 20)
+    assert len(s) == 6 and a[0] == list(range(20)) and a[-1] == list(range(5, 25))
+    assert window_chunks(list(range(5)), list(range(5)), 20) == ([], [])
+
+
+def test_deterministic_expert_always_commits_to_the_upper_gap():
+    choices = []
+    expert = DeterministicExpert()
+    e = FlappyBirdEnv("hard")
+    for ep in range(4):
+        obs, _ = e.reset(seed=ep)
+        expert.reset()
+        for _ in range(MAX_EPISODE_STEPS):
+            action = expert.act(obs)
+            if obs[1] != obs[2] and obs[3] < expert.commit_dist:
+                choices.append(action)
+            obs, _, terminated, truncated, _ = e.step(np.array([action], np.float32))
+            if terminated or truncated:
+                break
+        assert not terminated, "the deterministic expert must also fly whole episodes"
+    # Once committed, the smoothed target climbs towards the upper gap and ends there.
+    assert min(choices) > 0.5 * (UPPER + LOWER) - 1e-6
+    assert max(choices) == pytest.approx(UPPER, abs=0.01)

@@ -1,0 +1,76 @@
+"""End-to-end CLI runs with tiny settings."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import main
+import methods
+from env.flappy import DIFFICULTIES
+from results import read_results
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--epochs", "1", "--no-progress", "--threads", "1"]
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, str(ROOT / "main.py"), *args], capture_output=True,
+                          text=True, cwd=ROOT, timeout=300)
+
+
+def test_cli_choices_match_the_library():
+    assert main.METHOD_NAMES == methods.METHODS and main.DIFFICULTIES == DIFFICULTIES
+
+
+def test_help_documents_every_option():
+    out = run_cli("--help")
+    assert out.returncode == 0
+    for flag in ("--method", "--env", "--seed", "--rounds", "--episodes-per-round",
+                 "--eval-episodes", "--device", "--results-dir", "--plot"):
+        assert flag in out.stdout
+
+
+def test_dagger_run_writes_results_and_plot_makes_pngs(tmp_path):
+    code = main.main(["--method", "dagger", "--env", "hard", "--rounds", "2",
+                      "--episodes-per-round", "1", "--results-dir", str(tmp_path), *TINY])
+    assert code == 0
+    res = read_results(tmp_path / "dagger_hard.txt")
+    assert list(res.column("round")) == [1, 2] and res.meta["seed"] == "0"
+    assert "eval_seeds" in res.meta and "demo_seeds" in res.meta and "rollout_seeds" in res.meta
+    assert main.main(["--method", "bc_reg", "--env", "hard", "--results-dir", str(tmp_path), *TINY]) == 0
+    (tmp_path / "bc_flow_hard.txt").write_text("garbage\n")
+    assert main.main(["--plot", "--results-dir", str(tmp_path)]) == 0
+    for name in ("comparison_hard.png", "dagger_curve_hard.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_same_seed_gives_identical_rows(tmp_path):
+    for sub in ("a", "b"):
+        assert main.main(["--method", "bc_reg", "--env", "easy", "--results-dir",
+                          str(tmp_path / sub), *TINY]) == 0
+    a = read_results(tmp_path / "a" / "bc_reg_easy.txt").rows
+    b = read_results(tmp_path / "b" / "bc_reg_easy.txt").rows
+    assert (a == b).all()
+
+
+@pytest.mark.parametrize("args", [["--method", "ppo"], ["--method", "dagger", "--env", "medium"],
+                                  ["--method", "dagger", "--rounds", "0"],
+                                  ["--method", "dagger", "--eval-episodes", "-3"], []])
+def test_bad_arguments_exit_2_with_a_message(args):
+    out = run_cli(*args)
+    assert out.returncode == 2 and "error:" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_plot_with_no_results_says_so_and_exits_1(tmp_path):
+    out = run_cli("--plot", "--results-dir", str(tmp_path))
+    assert out.returncode == 1 and "no results" in out.stdout and "Traceback" not in out.stderr
+
+
+def test_device_cuda_without_cuda_is_a_one_line_error():
+    import torch
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    out = run_cli("--method", "bc_reg", "--device", "cuda")
+    assert out.returncode == 2 and "no CUDA" in out.stderr and "Traceback" not in out.stderr
