@@ -16,7 +16,7 @@ from torch import nn
 
 from chunks import ACTION_CHUNK
 from policy import ChunkPolicy
-from training import iterate_minibatches
+from training import fit
 
 
 class BCPolicy(ChunkPolicy):
@@ -87,12 +87,6 @@ def train_bc(policy: BCPolicy, states: np.ndarray, actions: np.ndarray, epochs: 
         The optimizer, so a caller can warm-start the next round with it.
     """
     optimizer = optimizer or torch.optim.Adam(policy.parameters(), lr=lr)
-    policy.train()
-    for mb_states, mb_actions in iterate_minibatches(states, actions, epochs, batch_size, device,
-                                                     seed, desc="bc epochs" if progress else None):
-        loss = bc_loss(policy, mb_states, mb_actions)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-    policy.eval()
+    fit(policy, bc_loss, states, actions, optimizer, epochs, batch_size, device, seed,
+        desc="bc epochs" if progress else None)
     return optimizer

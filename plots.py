@@ -15,6 +15,8 @@ from env.flappy import MAX_EPISODE_STEPS  # noqa: E402
 from results import ResultsError, read_results, results_path  # noqa: E402
 
 METHOD_LABELS = {"bc_reg": "BC regression", "bc_flow": "flow matching", "dagger": "DAgger"}
+METHOD_COLOURS = {"bc_reg": "tab:red", "bc_flow": "tab:blue", "dagger": "tab:green"}
+Y_MAX = MAX_EPISODE_STEPS * 1.3  # head room above the expert line for the legend
 
 
 def load_available(results_dir) -> dict:
@@ -41,23 +43,24 @@ def load_available(results_dir) -> dict:
 
 def plot_comparison(found: dict, difficulty: str, path: Path) -> bool:
     """Bar chart of each method's final mean episode length on `difficulty`."""
-    names, means, stds = [], [], []
+    names, means, stds, colours = [], [], [], []
     for method, label in METHOD_LABELS.items():
         res = found.get((method, difficulty))
         if res is not None:
             names.append(label if method != "dagger" else f"DAgger (round {int(res.column('round')[-1])})")
             means.append(res.column("mean")[-1])
             stds.append(res.column("std")[-1])
+            colours.append(METHOD_COLOURS[method])
     if not names:
         return False
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.bar(names, means, yerr=stds, capsize=6, color=["tab:red", "tab:blue", "tab:green"][:len(names)])
+    ax.bar(names, means, yerr=stds, capsize=6, color=colours)
     ax.axhline(MAX_EPISODE_STEPS, color="black", linestyle="--",
-               label=f"expert ({MAX_EPISODE_STEPS} steps, the episode limit)")
-    ax.set_ylim(0, MAX_EPISODE_STEPS * 1.1)
+               label=f"expert: survives all {MAX_EPISODE_STEPS} steps")
+    ax.set_ylim(0, Y_MAX)
     ax.set_ylabel("mean episode length (± std)")
     ax.set_title(f"Methods on {difficulty} mode (held-out seeds)")
-    ax.legend(loc="lower right")
+    ax.legend(loc="upper left")
     _save(fig, path)
     return True
 
@@ -69,19 +72,20 @@ def plot_dagger_curve(found: dict, difficulty: str, path: Path) -> bool:
         return False
     rounds, mean, std = res.column("round"), res.column("mean"), res.column("std")
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(rounds, mean, "o-", color="tab:green", label="DAgger")
+    ax.plot(rounds, mean, "o-", color=METHOD_COLOURS["dagger"], label="DAgger")
     ax.fill_between(rounds, np.maximum(mean - std, 0), np.minimum(mean + std, MAX_EPISODE_STEPS),
-                    color="tab:green", alpha=0.2, label="± std over episodes")
+                    color=METHOD_COLOURS["dagger"], alpha=0.2, label="± std over episodes")
     bc = found.get(("bc_reg", difficulty))
     if bc is not None:
-        ax.axhline(bc.column("mean")[-1], color="tab:red", linestyle=":", label="BC regression")
+        ax.axhline(bc.column("mean")[-1], color=METHOD_COLOURS["bc_reg"], linestyle=":",
+                   label="BC regression")
     ax.axhline(MAX_EPISODE_STEPS, color="black", linestyle="--", label="expert / episode limit")
     ax.set_xticks(rounds)
-    ax.set_ylim(0, MAX_EPISODE_STEPS * 1.1)
+    ax.set_ylim(0, Y_MAX)
     ax.set_xlabel("DAgger round (1 = BC on expert demonstrations)")
     ax.set_ylabel("mean episode length")
     ax.set_title(f"DAgger on {difficulty} mode")
-    ax.legend(loc="lower right")
+    ax.legend(loc="upper left", ncol=2, fontsize="small")
     _save(fig, path)
     return True
 

@@ -1,4 +1,4 @@
-"""Minibatch iteration shared by BC and flow-matching training."""
+"""The training loop shared by BC and flow matching: minibatches and optimiser steps."""
 
 from __future__ import annotations
 
@@ -37,3 +37,31 @@ def iterate_minibatches(states: np.ndarray, actions: np.ndarray, epochs: int, ba
         for start in range(0, len(perm), batch_size):
             mb_idx = perm[start:start + batch_size]
             yield b_states[mb_idx], b_actions[mb_idx]
+
+
+def fit(policy: torch.nn.Module, loss_fn, states: np.ndarray, actions: np.ndarray,
+        optimizer: torch.optim.Optimizer, epochs: int, batch_size: int, device, seed: int,
+        scheduler=None, desc: str | None = None) -> None:
+    """Minimise `loss_fn(policy, mb_states, mb_actions)` over shuffled minibatches.
+
+    The policy is in train mode while fitting and in eval mode afterwards.
+
+    Args:
+        policy: the module to train (already on `device`).
+        loss_fn: called as loss_fn(policy, states (b, 4), actions (b, T)) -> scalar tensor.
+        states: float32 (N, 4).
+        actions: float32 (N, T).
+        optimizer: steps `policy`'s parameters.
+        epochs, batch_size, device, seed, desc: as in `iterate_minibatches`.
+        scheduler: optional learning-rate scheduler, stepped after every optimiser step.
+    """
+    policy.train()
+    for mb_states, mb_actions in iterate_minibatches(states, actions, epochs, batch_size, device,
+                                                     seed, desc):
+        loss = loss_fn(policy, mb_states, mb_actions)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        if scheduler is not None:
+            scheduler.step()
+    policy.eval()
