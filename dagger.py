@@ -146,7 +146,7 @@ def rollout_and_relabel(policy, difficulty: str, num_episodes: int,
     # END SOLUTION
 
 
-def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 20,
+def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 50,
                episodes_per_round: int = 30, eval_episodes: int = 100,
                pipe_speed: float = DEFAULT_PIPE_SPEED, seed: int = 0,
                device: str | torch.device = "cpu", first_epochs: int = 20,
@@ -162,8 +162,8 @@ def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 2
     Retraining warm-starts: it continues from the previous round's weights and Adam state
     for `epochs_per_round` epochs instead of training from scratch, which is several times
     cheaper (the `imitation` library's DAgger trainer also continues from the current
-    weights). Few demonstrations and many rollouts per round let the relabelled, unimodal
-    data outweigh the multimodal demonstrations quickly.
+    weights). Many rollouts per round let the relabelled, unimodal data outweigh the
+    multimodal demonstrations quickly.
 
     Args:
         difficulty, pipe_speed: the env.

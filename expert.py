@@ -23,9 +23,9 @@ class GapTrackingExpert:
 
     Args:
         commit_dist: commit to a gap once the observed pipe distance (obs[3]) is below this.
-            0.223 commits 28 steps before the pipe reaches the bird at the default speed,
-            and right after a re-plan (step 210 of 10-step chunks); the expert needs 23
-            steps to reach either gap of a double-gap pipe. The small margin is the lesson:
+            0.223 commits 28 steps before the pipe reaches the bird at the default speed
+            (at step 215 for the first double-gap pipe, mid-way through a 10-step chunk);
+            the expert needs 23 steps to reach either gap. The small margin is the lesson:
             a policy that hesitates between the gaps for one chunk arrives too late.
         smoothing: EMA factor of the target (0 = no smoothing); keeps the actions smooth.
         seed: seed of the expert's own random generator (used by `Expert` only).

@@ -61,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--episodes-per-round", type=positive_int, default=None,
                         help="DAgger policy rollouts relabelled per round (default 30)")
     parser.add_argument("--demo-episodes", type=positive_int, default=None,
-                        help="expert demonstration episodes (default: 50 bc_reg, 100 bc_flow, 20 dagger)")
+                        help="expert demonstration episodes (default: 50 bc_reg, 100 bc_flow, 50 dagger)")
     parser.add_argument("--epochs", type=positive_int, default=None,
                         help="training epochs (DAgger: of round 1) (default: 20 bc_reg, 5 bc_flow, 20 dagger)")
     parser.add_argument("--eval-episodes", type=positive_int, default=None,
