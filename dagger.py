@@ -147,7 +147,7 @@ def rollout_and_relabel(policy, difficulty: str, num_episodes: int,
 
 
 def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 50,
-               episodes_per_round: int = 30, eval_episodes: int = 100,
+               episodes_per_round: int = 40, eval_episodes: int = 100,
                pipe_speed: float = DEFAULT_PIPE_SPEED, seed: int = 0,
                device: str | torch.device = "cpu", first_epochs: int = 20,
                epochs_per_round: int = 4, batch_size: int = 256, lr: float = 1e-3,

@@ -16,9 +16,16 @@ import sys
 import time
 from pathlib import Path
 
+import gymnasium
+import numpy
+import torch
+
+from env.flappy import DEFAULT_PIPE_SPEED, DIFFICULTIES
+from methods import COMMON, DEFAULTS, METHODS, run_method, settings_for
+from results import results_path, write_results
+from seeds import check_budget, seed_everything, seed_ranges
+
 DEFAULT_RESULTS_DIR = Path(__file__).resolve().parent / "results"
-DIFFICULTIES = ("easy", "hard")  # checked against env.flappy.DIFFICULTIES in the tests
-METHOD_NAMES = ("bc_reg", "bc_flow", "dagger")  # checked against methods.METHODS in the tests
 
 
 def positive_int(text: str) -> int:
@@ -29,6 +36,17 @@ def positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer")
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def nonnegative_int(text: str) -> int:
+    """argparse type: an integer >= 0 (env seeds must not be negative)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer")
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be at least 0, got {value}")
     return value
 
 
@@ -43,34 +61,51 @@ def positive_float(text: str) -> float:
     return value
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Show defaults, except the None/False ones whose help text already explains them."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
+
+
+def method_defaults(setting: str) -> str:
+    """Help text listing each method's default for `setting`, read from methods.DEFAULTS."""
+    if setting in COMMON:
+        return f"default: {COMMON[setting]}"
+    return "default: " + ", ".join(f"{DEFAULTS[m][setting]} {m}" for m in METHODS
+                                   if setting in DEFAULTS[m])
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         description="Imitation learning on Flappy Bird: BC regression (bc_reg), flow matching "
                     "(bc_flow) and DAgger (dagger). Writes results/<method>_<env>.txt.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--method", choices=METHOD_NAMES,
+        formatter_class=HelpFormatter)
+    parser.add_argument("--method", choices=METHODS,
                         help="method to train and evaluate (required unless --plot)")
     parser.add_argument("--env", choices=DIFFICULTIES, default="hard",
                         help="easy: single-gap pipes; hard: single- and double-gap pipes alternate")
     parser.add_argument("--plot", action="store_true",
                         help="plot whatever results exist in --results-dir instead of training")
-    parser.add_argument("--seed", type=int, default=0,
+    parser.add_argument("--seed", type=nonnegative_int, default=0,
                         help="training seed; demo, rollout and evaluation env seeds derive from it")
     parser.add_argument("--rounds", type=positive_int, default=None,
-                        help="DAgger rounds; round 1 is BC on demonstrations (default 5)")
+                        help=f"DAgger rounds; round 1 is BC on demonstrations ({method_defaults('rounds')})")
     parser.add_argument("--episodes-per-round", type=positive_int, default=None,
-                        help="DAgger policy rollouts relabelled per round (default 30)")
+                        help=f"DAgger policy rollouts relabelled per round ({method_defaults('episodes_per_round')})")
     parser.add_argument("--demo-episodes", type=positive_int, default=None,
-                        help="expert demonstration episodes (default: 50 bc_reg, 100 bc_flow, 50 dagger)")
+                        help=f"expert demonstration episodes ({method_defaults('demo_episodes')})")
     parser.add_argument("--epochs", type=positive_int, default=None,
-                        help="training epochs (DAgger: of round 1) (default: 20 bc_reg, 5 bc_flow, 20 dagger)")
+                        help=f"training epochs, for DAgger of round 1 ({method_defaults('epochs')})")
     parser.add_argument("--eval-episodes", type=positive_int, default=None,
-                        help="held-out evaluation episodes per evaluated policy (default 100)")
-    parser.add_argument("--pipe-speed", type=positive_float, default=None,
-                        help="pipe speed in screen units per step (default: the env's)")
+                        help=f"held-out evaluation episodes per evaluated policy ({method_defaults('eval_episodes')})")
+    parser.add_argument("--pipe-speed", type=positive_float, default=DEFAULT_PIPE_SPEED,
+                        help="pipe speed in screen units per step")
     parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="cpu",
                         help="where to train and evaluate; auto picks cuda when available")
-    parser.add_argument("--threads", type=positive_int, default=2,
+    parser.add_argument("--threads", type=positive_int, default=1,
                         help="torch CPU threads (results are reproducible for a fixed value)")
     parser.add_argument("--results-dir", type=Path, default=DEFAULT_RESULTS_DIR,
                         help="folder for results files and plots")
@@ -88,22 +123,20 @@ def main(argv=None) -> int:
     if args.method is None:
         parser.error("choose a --method (bc_reg, bc_flow or dagger), or pass --plot")
 
-    import torch
-
-    from env.flappy import DEFAULT_PIPE_SPEED
-    from methods import run_method, settings_for
-    from results import results_path, write_results
-    from seeds import seed_everything, seed_ranges
-
     if args.device == "cuda" and not torch.cuda.is_available():
         parser.error("--device cuda: no CUDA device is available here; use --device cpu")
-    device = torch.device("cuda" if args.device == "auto" and torch.cuda.is_available()
-                          else "cpu" if args.device == "auto" else args.device)
+    use_cuda = args.device == "cuda" or (args.device == "auto" and torch.cuda.is_available())
+    device = torch.device("cuda" if use_cuda else "cpu")
     settings = settings_for(args.method, {
         "rounds": args.rounds, "episodes_per_round": args.episodes_per_round,
         "demo_episodes": args.demo_episodes, "epochs": args.epochs,
         "eval_episodes": args.eval_episodes})
-    pipe_speed = args.pipe_speed or DEFAULT_PIPE_SPEED
+    try:
+        check_budget(settings["demo_episodes"], settings.get("episodes_per_round", 0),
+                     settings["eval_episodes"], settings.get("rounds", 1))
+    except ValueError as err:
+        parser.error(str(err))
+    pipe_speed = args.pipe_speed
     seed_everything(args.seed, args.threads)
     path = results_path(args.results_dir, args.method, args.env)
     meta = {"method": args.method, "env": args.env, "seed": args.seed,
@@ -112,8 +145,7 @@ def main(argv=None) -> int:
             **seed_ranges(args.seed, settings["demo_episodes"], settings["eval_episodes"],
                           settings.get("rounds", 1), settings.get("episodes_per_round", 0)),
             "versions": f"python={platform.python_version()} torch={torch.__version__} "
-                        f"numpy={__import__('numpy').__version__} "
-                        f"gymnasium={__import__('gymnasium').__version__}"}
+                        f"numpy={numpy.__version__} gymnasium={gymnasium.__version__}"}
     rows, start = [], time.perf_counter()
 
     def on_row(row: dict) -> None:

@@ -82,7 +82,7 @@ def write_results(path, meta: dict, rows: list[dict]) -> None:
             f.write("\n".join(lines) + "\n")
         os.replace(tmp, path)
     except BaseException:
-        os.unlink(tmp)
+        Path(tmp).unlink(missing_ok=True)
         raise
 
 

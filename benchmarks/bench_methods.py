@@ -21,7 +21,7 @@ from methods import run_method, settings_for
 from seeds import seed_everything
 
 RUNS = [("bc_reg", "easy"), ("bc_reg", "hard"), ("bc_flow", "hard"), ("dagger", "hard")]
-THREADS = 2
+THREADS = 1
 
 
 def scalar_lengths(policy, seeds) -> np.ndarray:

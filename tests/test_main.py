@@ -7,8 +7,6 @@ from pathlib import Path
 import pytest
 
 import main
-import methods
-from env.flappy import DIFFICULTIES
 from results import read_results
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -18,10 +16,6 @@ TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--epochs", "1", "--no-p
 def run_cli(*args):
     return subprocess.run([sys.executable, str(ROOT / "main.py"), *args], capture_output=True,
                           text=True, cwd=ROOT, timeout=300)
-
-
-def test_cli_choices_match_the_library():
-    assert main.METHOD_NAMES == methods.METHODS and main.DIFFICULTIES == DIFFICULTIES
 
 
 def test_help_documents_every_option():
@@ -57,7 +51,10 @@ def test_same_seed_gives_identical_rows(tmp_path):
 
 @pytest.mark.parametrize("args", [["--method", "ppo"], ["--method", "dagger", "--env", "medium"],
                                   ["--method", "dagger", "--rounds", "0"],
-                                  ["--method", "dagger", "--eval-episodes", "-3"], []])
+                                  ["--method", "dagger", "--eval-episodes", "-3"],
+                                  ["--method", "bc_reg", "--eval-episodes", "2000000"],
+                                  ["--method", "bc_reg", "--pipe-speed", "nan"],
+                                  ["--method", "bc_reg", "--seed", "-1"], []])
 def test_bad_arguments_exit_2_with_a_message(args):
     out = run_cli(*args)
     assert out.returncode == 2 and "error:" in out.stderr and "Traceback" not in out.stderr
@@ -74,3 +71,22 @@ def test_device_cuda_without_cuda_is_a_one_line_error():
         pytest.skip("this machine has CUDA")
     out = run_cli("--method", "bc_reg", "--device", "cuda")
     assert out.returncode == 2 and "no CUDA" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_interrupted_dagger_run_keeps_the_finished_rounds(tmp_path):
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, str(ROOT / "main.py"), "--method", "dagger",
+                             "--rounds", "60", "--episodes-per-round", "1",
+                             "--results-dir", str(tmp_path), *TINY],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    path = tmp_path / "dagger_hard.txt"
+    deadline = time.time() + 120
+    while not path.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "keeps the" in err and "Traceback" not in err
+    rows = read_results(path).rows
+    assert 1 <= len(rows) < 60
