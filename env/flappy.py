@@ -132,7 +132,7 @@ class FlappyBirdEnv(gym.Env):
     A bird at a fixed horizontal position flies through pipes that scroll to the left.
     Each pipe is a wall with one or two gaps. The bird is steered by choosing a *target
     height*: it accelerates towards it with limited speed and some inertia, so it cannot
-    jump there. In `"easy"` mode every pipe has one gap at a random height. In `"hard"`
+    jump there, and small random gusts (`GUST_STD`) nudge its speed every step. In `"easy"` mode every pipe has one gap at a random height. In `"hard"`
     mode single-gap and double-gap pipes alternate; a double-gap pipe has an upper gap near
     y = 0.7 and a lower gap near y = 0.3, with a solid wall around y = 0.5 between them, so
     a policy that averages "go up" and "go down" flies into the wall.
