@@ -65,28 +65,31 @@ def bc_loss(policy: BCPolicy, states: torch.Tensor, action_chunks: torch.Tensor)
     # END SOLUTION
 
 
-def train_bc(policy: BCPolicy, states: np.ndarray, actions: np.ndarray, epochs: int = 20,
-             batch_size: int = 256, lr: float = 1e-3, device: str | torch.device = "cpu",
+def train_bc(policy: BCPolicy, states: np.ndarray, actions: np.ndarray, steps: int = 2000,
+             batch_size: int = 256, lr: float = 3e-3, device: str | torch.device = "cpu",
              seed: int = 0, optimizer: torch.optim.Optimizer | None = None,
              progress: bool = False) -> torch.optim.Optimizer:
     """Train `policy` in place on (state, chunk) pairs with `bc_loss` and Adam.
+
+    The learning rate decays from `lr` to 0 along a cosine over the `steps` (training.fit).
 
     Args:
         policy: the BCPolicy to train (already on `device`).
         states: float32 (N, 4).
         actions: float32 (N, action_chunk).
-        epochs: passes over the data.
+        steps: optimiser steps (2000 steps of 256 are about 10 passes over 50 episodes).
         batch_size: minibatch size.
-        lr: Adam learning rate.
+        lr: initial Adam learning rate.
         device: where to train.
         seed: seeds the minibatch shuffling.
         optimizer: continue with this optimizer (warm start) instead of a fresh Adam.
-        progress: show a tqdm bar over epochs.
+        progress: show a tqdm bar over the steps.
 
     Returns:
         The optimizer, so a caller can warm-start the next round with it.
     """
-    optimizer = optimizer or torch.optim.Adam(policy.parameters(), lr=lr)
-    fit(policy, bc_loss, states, actions, optimizer, epochs, batch_size, device, seed,
-        desc="bc epochs" if progress else None)
+    # fused: one kernel for all parameters, ~10% faster per step for this small MLP on CPU
+    optimizer = optimizer or torch.optim.Adam(policy.parameters(), lr=lr, fused=True)
+    fit(policy, bc_loss, states, actions, optimizer, steps, lr, batch_size, device, seed,
+        desc="bc steps" if progress else None)
     return optimizer

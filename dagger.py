@@ -149,8 +149,8 @@ def rollout_and_relabel(policy, difficulty: str, num_episodes: int,
 def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 50,
                episodes_per_round: int = 40, eval_episodes: int = 100,
                pipe_speed: float = DEFAULT_PIPE_SPEED, seed: int = 0,
-               device: str | torch.device = "cpu", first_epochs: int = 20,
-               epochs_per_round: int = 4, batch_size: int = 256, lr: float = 1e-3,
+               device: str | torch.device = "cpu", steps: int = 2000,
+               steps_per_round: int = 700, batch_size: int = 256, lr: float = 3e-3,
                on_round=None, progress: bool = False) -> list[dict]:
     """DAgger (provided, read-only). Round 1 is BC on expert demonstrations.
 
@@ -160,10 +160,13 @@ def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 5
     thrown away), and the policy retrained on the aggregate.
 
     Retraining warm-starts: it continues from the previous round's weights and Adam state
-    for `epochs_per_round` epochs instead of training from scratch, which is several times
-    cheaper (the `imitation` library's DAgger trainer also continues from the current
-    weights). Many rollouts per round let the relabelled, unimodal data outweigh the
-    multimodal demonstrations quickly.
+    for `steps_per_round` minibatch steps drawn from the whole aggregate, instead of
+    training from scratch, which is several times cheaper (the `imitation` library's DAgger
+    trainer also continues from the current weights). A fixed number of steps, not of
+    epochs, keeps every round equally cheap as the aggregate grows. Each round's learning
+    rate decays from `lr` to 0 (a warm restart), so every evaluated policy is a settled one.
+    Many rollouts per round let the relabelled, unimodal data outweigh the multimodal
+    demonstrations quickly.
 
     Args:
         difficulty, pipe_speed: the env.
@@ -173,8 +176,8 @@ def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 5
         eval_episodes: held-out evaluation episodes per round.
         seed: the run's seed; all env seeds derive from it (seeds.py).
         device: where to train.
-        first_epochs: BC epochs of round 1.
-        epochs_per_round: extra epochs after each aggregation.
+        steps: BC optimiser steps of round 1.
+        steps_per_round: optimiser steps after each aggregation.
         batch_size, lr: optimiser settings.
         on_round: called as on_round(row) after every evaluated round, e.g. to write the
             results so far.
@@ -186,7 +189,7 @@ def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 5
     states, actions = collect_expert_data(difficulty, demo_episodes, demo_seed(seed),
                                           pipe_speed=pipe_speed)
     policy = BCPolicy().to(device)
-    optimizer = train_bc(policy, states, actions, epochs=first_epochs, batch_size=batch_size,
+    optimizer = train_bc(policy, states, actions, steps=steps, batch_size=batch_size,
                          lr=lr, device=device, seed=seed, progress=progress)
     rows = []
     for dagger_round in range(1, rounds + 1):
@@ -196,8 +199,8 @@ def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 5
                 rollout_seed(seed, dagger_round), ACTION_CHUNK, device)
             states = np.concatenate([states, new_states])      # aggregate: keep everything
             actions = np.concatenate([actions, new_actions])
-            train_bc(policy, states, actions, epochs=epochs_per_round, batch_size=batch_size,
-                     device=device, seed=seed + dagger_round, optimizer=optimizer,
+            train_bc(policy, states, actions, steps=steps_per_round, batch_size=batch_size,
+                     lr=lr, device=device, seed=seed + dagger_round, optimizer=optimizer,
                      progress=progress)
         result = evaluate_policy(policy, difficulty, eval_seeds(seed, eval_episodes), pipe_speed,
                                  device, progress=progress)

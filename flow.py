@@ -239,7 +239,7 @@ def euler_sample(model: FlowMatchingPolicy, states: torch.Tensor, num_steps: int
 
 
 def train_flow(policy: FlowMatchingPolicy, states: np.ndarray, actions: np.ndarray,
-               epochs: int = 5, batch_size: int = 256, lr: float = 2e-3,
+               steps: int = 1920, batch_size: int = 256, lr: float = 2e-3,
                device: str | torch.device = "cpu", seed: int = 0, progress: bool = False) -> None:
     """Train `policy` in place with `flow_matching_loss`, Adam and a cosine learning rate.
 
@@ -247,16 +247,14 @@ def train_flow(policy: FlowMatchingPolicy, states: np.ndarray, actions: np.ndarr
         policy: the FlowMatchingPolicy to train (already on `device`).
         states: float32 (N, 4).
         actions: float32 (N, action_chunk).
-        epochs: passes over the data.
+        steps: optimiser steps (1920 steps of 256 are about 5 passes over 100 episodes).
         batch_size: minibatch size.
-        lr: initial Adam learning rate, decayed to 0 along a cosine.
+        lr: initial Adam learning rate, decayed to 0 along a cosine (training.fit).
         device: where to train.
         seed: seeds the shuffling (the noise and t come from torch's global generator,
             which `seed_everything` seeds).
-        progress: show a tqdm bar over epochs.
+        progress: show a tqdm bar over the steps.
     """
     optimizer = torch.optim.Adam(policy.parameters(), lr=lr)
-    total_steps = epochs * math.ceil(len(states) / batch_size)
-    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=total_steps)
-    fit(policy, flow_matching_loss, states, actions, optimizer, epochs, batch_size, device, seed,
-        scheduler, desc="flow epochs" if progress else None)
+    fit(policy, flow_matching_loss, states, actions, optimizer, steps, lr, batch_size, device,
+        seed, desc="flow steps" if progress else None)

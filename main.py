@@ -97,8 +97,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"DAgger policy rollouts relabelled per round ({method_defaults('episodes_per_round')})")
     parser.add_argument("--demo-episodes", type=positive_int, default=None,
                         help=f"expert demonstration episodes ({method_defaults('demo_episodes')})")
-    parser.add_argument("--epochs", type=positive_int, default=None,
-                        help=f"training epochs, for DAgger of round 1 ({method_defaults('epochs')})")
+    parser.add_argument("--steps", type=positive_int, default=None,
+                        help=f"optimiser steps of training, for DAgger of round 1 ({method_defaults('steps')})")
+    parser.add_argument("--steps-per-round", type=positive_int, default=None,
+                        help=f"DAgger optimiser steps after each aggregation ({method_defaults('steps_per_round')})")
     parser.add_argument("--eval-episodes", type=positive_int, default=None,
                         help=f"held-out evaluation episodes per evaluated policy ({method_defaults('eval_episodes')})")
     parser.add_argument("--pipe-speed", type=positive_float, default=DEFAULT_PIPE_SPEED,
@@ -129,7 +131,8 @@ def main(argv=None) -> int:
     device = torch.device("cuda" if use_cuda else "cpu")
     settings = settings_for(args.method, {
         "rounds": args.rounds, "episodes_per_round": args.episodes_per_round,
-        "demo_episodes": args.demo_episodes, "epochs": args.epochs,
+        "demo_episodes": args.demo_episodes, "steps": args.steps,
+        "steps_per_round": args.steps_per_round,
         "eval_episodes": args.eval_episodes})
     try:
         check_budget(settings["demo_episodes"], settings.get("episodes_per_round", 0),

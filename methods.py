@@ -32,13 +32,13 @@ def _defaults(fn, **names) -> dict:
     return {setting: params[param].default for setting, param in names.items()}
 
 
-_TRAINING = dict(epochs="epochs", batch_size="batch_size", lr="lr")
+_TRAINING = dict(steps="steps", batch_size="batch_size", lr="lr")
 # Defaults per method. Every one can be overridden from the command line.
 DEFAULTS = {
     "bc_reg": {"demo_episodes": 50, **_defaults(train_bc, **_TRAINING)},
     "bc_flow": {"demo_episodes": 100, **_defaults(train_flow, **_TRAINING)},
-    "dagger": _defaults(run_dagger, demo_episodes="demo_episodes", epochs="first_epochs",
-                        epochs_per_round="epochs_per_round", batch_size="batch_size", lr="lr",
+    "dagger": _defaults(run_dagger, demo_episodes="demo_episodes", steps="steps",
+                        steps_per_round="steps_per_round", batch_size="batch_size", lr="lr",
                         rounds="rounds", episodes_per_round="episodes_per_round"),
 }
 COMMON = {"eval_episodes": 100}
@@ -70,13 +70,13 @@ def run_method(method: str, difficulty: str, seed: int, settings: dict, device: 
                           demo_episodes=settings["demo_episodes"],
                           episodes_per_round=settings["episodes_per_round"],
                           eval_episodes=settings["eval_episodes"], pipe_speed=pipe_speed,
-                          seed=seed, device=device, first_epochs=settings["epochs"],
-                          epochs_per_round=settings["epochs_per_round"],
+                          seed=seed, device=device, steps=settings["steps"],
+                          steps_per_round=settings["steps_per_round"],
                           batch_size=settings["batch_size"], lr=settings["lr"],
                           on_round=on_row, progress=progress)
     states, actions = collect_expert_data(difficulty, settings["demo_episodes"], demo_seed(seed),
                                           pipe_speed=pipe_speed)
-    train_args = dict(epochs=settings["epochs"], batch_size=settings["batch_size"],
+    train_args = dict(steps=settings["steps"], batch_size=settings["batch_size"],
                       lr=settings["lr"], device=device, seed=seed, progress=progress)
     if method == "bc_reg":
         policy = BCPolicy().to(device)

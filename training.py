@@ -1,4 +1,8 @@
-"""The training loop shared by BC and flow matching: minibatches and optimiser steps."""
+"""The training loop shared by BC and flow matching: minibatches and optimiser steps.
+
+Training length is counted in optimiser steps, not epochs, so that a DAgger round costs the
+same however large its aggregated data set has grown.
+"""
 
 from __future__ import annotations
 
@@ -7,21 +11,21 @@ import torch
 from tqdm.auto import tqdm
 
 
-def iterate_minibatches(states: np.ndarray, actions: np.ndarray, epochs: int, batch_size: int,
-                        device, seed: int, desc: str | None = None):
-    """Yield shuffled (states, actions) minibatches as tensors on `device`, epoch by epoch.
+def iterate_minibatches(states: np.ndarray, actions: np.ndarray, steps: int, batch_size: int,
+                        device, seed: int):
+    """Yield `steps` shuffled (states, actions) minibatches as tensors on `device`.
 
-    The data is moved to the device once; each epoch draws a fresh permutation from a
-    generator seeded with `seed`, so training is reproducible.
+    The data is moved to the device once. Minibatches walk through a random permutation of
+    the rows; when it is used up (an epoch) a fresh one is drawn, from a generator seeded
+    with `seed`, so training is reproducible.
 
     Args:
         states: float32 (N, 4).
         actions: float32 (N, T).
-        epochs: number of passes.
+        steps: number of minibatches to yield.
         batch_size: rows per minibatch (the last one of an epoch may be smaller).
         device: torch device.
         seed: seed of the shuffling.
-        desc: if given, show a tqdm progress bar over epochs with this label.
 
     Yields:
         (mb_states float32 (b, 4), mb_actions float32 (b, T)).
@@ -32,17 +36,27 @@ def iterate_minibatches(states: np.ndarray, actions: np.ndarray, epochs: int, ba
     b_states = torch.as_tensor(states, dtype=torch.float32, device=device)
     b_actions = torch.as_tensor(actions, dtype=torch.float32, device=device)
     generator = torch.Generator().manual_seed(seed)
-    for _ in tqdm(range(epochs), desc=desc, disable=desc is None, leave=False):
+    done = 0
+    while True:
         perm = torch.randperm(len(b_states), generator=generator).to(device)
         for start in range(0, len(perm), batch_size):
+            if done == steps:
+                return
             mb_idx = perm[start:start + batch_size]
             yield b_states[mb_idx], b_actions[mb_idx]
+            done += 1
 
 
 def fit(policy: torch.nn.Module, loss_fn, states: np.ndarray, actions: np.ndarray,
-        optimizer: torch.optim.Optimizer, epochs: int, batch_size: int, device, seed: int,
-        scheduler=None, desc: str | None = None) -> None:
-    """Minimise `loss_fn(policy, mb_states, mb_actions)` over shuffled minibatches.
+        optimizer: torch.optim.Optimizer, steps: int, lr: float, batch_size: int, device,
+        seed: int, desc: str | None = None) -> None:
+    """Minimise `loss_fn(policy, mb_states, mb_actions)` for `steps` optimiser steps.
+
+    The learning rate starts at `lr` and decays to 0 along a cosine over the `steps`.
+    Called again with the same optimizer (a warm start), the cosine starts over from `lr`
+    while Adam keeps its moment estimates. Ending every call at a small
+    learning rate is what makes the result stable: a policy evaluated mid-way through a
+    large-step phase varies a lot from seed to seed.
 
     The policy is in train mode while fitting and in eval mode afterwards.
 
@@ -52,16 +66,20 @@ def fit(policy: torch.nn.Module, loss_fn, states: np.ndarray, actions: np.ndarra
         states: float32 (N, 4).
         actions: float32 (N, T).
         optimizer: steps `policy`'s parameters.
-        epochs, batch_size, device, seed, desc: as in `iterate_minibatches`.
-        scheduler: optional learning-rate scheduler, stepped after every optimiser step.
+        lr: the learning rate at the first step.
+        steps, batch_size, device, seed: as in `iterate_minibatches`.
+        desc: if given, show a tqdm progress bar over the steps with this label.
     """
+    for group in optimizer.param_groups:
+        group["lr"] = group["initial_lr"] = lr  # the scheduler decays from "initial_lr"
+    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=steps)
     policy.train()
-    for mb_states, mb_actions in iterate_minibatches(states, actions, epochs, batch_size, device,
-                                                     seed, desc):
+    batches = iterate_minibatches(states, actions, steps, batch_size, device, seed)
+    for mb_states, mb_actions in tqdm(batches, total=steps, desc=desc, disable=desc is None,
+                                      leave=False):
         loss = loss_fn(policy, mb_states, mb_actions)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
-        if scheduler is not None:
-            scheduler.step()
+        scheduler.step()
     policy.eval()

@@ -36,7 +36,7 @@ def vectorisation_ratio() -> None:
     seed_everything(0, THREADS)
     states, actions = collect_expert_data("hard", 20, seed=0)
     policy = FlowMatchingPolicy()
-    train_flow(policy, states, actions, epochs=1)
+    train_flow(policy, states, actions, steps=100)
     seeds = range(100, 120)
     start = time.perf_counter()
     scalar_lengths(policy, seeds)

@@ -61,6 +61,6 @@ def test_train_bc_fits_a_simple_mapping():
     actions = np.repeat(states[:, :1], 20, axis=1)  # "aim at your own height"
     policy = BCPolicy(hidden=64)
     before = bc_loss(policy, torch.from_numpy(states), torch.from_numpy(actions)).item()
-    train_bc(policy, states, actions, epochs=30, batch_size=64, lr=3e-3)
+    train_bc(policy, states, actions, steps=300, batch_size=64)
     after = bc_loss(policy, torch.from_numpy(states), torch.from_numpy(actions)).item()
     assert after < 0.05 * before, f"training reduced the loss only from {before:.4f} to {after:.4f}"

@@ -218,7 +218,7 @@ def test_deterministic_expert_commits_to_gap_one_every_time():
 
 def test_run_dagger_aggregates_every_round():
     rows = dagger.run_dagger("hard", rounds=3, demo_episodes=1, episodes_per_round=1, eval_episodes=2,
-                             first_epochs=1, epochs_per_round=1)
+                             steps=2, steps_per_round=2)
     assert [r["round"] for r in rows] == [1, 2, 3]
     samples = [r["n_samples"] for r in rows]
     assert samples[0] < samples[1] < samples[2], "each round adds data and keeps the old"

@@ -10,7 +10,7 @@ import main
 from results import read_results
 
 ROOT = Path(__file__).resolve().parent.parent
-TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--epochs", "1", "--no-progress", "--threads", "1"]
+TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--steps", "2", "--steps-per-round", "2", "--no-progress", "--threads", "1"]
 
 
 def run_cli(*args):
