@@ -65,6 +65,12 @@ def bc_loss(policy: BCPolicy, states: torch.Tensor, action_chunks: torch.Tensor)
     # END SOLUTION
 
 
+def make_optimizer(policy: BCPolicy, lr: float = 3e-3) -> torch.optim.Optimizer:
+    """The Adam optimiser `train_bc` uses (and a resumed DAgger run restores)."""
+    # fused: one kernel for all parameters, ~10% faster per step for this small MLP on CPU
+    return torch.optim.Adam(policy.parameters(), lr=lr, fused=True)
+
+
 def train_bc(policy: BCPolicy, states: np.ndarray, actions: np.ndarray, steps: int = 2000,
              batch_size: int = 256, lr: float = 3e-3, device: str | torch.device = "cpu",
              seed: int = 0, optimizer: torch.optim.Optimizer | None = None,
@@ -88,8 +94,7 @@ def train_bc(policy: BCPolicy, states: np.ndarray, actions: np.ndarray, steps: i
     Returns:
         The optimizer, so a caller can warm-start the next round with it.
     """
-    # fused: one kernel for all parameters, ~10% faster per step for this small MLP on CPU
-    optimizer = optimizer or torch.optim.Adam(policy.parameters(), lr=lr, fused=True)
+    optimizer = optimizer or make_optimizer(policy, lr)
     fit(policy, bc_loss, states, actions, optimizer, steps, lr, batch_size, device, seed,
         desc="bc steps" if progress else None)
     return optimizer

@@ -22,11 +22,12 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from bc import BCPolicy, train_bc
+from bc import BCPolicy, make_optimizer, train_bc
 from chunks import ACTION_CHUNK, EXECUTE_STEPS, stack_pairs, window_chunks
 from env.flappy import DEFAULT_PIPE_SPEED, FlappyBirdEnv
 from evaluation import evaluate_policy
-from expert import GapTrackingExpert, collect_expert_data
+from expert import Expert, GapTrackingExpert, collect_expert_data
+from mixing import ExpertMixing, beta_for_round
 from seeds import demo_seed, eval_seeds, rollout_seed
 
 __all__ = ["EXECUTE_STEPS", "DeterministicExpert", "rollout_episode", "rollout_and_relabel",
@@ -110,12 +111,15 @@ def rollout_episode(env: FlappyBirdEnv, policy, seed: int, action_chunk: int = A
 
 def rollout_and_relabel(policy, difficulty: str, num_episodes: int,
                         pipe_speed: float = DEFAULT_PIPE_SPEED, seed: int = 0,
-                        action_chunk: int = ACTION_CHUNK, device: str | torch.device = "cpu"):
+                        action_chunk: int = ACTION_CHUNK, device: str | torch.device = "cpu",
+                        env: FlappyBirdEnv | None = None,
+                        expert: GapTrackingExpert | None = None):
     """Collect DAgger data: the policy's visited states, labelled by a DeterministicExpert.
 
-    Make one FlappyBirdEnv(difficulty, pipe_speed=pipe_speed) and one DeterministicExpert.
-    Play episode ep = 0, ..., num_episodes - 1 with `rollout_episode` on env seed
-    `seed + ep`, then window each episode exactly like the expert demonstrations
+    The first two lines (given) make one FlappyBirdEnv(difficulty, pipe_speed=pipe_speed)
+    and one DeterministicExpert, unless `env` or `expert` is passed in. Play episode
+    ep = 0, ..., num_episodes - 1 with `rollout_episode` in that env, labelled by that
+    expert, on env seed `seed + ep`, then window each episode exactly like the expert demonstrations
     (`chunks.window_chunks`): pair i is (ep_states[i], ep_expert_actions[i:i + action_chunk]),
     and an episode of T steps gives T - action_chunk + 1 pairs (none if T < action_chunk).
 
@@ -127,14 +131,17 @@ def rollout_and_relabel(policy, difficulty: str, num_episodes: int,
         seed: env seed of the first episode.
         action_chunk: chunk length.
         device: where the policy lives.
+        env: play in this env instead (the beta ablation passes a wrapped one).
+        expert: label with this expert instead (the dagger_stochastic ablation passes
+            the multimodal `expert.Expert`).
 
     Returns:
         (states, actions): numpy float32 (N, 4) and float32 (N, action_chunk), every
         episode's pairs concatenated in episode order.
     """
+    env = FlappyBirdEnv(difficulty, pipe_speed=pipe_speed) if env is None else env
+    expert = DeterministicExpert() if expert is None else expert
     # BEGIN SOLUTION
-    env = FlappyBirdEnv(difficulty, pipe_speed=pipe_speed)
-    expert = DeterministicExpert()
     states, actions = [], []
     for ep in range(num_episodes):
         ep_states, ep_expert_actions = rollout_episode(env, policy, seed + ep, action_chunk,
@@ -151,7 +158,9 @@ def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 5
                pipe_speed: float = DEFAULT_PIPE_SPEED, seed: int = 0,
                device: str | torch.device = "cpu", steps: int = 2000,
                steps_per_round: int = 700, batch_size: int = 256, lr: float = 3e-3,
-               on_round=None, progress: bool = False) -> list[dict]:
+               labeller: str = "deterministic", aggregate: bool = True, beta: float = 0.0,
+               beta_schedule: str = "none", resume: dict | None = None, on_round=None,
+               progress: bool = False) -> list[dict]:
     """DAgger (provided, read-only). Round 1 is BC on expert demonstrations.
 
     Every round r = 1..rounds evaluates the current policy on held-out seeds; before every
@@ -179,26 +188,51 @@ def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 5
         steps: BC optimiser steps of round 1.
         steps_per_round: optimiser steps after each aggregation.
         batch_size, lr: optimiser settings.
-        on_round: called as on_round(row) after every evaluated round, e.g. to write the
-            results so far.
+        labeller: "deterministic" (the homework) or "stochastic": relabel with the
+            multimodal `expert.Expert` (the dagger_stochastic ablation).
+        aggregate: False replaces the data set with each round's rollouts instead of
+            adding them (the dagger_noagg ablation).
+        beta, beta_schedule: the expert drives the rollouts with probability β per step
+            (mixing.py); 0 is pure DAgger.
+        resume: continue after a finished round: {"round", "rows", "policy", "optimizer",
+            "states", "actions"}, as handed to `on_round`.
+        on_round: called as on_round(row, snapshot) after every evaluated round, where
+            snapshot is the `resume` dict for continuing after this round.
         progress: show progress bars.
 
     Returns:
         One dict per round: {"round", "mean", "std", "n_episodes", "n_samples"}.
     """
-    states, actions = collect_expert_data(difficulty, demo_episodes, demo_seed(seed),
-                                          pipe_speed=pipe_speed)
     policy = BCPolicy().to(device)
-    optimizer = train_bc(policy, states, actions, steps=steps, batch_size=batch_size,
-                         lr=lr, device=device, seed=seed, progress=progress)
-    rows = []
-    for dagger_round in range(1, rounds + 1):
-        if dagger_round > 1:
+    optimizer = make_optimizer(policy, lr)
+    if resume is None:
+        states, actions = collect_expert_data(difficulty, demo_episodes, demo_seed(seed),
+                                              pipe_speed=pipe_speed)
+        rows = []
+    else:
+        policy.load_state_dict(resume["policy"])
+        optimizer.load_state_dict(resume["optimizer"])
+        states, actions, rows = resume["states"], resume["actions"], list(resume["rows"])
+    for dagger_round in range(len(rows) + 1, rounds + 1):
+        if dagger_round == 1:
+            train_bc(policy, states, actions, steps=steps, batch_size=batch_size, lr=lr,
+                     device=device, seed=seed, optimizer=optimizer, progress=progress)
+        else:
+            first_seed = rollout_seed(seed, dagger_round)
+            # Fresh experts each round, seeded by the round: a resumed run relabels the same.
+            make_expert = DeterministicExpert if labeller == "deterministic" else Expert
+            env = FlappyBirdEnv(difficulty, pipe_speed=pipe_speed)
+            round_beta = beta_for_round(beta, beta_schedule, dagger_round - 2, rounds - 1)
+            if round_beta > 0:
+                env = ExpertMixing(env, make_expert(seed=first_seed), round_beta)
             new_states, new_actions = rollout_and_relabel(
-                policy, difficulty, episodes_per_round, pipe_speed,
-                rollout_seed(seed, dagger_round), ACTION_CHUNK, device)
-            states = np.concatenate([states, new_states])      # aggregate: keep everything
-            actions = np.concatenate([actions, new_actions])
+                policy, difficulty, episodes_per_round, pipe_speed, first_seed, ACTION_CHUNK,
+                device, env=env, expert=make_expert(seed=first_seed))
+            if aggregate:  # keep everything
+                states = np.concatenate([states, new_states])
+                actions = np.concatenate([actions, new_actions])
+            else:
+                states, actions = new_states, new_actions
             train_bc(policy, states, actions, steps=steps_per_round, batch_size=batch_size,
                      lr=lr, device=device, seed=seed + dagger_round, optimizer=optimizer,
                      progress=progress)
@@ -208,5 +242,7 @@ def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 5
                "n_episodes": result["n_episodes"], "n_samples": len(states)}
         rows.append(row)
         if on_round is not None:
-            on_round(row)
+            on_round(row, {"round": dagger_round, "rows": list(rows),
+                           "policy": policy.state_dict(), "optimizer": optimizer.state_dict(),
+                           "states": states, "actions": actions})
     return rows

@@ -20,7 +20,7 @@ from policy import ChunkPolicy, predict_chunks
 
 def rollout_batch(policy: ChunkPolicy, difficulty: str, seeds, pipe_speed: float = DEFAULT_PIPE_SPEED,
                   device: str | torch.device = "cpu", record_states: bool = False,
-                  progress: bool = False):
+                  progress: bool = False, on_step=None):
     """Run one episode per seed with `policy`, all in lockstep.
 
     Args:
@@ -31,6 +31,9 @@ def rollout_batch(policy: ChunkPolicy, difficulty: str, seeds, pipe_speed: float
         device: where the policy lives.
         record_states: also return every visited state.
         progress: show a tqdm bar over env steps.
+        on_step: called as on_step(batch, live, chunks, k) before every env step, with
+            the FlappyBirdBatch, the live episodes' indices (n_live,), their chunks
+            (n_live, T) and the index k of the chunk entry about to be executed.
 
     Returns:
         lengths: int64 (N,), the episode lengths (= returns).
@@ -45,6 +48,8 @@ def rollout_batch(policy: ChunkPolicy, difficulty: str, seeds, pipe_speed: float
             live = np.flatnonzero(~batch.done)  # shrink the query as episodes end
             chunks = predict_chunks(policy, batch.obs()[live], device)  # (n_live, T)
             for k in range(EXECUTE_STEPS):
+                if on_step is not None:
+                    on_step(batch, live, chunks, k)
                 if record_states:
                     obs = batch.obs()
                     for i in np.flatnonzero(~batch.done):

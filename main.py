@@ -1,29 +1,29 @@
 """flappy-dagger: train and evaluate an imitation-learning method, or plot the results.
 
     python main.py --method dagger --env hard
+    python main.py --method dagger --env hard --seeds 0 1 2 3 4
+    python main.py --ablations --env hard --seeds 0 1 2 3 4
+    python main.py --render dagger --env hard
     python main.py --plot
 
-This file only parses arguments and calls library functions (methods.py, results.py,
-plots.py), so everything it does can be imported and tested.
+This file only parses arguments and calls library functions (methods.py, experiments.py,
+plots.py, pictures.py), so everything it does can be imported and tested.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import sys
-import time
 from pathlib import Path
 
-import gymnasium
-import numpy
 import torch
 
+from checkpoints import CheckpointError
 from env.flappy import DEFAULT_PIPE_SPEED, DIFFICULTIES
-from methods import COMMON, DEFAULTS, METHODS, run_method, settings_for
-from results import results_path, write_results
-from seeds import check_budget, seed_everything, seed_ranges
+from experiments import ResultsRecorder, default_workers, run_seeds, threads_per_worker
+from methods import ABLATIONS, COMMON, DAGGER_VARIANTS, DEFAULTS, METHODS, settings_for
+from mixing import BETA_SCHEDULES
+from seeds import check_budget
 
 DEFAULT_RESULTS_DIR = Path(__file__).resolve().parent / "results"
 
@@ -61,6 +61,17 @@ def positive_float(text: str) -> float:
     return value
 
 
+def probability(text: str) -> float:
+    """argparse type: a float in [0, 1]."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number")
+    if not 0 <= value <= 1:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text}")
+    return value
+
+
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Show defaults, except the None/False ones whose help text already explains them."""
 
@@ -74,23 +85,42 @@ def method_defaults(setting: str) -> str:
     """Help text listing each method's default for `setting`, read from methods.DEFAULTS."""
     if setting in COMMON:
         return f"default: {COMMON[setting]}"
-    return "default: " + ", ".join(f"{DEFAULTS[m][setting]} {m}" for m in METHODS
-                                   if setting in DEFAULTS[m])
+    by_value = {}
+    for method in METHODS:
+        if setting in DEFAULTS[method]:
+            by_value.setdefault(DEFAULTS[method][setting], []).append(method)
+    return "default: " + "; ".join(f"{value} for {', '.join(methods)}"
+                                   for value, methods in by_value.items())
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         description="Imitation learning on Flappy Bird: BC regression (bc_reg), flow matching "
-                    "(bc_flow) and DAgger (dagger). Writes results/<method>_<env>.txt.",
+                    "(bc_flow) and DAgger (dagger), and the ablations bc_det (BC on the "
+                    "deterministic expert), dagger_stochastic (DAgger relabelled by the random "
+                    "expert) and dagger_noagg (DAgger without aggregation). Writes "
+                    "results/<method>_<env>.txt and checkpoints in results/checkpoints/.",
         formatter_class=HelpFormatter)
-    parser.add_argument("--method", choices=METHODS,
-                        help="method to train and evaluate (required unless --plot)")
+    task = parser.add_mutually_exclusive_group()
+    task.add_argument("--method", choices=METHODS, help="method to train and evaluate")
+    task.add_argument("--ablations", action="store_true",
+                      help="run every method, and DAgger with --beta 0.5 --beta-schedule linear, "
+                           "then plot them together (ablations_<env>.png)")
+    task.add_argument("--render", choices=METHODS, metavar="METHOD",
+                      help="write results/<method>_<env>.gif of one held-out episode, reusing the "
+                           "checkpoint of --seed if there is one (else it trains first)")
+    task.add_argument("--plot", action="store_true",
+                      help="plot whatever results (and checkpoints) exist in --results-dir")
     parser.add_argument("--env", choices=DIFFICULTIES, default="hard",
                         help="easy: single-gap pipes; hard: single- and double-gap pipes alternate")
-    parser.add_argument("--plot", action="store_true",
-                        help="plot whatever results exist in --results-dir instead of training")
     parser.add_argument("--seed", type=nonnegative_int, default=0,
                         help="training seed; demo, rollout and evaluation env seeds derive from it")
+    parser.add_argument("--seeds", type=nonnegative_int, nargs="+", metavar="SEED",
+                        help="several training seeds: per-seed rows plus their mean and a 95%% "
+                             "t-interval, in one results file (overrides --seed)")
+    parser.add_argument("--workers", type=positive_int, default=None,
+                        help="processes for --seeds (default: one per seed, at most one per "
+                             "core); each gets cores / workers torch threads")
     parser.add_argument("--rounds", type=positive_int, default=None,
                         help=f"DAgger rounds; round 1 is BC on demonstrations ({method_defaults('rounds')})")
     parser.add_argument("--episodes-per-round", type=positive_int, default=None,
@@ -101,16 +131,26 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"optimiser steps of training, for DAgger of round 1 ({method_defaults('steps')})")
     parser.add_argument("--steps-per-round", type=positive_int, default=None,
                         help=f"DAgger optimiser steps after each aggregation ({method_defaults('steps_per_round')})")
+    parser.add_argument("--beta", type=probability, default=None,
+                        help="DAgger methods: the expert's action is executed instead of the "
+                             "policy's with probability beta at each rollout step (default: 0)")
+    parser.add_argument("--beta-schedule", choices=BETA_SCHEDULES, default=None,
+                        help="none: beta every round; linear: down towards 0 over the rounds; "
+                             "exponential: beta, beta^2, ... (default: none)")
+    parser.add_argument("--resume", action="store_true",
+                        help="DAgger methods: continue an interrupted run from its last saved "
+                             "round (same settings and seed)")
     parser.add_argument("--eval-episodes", type=positive_int, default=None,
                         help=f"held-out evaluation episodes per evaluated policy ({method_defaults('eval_episodes')})")
     parser.add_argument("--pipe-speed", type=positive_float, default=DEFAULT_PIPE_SPEED,
                         help="pipe speed in screen units per step")
     parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="cpu",
                         help="where to train and evaluate; auto picks cuda when available")
-    parser.add_argument("--threads", type=positive_int, default=1,
-                        help="torch CPU threads (results are reproducible for a fixed value)")
+    parser.add_argument("--threads", type=positive_int, default=None,
+                        help="torch CPU threads per run (default: 1, or cores / workers with "
+                             "--seeds; results are reproducible for a fixed value)")
     parser.add_argument("--results-dir", type=Path, default=DEFAULT_RESULTS_DIR,
-                        help="folder for results files and plots")
+                        help="folder for results files, plots and checkpoints")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     return parser
 
@@ -122,50 +162,67 @@ def main(argv=None) -> int:
         from plots import make_plots  # lazy: matplotlib is only needed here
 
         return make_plots(args.results_dir)
-    if args.method is None:
-        parser.error("choose a --method (bc_reg, bc_flow or dagger), or pass --plot")
-
+    if not (args.method or args.ablations or args.render):
+        parser.error("choose a --method, --ablations, --render METHOD or --plot")
     if args.device == "cuda" and not torch.cuda.is_available():
         parser.error("--device cuda: no CUDA device is available here; use --device cpu")
     use_cuda = args.device == "cuda" or (args.device == "auto" and torch.cuda.is_available())
     device = torch.device("cuda" if use_cuda else "cpu")
-    settings = settings_for(args.method, {
-        "rounds": args.rounds, "episodes_per_round": args.episodes_per_round,
-        "demo_episodes": args.demo_episodes, "steps": args.steps,
-        "steps_per_round": args.steps_per_round,
-        "eval_episodes": args.eval_episodes})
+    seeds = sorted(set(args.seeds)) if args.seeds else [args.seed]
+    workers = args.workers or default_workers(len(seeds))
+    threads = args.threads or (threads_per_worker(workers) if len(seeds) > 1 else 1)
+    overrides = {"rounds": args.rounds, "episodes_per_round": args.episodes_per_round,
+                 "demo_episodes": args.demo_episodes, "steps": args.steps,
+                 "steps_per_round": args.steps_per_round, "beta": args.beta,
+                 "beta_schedule": args.beta_schedule, "eval_episodes": args.eval_episodes}
+    method = args.method or args.render
+    dagger_only = {"--beta": args.beta is not None, "--beta-schedule": args.beta_schedule is not None,
+                   "--resume": args.resume, "--rounds": args.rounds is not None,
+                   "--episodes-per-round": args.episodes_per_round is not None,
+                   "--steps-per-round": args.steps_per_round is not None}
+    if method and method not in DAGGER_VARIANTS:
+        for flag in (flag for flag, given in dagger_only.items() if given):
+            parser.error(f"{flag} applies to the DAgger methods only, not {method}")
+    if args.beta_schedule not in (None, "none") and not args.beta:
+        parser.error("--beta-schedule needs --beta > 0")
+    runs = ABLATIONS if args.ablations else [(method, {})]
+    jobs = [(method, settings_for(method, {**overrides, **extra})) for method, extra in runs]
+    for method, settings in jobs:
+        try:
+            check_budget(settings["demo_episodes"], settings.get("episodes_per_round", 0),
+                         settings["eval_episodes"], settings.get("rounds", 1))
+        except ValueError as err:
+            parser.error(str(err))
+    checkpoint_dir = args.results_dir / "checkpoints"
     try:
-        check_budget(settings["demo_episodes"], settings.get("episodes_per_round", 0),
-                     settings["eval_episodes"], settings.get("rounds", 1))
-    except ValueError as err:
-        parser.error(str(err))
-    pipe_speed = args.pipe_speed
-    seed_everything(args.seed, args.threads)
-    path = results_path(args.results_dir, args.method, args.env)
-    meta = {"method": args.method, "env": args.env, "seed": args.seed,
-            "settings": json.dumps(settings, sort_keys=True), "pipe_speed": pipe_speed,
-            "device": str(device), "threads": args.threads,
-            **seed_ranges(args.seed, settings["demo_episodes"], settings["eval_episodes"],
-                          settings.get("rounds", 1), settings.get("episodes_per_round", 0)),
-            "versions": f"python={platform.python_version()} torch={torch.__version__} "
-                        f"numpy={numpy.__version__} gymnasium={gymnasium.__version__}"}
-    rows, start = [], time.perf_counter()
+        for method, settings in jobs:
+            recorder = ResultsRecorder(args.results_dir, method, args.env, seeds, settings,
+                                       args.pipe_speed, device, threads)
 
-    def on_row(row: dict) -> None:
-        # Rewrite the whole file after every evaluation: an interrupted DAgger run keeps
-        # a valid file with the rounds it finished.
-        rows.append(row)
-        write_results(path, {**meta, "wall_time_s": f"{time.perf_counter() - start:.2f}"}, rows)
-        print(f"{args.method} {args.env} round {row['round']}: mean episode length "
-              f"{row['mean']:.1f} +- {row['std']:.1f} over {row['n_episodes']} episodes")
+            def train(method=method, settings=settings, recorder=recorder):
+                run_seeds(method, args.env, seeds, settings, device, args.pipe_speed, recorder,
+                          workers, threads, checkpoint_dir, args.resume,
+                          progress=not args.no_progress and workers == 1)
+                print(f"wrote {recorder.path} ({recorder.elapsed():.1f} s)")
 
-    try:
-        run_method(args.method, args.env, args.seed, settings, device, pipe_speed, on_row,
-                   progress=not args.no_progress)
-    except KeyboardInterrupt:
-        print(f"interrupted; {path} keeps the {len(rows)} finished evaluation(s)", file=sys.stderr)
-        return 130
-    print(f"wrote {path} ({time.perf_counter() - start:.1f} s)")
+            try:
+                if args.render:
+                    from pictures import render_episode  # lazy: imageio is only needed here
+
+                    print(f"wrote {render_episode(method, args.env, seeds[0], settings, device, args.pipe_speed, args.results_dir, train, progress=not args.no_progress)}")
+                else:
+                    train()
+            except KeyboardInterrupt:
+                print(f"interrupted; {recorder.path} keeps the {len(recorder.rows)} finished "
+                      f"evaluation(s)", file=sys.stderr)
+                return 130
+    except CheckpointError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    if args.ablations:
+        from plots import plot_ablations
+
+        print(f"wrote {plot_ablations(args.results_dir, args.env)}")
     return 0
 
 

@@ -1,25 +1,37 @@
-"""The three homework methods as runnable experiments, with their default settings.
+"""The homework methods and the ablations as runnable experiments, with their defaults.
 
 `run_method` is what `main.py` calls (and what the benchmarks call): it trains, evaluates
 on held-out seeds and hands every evaluated row to a callback, so the caller can write the
-results file after each DAgger round.
+results file after each DAgger round. With a checkpoint folder it also saves every trained
+policy, and for DAgger the aggregated data that `--resume` continues from.
 """
 
 from __future__ import annotations
 
 import inspect
+import json
 
 import torch
 
 from bc import BCPolicy, train_bc
-from dagger import run_dagger
+from checkpoints import (checkpoint_path, data_path, load_checkpoint, load_data, save_checkpoint,
+                         save_data)
+from dagger import DeterministicExpert, run_dagger
 from evaluation import evaluate_policy
 from expert import collect_expert_data
 from flow import FlowMatchingPolicy, train_flow
 from seeds import demo_seed, eval_seeds
 
-METHODS = ("bc_reg", "bc_flow", "dagger")
-
+# What each DAgger-style method changes in run_dagger.
+DAGGER_VARIANTS = {
+    "dagger": {},
+    "dagger_stochastic": {"labeller": "stochastic"},  # relabel with the multimodal Expert
+    "dagger_noagg": {"aggregate": False},             # replace the data each round
+}
+BASELINES = ("bc_reg", "bc_flow", "dagger")
+METHODS = (*BASELINES, "bc_det", "dagger_stochastic", "dagger_noagg")
+# `--ablations` runs these: every method, and DAgger with a linearly decaying beta.
+ABLATIONS = [(method, {}) for method in METHODS] + [("dagger", {"beta": 0.5, "beta_schedule": "linear"})]
 
 
 def _defaults(fn, **names) -> dict:
@@ -33,13 +45,17 @@ def _defaults(fn, **names) -> dict:
 
 
 _TRAINING = dict(steps="steps", batch_size="batch_size", lr="lr")
+_BC = {"demo_episodes": 50, **_defaults(train_bc, **_TRAINING)}
+_DAGGER = _defaults(run_dagger, demo_episodes="demo_episodes", steps="steps",
+                    steps_per_round="steps_per_round", batch_size="batch_size", lr="lr",
+                    rounds="rounds", episodes_per_round="episodes_per_round", beta="beta",
+                    beta_schedule="beta_schedule")
 # Defaults per method. Every one can be overridden from the command line.
 DEFAULTS = {
-    "bc_reg": {"demo_episodes": 50, **_defaults(train_bc, **_TRAINING)},
+    "bc_reg": _BC,
     "bc_flow": {"demo_episodes": 100, **_defaults(train_flow, **_TRAINING)},
-    "dagger": _defaults(run_dagger, demo_episodes="demo_episodes", steps="steps",
-                        steps_per_round="steps_per_round", batch_size="batch_size", lr="lr",
-                        rounds="rounds", episodes_per_round="episodes_per_round"),
+    "bc_det": _BC,
+    **{method: _DAGGER for method in DAGGER_VARIANTS},
 }
 COMMON = {"eval_episodes": 100}
 
@@ -51,8 +67,22 @@ def settings_for(method: str, overrides: dict) -> dict:
     return settings
 
 
+def run_name(method: str, settings: dict) -> str:
+    """The name results and checkpoints are filed under: the method, plus beta if used."""
+    if settings.get("beta", 0) > 0:
+        return f"{method}_beta{settings['beta']:g}_{settings['beta_schedule']}"
+    return method
+
+
+def run_config(method: str, difficulty: str, seed: int, settings: dict, pipe_speed: float) -> dict:
+    """What a checkpoint records about its run, and what loading it checks."""
+    return {"run": run_name(method, settings), "env": difficulty, "seed": seed,
+            "pipe_speed": pipe_speed, "settings": json.dumps(settings, sort_keys=True)}
+
+
 def run_method(method: str, difficulty: str, seed: int, settings: dict, device: torch.device,
-               pipe_speed: float, on_row=None, progress: bool = False) -> list[dict]:
+               pipe_speed: float, on_row=None, progress: bool = False, checkpoint_dir=None,
+               resume: bool = False) -> list[dict]:
     """Train and evaluate one method; returns the evaluated rows (see results.COLUMNS).
 
     Args:
@@ -62,23 +92,28 @@ def run_method(method: str, difficulty: str, seed: int, settings: dict, device: 
         settings: as returned by `settings_for`.
         device: where to train and evaluate.
         pipe_speed: the env's pipe speed.
-        on_row: called with every row as soon as it is evaluated.
+        on_row: called with every row as soon as it is evaluated (on a resumed run, first
+            with the rows it had already finished).
         progress: show tqdm bars.
+        checkpoint_dir: if given, save the trained policies there (checkpoints.py).
+        resume: DAgger methods only: continue from the last round saved in checkpoint_dir.
+
+    Raises:
+        checkpoints.CheckpointError: a checkpoint to resume from is corrupt or was made
+            with other settings.
     """
-    if method == "dagger":
-        return run_dagger(difficulty, rounds=settings["rounds"],
-                          demo_episodes=settings["demo_episodes"],
-                          episodes_per_round=settings["episodes_per_round"],
-                          eval_episodes=settings["eval_episodes"], pipe_speed=pipe_speed,
-                          seed=seed, device=device, steps=settings["steps"],
-                          steps_per_round=settings["steps_per_round"],
-                          batch_size=settings["batch_size"], lr=settings["lr"],
-                          on_round=on_row, progress=progress)
+    on_row = on_row or (lambda row: None)
+    config = run_config(method, difficulty, seed, settings, pipe_speed)
+    name = config["run"]
+    if method in DAGGER_VARIANTS:
+        return _run_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row,
+                           progress, checkpoint_dir, resume, config)
+    expert = DeterministicExpert() if method == "bc_det" else None
     states, actions = collect_expert_data(difficulty, settings["demo_episodes"], demo_seed(seed),
-                                          pipe_speed=pipe_speed)
+                                          pipe_speed=pipe_speed, expert=expert)
     train_args = dict(steps=settings["steps"], batch_size=settings["batch_size"],
                       lr=settings["lr"], device=device, seed=seed, progress=progress)
-    if method == "bc_reg":
+    if method in ("bc_reg", "bc_det"):
         policy = BCPolicy().to(device)
         train_bc(policy, states, actions, **train_args)
     elif method == "bc_flow":
@@ -86,10 +121,64 @@ def run_method(method: str, difficulty: str, seed: int, settings: dict, device: 
         train_flow(policy, states, actions, **train_args)
     else:
         raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
+    if checkpoint_dir is not None:
+        save_checkpoint(checkpoint_path(checkpoint_dir, name, difficulty, seed),
+                        {**config, "policy_class": type(policy).__name__}, policy.state_dict())
     result = evaluate_policy(policy, difficulty, eval_seeds(seed, settings["eval_episodes"]),
                              pipe_speed, device, progress=progress)
     row = {"round": 1, "mean": result["mean"], "std": result["std"],
            "n_episodes": result["n_episodes"], "n_samples": len(states)}
-    if on_row is not None:
-        on_row(row)
+    on_row(row)
     return [row]
+
+
+def _run_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row, progress,
+                checkpoint_dir, resume, config) -> list[dict]:
+    """run_dagger with this method's variant, saving a checkpoint after every round."""
+    name = config["run"]
+    if resume:
+        snapshot = _last_snapshot(checkpoint_dir, name, difficulty, seed, settings["rounds"], config)
+    else:
+        snapshot = None
+        # A fresh run replaces an earlier one: drop its rounds, so none can be resumed into.
+        for dagger_round in range(1, settings["rounds"] + 1) if checkpoint_dir else ():
+            checkpoint_path(checkpoint_dir, name, difficulty, seed, dagger_round).unlink(missing_ok=True)
+    for row in snapshot["rows"] if snapshot else []:
+        on_row(row)
+
+    def on_round(row: dict, state: dict) -> None:
+        if checkpoint_dir is not None:
+            # The data first: a round whose checkpoint exists always has its data too.
+            save_data(data_path(checkpoint_dir, name, difficulty, seed), state["states"],
+                      state["actions"], state["round"])
+            save_checkpoint(checkpoint_path(checkpoint_dir, name, difficulty, seed, state["round"]),
+                            {**config, "policy_class": "BCPolicy", "round": state["round"],
+                             "rows": state["rows"]}, state["policy"], state["optimizer"])
+        on_row(row)
+
+    return run_dagger(difficulty, rounds=settings["rounds"],
+                      demo_episodes=settings["demo_episodes"],
+                      episodes_per_round=settings["episodes_per_round"],
+                      eval_episodes=settings["eval_episodes"], pipe_speed=pipe_speed, seed=seed,
+                      device=device, steps=settings["steps"],
+                      steps_per_round=settings["steps_per_round"],
+                      batch_size=settings["batch_size"], lr=settings["lr"],
+                      beta=settings["beta"], beta_schedule=settings["beta_schedule"],
+                      resume=snapshot, on_round=on_round, progress=progress,
+                      **DAGGER_VARIANTS[method])
+
+
+def _last_snapshot(checkpoint_dir, name, difficulty, seed, rounds, config) -> dict | None:
+    """The run_dagger `resume` dict of the last saved round, or None if nothing was saved."""
+    if checkpoint_dir is None:
+        raise ValueError("resume needs a checkpoint folder")
+    for dagger_round in range(rounds, 0, -1):
+        path = checkpoint_path(checkpoint_dir, name, difficulty, seed, dagger_round)
+        if path.exists():
+            break
+    else:
+        return None
+    payload = load_checkpoint(path, {**config, "round": dagger_round})
+    states, actions = load_data(data_path(checkpoint_dir, name, difficulty, seed), dagger_round)
+    return {"round": dagger_round, "rows": payload["config"]["rows"], "policy": payload["policy"],
+            "optimizer": payload["optimizer"], "states": states, "actions": actions}

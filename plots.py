@@ -1,4 +1,8 @@
-"""`python main.py --plot`: compare the methods and draw the DAgger learning curve."""
+"""`python main.py --plot`: compare the methods, draw the DAgger learning curve and the ablations.
+
+With several training seeds in a results file, error bars and bands are 95% confidence
+intervals over seeds; with one seed they are the standard deviation over episodes.
+"""
 
 from __future__ import annotations
 
@@ -11,29 +15,41 @@ matplotlib.use("Agg")  # files only, no window
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from env.flappy import MAX_EPISODE_STEPS  # noqa: E402
+from env.flappy import DIFFICULTIES, MAX_EPISODE_STEPS  # noqa: E402
+from methods import ABLATIONS, BASELINES, run_name, settings_for  # noqa: E402
 from results import ResultsError, read_results, results_path  # noqa: E402
 
-METHOD_LABELS = {"bc_reg": "BC regression", "bc_flow": "flow matching", "dagger": "DAgger"}
-METHOD_COLOURS = {"bc_reg": "tab:red", "bc_flow": "tab:blue", "dagger": "tab:green"}
+LABELS = {"bc_reg": "BC regression", "bc_flow": "flow matching", "dagger": "DAgger",
+          "bc_det": "BC, deterministic expert", "dagger_stochastic": "DAgger, random expert",
+          "dagger_noagg": "DAgger, no aggregation"}
+COLOURS = {"bc_reg": "tab:red", "bc_flow": "tab:blue", "dagger": "tab:green",
+           "bc_det": "tab:orange", "dagger_stochastic": "tab:purple", "dagger_noagg": "tab:brown"}
+# Every run `--ablations` makes, by results name: (method, label).
+RUNS = {run_name(method, settings_for(method, extra)): method for method, extra in ABLATIONS}
 Y_MAX = MAX_EPISODE_STEPS * 1.3  # head room above the expert line for the legend
 
 
+def label(run: str) -> str:
+    method = RUNS.get(run, run)
+    return LABELS.get(method, run) + (run[len(method):].replace("_", " ") if run != method else "")
+
+
 def load_available(results_dir) -> dict:
-    """Read every <method>_<env>.txt that exists; name the missing and the corrupt ones.
+    """Read every known results file that exists; name the missing and the corrupt ones.
 
     Returns:
-        {(method, env): Results} for the files that could be read.
+        {(run, env): Results} for the files that could be read.
     """
     found, missing = {}, []
-    for method in METHOD_LABELS:
-        for difficulty in ("easy", "hard"):
-            path = results_path(results_dir, method, difficulty)
+    for run in RUNS:
+        for difficulty in DIFFICULTIES:
+            path = results_path(results_dir, run, difficulty)
             if not path.exists():
-                missing.append(path.name)
+                if run in BASELINES:
+                    missing.append(path.name)
                 continue
             try:
-                found[(method, difficulty)] = read_results(path)
+                found[(run, difficulty)] = read_results(path)
             except ResultsError as err:
                 print(f"skipping: {err}", file=sys.stderr)
     if missing:
@@ -41,28 +57,56 @@ def load_available(results_dir) -> dict:
     return found
 
 
-def plot_comparison(found: dict, difficulty: str, path: Path) -> bool:
-    """Bar chart of each method's final mean episode length on `difficulty`."""
-    names, means, stds, colours = [], [], [], []
-    for method, label in METHOD_LABELS.items():
-        res = found.get((method, difficulty))
-        if res is not None:
-            names.append(label if method != "dagger" else f"DAgger (round {int(res.column('round')[-1])})")
-            means.append(res.column("mean")[-1])
-            stds.append(res.column("std")[-1])
-            colours.append(METHOD_COLOURS[method])
+def final(res) -> tuple[float, float, float, int]:
+    """(mean, error-bar low, error-bar high, number of seeds) of the last round."""
+    curve = res.curve()
+    return curve["mean"][-1], curve["low"][-1], curve["high"][-1], len(res.seeds())
+
+
+def _bars(ax, found: dict, runs, difficulty: str) -> bool:
+    names, means, errors, colours, many_seeds = [], [], [], [], False
+    for run in runs:
+        res = found.get((run, difficulty))
+        if res is None:
+            continue
+        mean, low, high, n_seeds = final(res)
+        many_seeds |= n_seeds > 1
+        rounds = int(res.column("round").max())
+        names.append(label(run) + (f"\n(round {rounds})" if rounds > 1 else ""))
+        means.append(mean)
+        errors.append((mean - low, high - mean))
+        colours.append(COLOURS.get(RUNS.get(run, run), "tab:grey"))
     if not names:
         return False
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.bar(names, means, yerr=stds, capsize=6, color=colours)
+    ax.bar(names, means, yerr=np.array(errors).T, capsize=6, color=colours)
     ax.axhline(MAX_EPISODE_STEPS, color="black", linestyle="--",
                label=f"expert: survives all {MAX_EPISODE_STEPS} steps")
     ax.set_ylim(0, Y_MAX)
-    ax.set_ylabel("mean episode length (± std)")
-    ax.set_title(f"Methods on {difficulty} mode (held-out seeds)")
+    ax.set_ylabel("mean episode length " + ("(95% CI over seeds)" if many_seeds else "(± std)"))
     ax.legend(loc="upper left")
-    _save(fig, path)
+    ax.tick_params(axis="x", labelsize="small")
     return True
+
+
+def plot_comparison(found: dict, difficulty: str, path: Path) -> bool:
+    """Bar chart of each baseline method's final mean episode length on `difficulty`."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    if not _bars(ax, found, BASELINES, difficulty):
+        plt.close(fig)
+        return False
+    ax.set_title(f"Methods on {difficulty} mode (held-out seeds)")
+    save_figure(fig, path)
+    return True
+
+
+def _curve(ax, res, colour: str, name: str) -> np.ndarray:
+    curve = res.curve()
+    many = len(res.seeds()) > 1
+    ax.plot(curve["round"], curve["mean"], "o-", color=colour, label=name)
+    ax.fill_between(curve["round"], np.maximum(curve["low"], 0),
+                    np.minimum(curve["high"], MAX_EPISODE_STEPS), color=colour, alpha=0.2,
+                    label=f"{name}: " + ("95% CI over seeds" if many else "± std over episodes"))
+    return curve["round"]
 
 
 def plot_dagger_curve(found: dict, difficulty: str, path: Path) -> bool:
@@ -70,24 +114,49 @@ def plot_dagger_curve(found: dict, difficulty: str, path: Path) -> bool:
     res = found.get(("dagger", difficulty))
     if res is None:
         return False
-    rounds, mean, std = res.column("round"), res.column("mean"), res.column("std")
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(rounds, mean, "o-", color=METHOD_COLOURS["dagger"], label="DAgger")
-    ax.fill_between(rounds, np.maximum(mean - std, 0), np.minimum(mean + std, MAX_EPISODE_STEPS),
-                    color=METHOD_COLOURS["dagger"], alpha=0.2, label="± std over episodes")
+    rounds = _curve(ax, res, COLOURS["dagger"], "DAgger")
     bc = found.get(("bc_reg", difficulty))
     if bc is not None:
-        ax.axhline(bc.column("mean")[-1], color=METHOD_COLOURS["bc_reg"], linestyle=":",
-                   label="BC regression")
+        ax.axhline(final(bc)[0], color=COLOURS["bc_reg"], linestyle=":", label="BC regression")
+    _finish_curve(ax, rounds, f"DAgger on {difficulty} mode")
+    save_figure(fig, path)
+    return True
+
+
+def _finish_curve(ax, rounds, title: str) -> None:
     ax.axhline(MAX_EPISODE_STEPS, color="black", linestyle="--", label="expert / episode limit")
     ax.set_xticks(rounds)
     ax.set_ylim(0, Y_MAX)
     ax.set_xlabel("DAgger round (1 = BC on expert demonstrations)")
     ax.set_ylabel("mean episode length")
-    ax.set_title(f"DAgger on {difficulty} mode")
-    ax.legend(loc="upper left", ncol=2, fontsize="small")
-    _save(fig, path)
+    ax.set_title(title)
+    ax.legend(loc="upper left", ncol=2, fontsize="x-small")
+
+
+def plot_ablations_figure(found: dict, difficulty: str, path: Path) -> bool:
+    """Every run's final result (left) and the DAgger variants' curves (right)."""
+    if not any((run, difficulty) in found for run in RUNS if run not in BASELINES):
+        return False
+    fig, (bars, curves) = plt.subplots(1, 2, figsize=(13, 4.5), width_ratios=(3, 2))
+    _bars(bars, found, RUNS, difficulty)
+    bars.set_title(f"Ablations on {difficulty} mode (held-out seeds)")
+    bars.tick_params(axis="x", labelrotation=30)
+    rounds = [1]
+    for run, method in RUNS.items():
+        res = found.get((run, difficulty))
+        if res is not None and res.column("round").max() > 1:
+            colour = COLOURS[method] if run == method else "tab:olive"
+            rounds = _curve(curves, res, colour, label(run))
+    _finish_curve(curves, rounds, "DAgger variants per round")
+    save_figure(fig, path)
     return True
+
+
+def plot_ablations(results_dir, difficulty: str) -> Path | None:
+    """ablations_<env>.png from whatever ablation results exist; None if there are none."""
+    path = Path(results_dir) / f"ablations_{difficulty}.png"
+    return path if plot_ablations_figure(load_available(results_dir), difficulty, path) else None
 
 
 def make_plots(results_dir) -> int:
@@ -97,17 +166,22 @@ def make_plots(results_dir) -> int:
     if not found:
         print(f"no results in {results_dir}; run e.g. `python main.py --method dagger --env hard` first")
         return 1
+    from pictures import plot_distribution_shift  # lazy: it loads checkpoints with torch
+
     written = []
     for difficulty in ("hard", "easy"):
-        for name, plot in (("comparison", plot_comparison), ("dagger_curve", plot_dagger_curve)):
+        for name, plot in (("comparison", plot_comparison), ("dagger_curve", plot_dagger_curve),
+                           ("ablations", plot_ablations_figure)):
             path = results_dir / f"{name}_{difficulty}.png"
             if plot(found, difficulty, path):
                 written.append(str(path))
+        if ("dagger", difficulty) in found:
+            written += [str(p) for p in plot_distribution_shift(results_dir, difficulty)]
     print("wrote " + ", ".join(written))
     return 0
 
 
-def _save(fig, path: Path) -> None:
+def save_figure(fig, path: Path) -> None:
     """Save atomically: render to a temp file beside `path`, then rename."""
     tmp = path.with_name(f".{path.name}.tmp.png")
     fig.tight_layout()

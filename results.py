@@ -7,12 +7,18 @@ A results file is plain text that `numpy.loadtxt` can read:
     # env: hard
     # ... one "# key: value" line per setting, seed range, wall time and package version
     # load: numpy.loadtxt(path, comments="#", skiprows=K)
-    round mean std n_episodes n_samples
-    1 239.0 0.0 100 49000
-    2 612.4 371.2 100 58761
+    seed round mean std n_episodes n_samples ci95_low ci95_high
+    0 1 239 0 100 49000 239 239
+    0 2 612.4 371.2 100 58761 538.6 686.2
 
-Rows are whitespace-separated numbers, one per evaluation: one row for BC and flow, one
-per round for DAgger. `K` counts every line up to and including the header.
+Rows are whitespace-separated numbers, one per evaluation and training seed: one row for
+BC and flow, one per round for DAgger. `K` counts every line up to and including the
+header. A run over several seeds adds summary rows with seed -1: mean and std of the
+per-seed means, and a 95% confidence interval over seeds (`summarise`). ci95_low/high of a
+per-seed row is the interval of that seed's mean over its episodes.
+
+Files written before the seed and ci95 columns existed still read: `read_results` fills
+the seed from the metadata.
 """
 
 from __future__ import annotations
@@ -24,7 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
-COLUMNS = ("round", "mean", "std", "n_episodes", "n_samples")
+from scipy import stats
+
+COLUMNS = ("seed", "round", "mean", "std", "n_episodes", "n_samples", "ci95_low", "ci95_high")
+REQUIRED = ("round", "mean", "std", "n_episodes")  # what every file, old or new, must have
+SUMMARY_SEED = -1  # the seed column of rows that summarise all seeds
+CI_NOTE = ("Student-t 95% interval of the mean: over episodes for a seed's row, over seeds "
+           f"for the summary rows (seed {SUMMARY_SEED})")
 TITLE = "flappy-dagger results"
 
 
@@ -50,6 +62,79 @@ class Results:
         """One column by name, float64 (R,)."""
         return self.rows[:, self.columns.index(name)]
 
+    def seeds(self) -> list[int]:
+        """The training seeds with rows of their own (not the summary)."""
+        return sorted({int(s) for s in self.column("seed") if s != SUMMARY_SEED})
+
+    def curve(self) -> dict:
+        """The per-round curve to plot: over seeds if there are several, else the one seed.
+
+        Returns:
+            {"round", "mean", "low", "high"}: float64 (R,) each; low/high is the 95%
+            interval over seeds, or mean -/+ the std over episodes for a single seed.
+        """
+        seed = SUMMARY_SEED if len(self.seeds()) > 1 else self.seeds()[0]
+        rows = self.column("seed") == seed
+        mean = self.column("mean")[rows]
+        if seed == SUMMARY_SEED:
+            low, high = self.column("ci95_low")[rows], self.column("ci95_high")[rows]
+        else:
+            std = self.column("std")[rows]
+            low, high = mean - std, mean + std
+        return {"round": self.column("round")[rows], "mean": mean, "low": low, "high": high}
+
+
+def t_interval(values, std: float | None = None, n: int | None = None) -> tuple[float, float]:
+    """Student-t 95% confidence interval of a mean.
+
+    Args:
+        values: the samples (array-like), or their mean if `std` and `n` are given.
+        std: the samples' standard deviation (ddof=0), when only the summary is known.
+        n: number of samples.
+    """
+    if std is None:
+        values = np.asarray(values, dtype=np.float64)
+        mean, std, n = values.mean(), values.std(), len(values)
+    else:
+        mean = float(values)
+    if n < 2 or std == 0:
+        return mean, mean
+    half = stats.t.ppf(0.975, n - 1) * std * np.sqrt(n / (n - 1)) / np.sqrt(n)
+    return mean - half, mean + half
+
+
+def with_episode_ci(row: dict, seed: int) -> dict:
+    """A per-seed row with its `seed` and the 95% interval of its mean over episodes."""
+    low, high = t_interval(row["mean"], row["std"], row["n_episodes"])
+    return {**row, "seed": seed, "ci95_low": low, "ci95_high": high}
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    """Summary rows (seed SUMMARY_SEED), one per round that every seed has finished.
+
+    Args:
+        rows: per-seed rows, each with "seed" and the COLUMNS.
+
+    Returns:
+        Rows whose mean/std are over the seeds' means and whose ci95 is over seeds;
+        n_episodes and n_samples are the totals and the mean. Empty for a single seed.
+    """
+    seeds = sorted({r["seed"] for r in rows})
+    if len(seeds) < 2:
+        return []
+    summary = []
+    for round_ in sorted({r["round"] for r in rows}):
+        of_round = [r for r in rows if r["round"] == round_]
+        if len(of_round) < len(seeds):
+            continue
+        means = np.array([r["mean"] for r in of_round])
+        low, high = t_interval(means)
+        summary.append({"seed": SUMMARY_SEED, "round": round_, "mean": means.mean(),
+                        "std": means.std(ddof=1), "ci95_low": low, "ci95_high": high,
+                        "n_episodes": sum(r["n_episodes"] for r in of_round),
+                        "n_samples": float(np.mean([r["n_samples"] for r in of_round]))})
+    return summary
+
 
 def results_path(results_dir, method: str, difficulty: str) -> Path:
     """Where `method` on `difficulty` writes: results_dir/<method>_<env>.txt."""
@@ -62,12 +147,12 @@ def write_results(path, meta: dict, rows: list[dict]) -> None:
     Args:
         path: destination file; its folder is created if needed.
         meta: metadata; each value becomes one "# key: value" line (no newlines allowed).
-        rows: one dict per evaluation with at least the keys in COLUMNS.
+        rows: one dict per evaluation with the keys in COLUMNS (see `with_episode_ci`).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     lines = [f"# {TITLE}"]
-    for key, value in meta.items():
+    for key, value in {**meta, "ci95": CI_NOTE}.items():
         text = str(value)
         if "\n" in text:
             raise ValueError(f"metadata {key!r} must be one line")
@@ -104,10 +189,9 @@ def read_results(path) -> Results:
             continue
         if header is None:
             header = line.split()
-            if not header or header[0] != "round" or not set(COLUMNS[:4]) <= set(header):
-                raise ResultsError(f"{path}: line {lineno} is not a header starting with "
-                                   f"'round' (columns {' '.join(COLUMNS[:4])}); delete the file "
-                                   f"and rerun the method")
+            if not header or header[0] not in ("seed", "round") or not set(REQUIRED) <= set(header):
+                raise ResultsError(f"{path}: line {lineno} is not a header with the columns "
+                                   f"{' '.join(REQUIRED)}; delete the file and rerun the method")
             continue
         try:
             values = [float(v) for v in line.split()]
@@ -119,7 +203,15 @@ def read_results(path) -> Results:
         data.append(values)
     if header is None or not data:
         raise ResultsError(f"{path}: no header or no rows; delete it and rerun the method")
-    return Results(meta, header, np.array(data, dtype=np.float64))
+    rows = np.array(data, dtype=np.float64)
+    if "seed" not in header:  # a single-seed file from before the seed column
+        try:
+            seed = float(meta.get("seed", 0))
+        except ValueError:
+            raise ResultsError(f"{path}: its '# seed:' line is not a number; delete the file and "
+                               f"rerun the method")
+        header, rows = ["seed", *header], np.column_stack([np.full(len(rows), seed), rows])
+    return Results(meta, header, rows)
 
 
 def _format(value) -> str:

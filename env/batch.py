@@ -46,6 +46,9 @@ class FlappyBirdBatch:
         self.gap2_y = np.array(gap2_y)
         self._gusts = np.array(gusts).reshape(n, MAX_EPISODE_STEPS)  # (N, steps)
         self.pipe_x = np.full(n, FIRST_PIPE_X)
+        # The pipe just passed, still on screen behind the bird; only drawn by frame().
+        self.prev_pipe_x = np.full(n, np.nan)
+        self.prev_gaps = np.full((n, 2), np.nan)
         self.steps = np.zeros(n, dtype=np.int64)
         self.pipes_passed = np.zeros(n, dtype=np.int64)
         self.done = np.zeros(n, dtype=bool)
@@ -71,12 +74,28 @@ class FlappyBirdBatch:
         self.bird_y = np.where(live, new_y, self.bird_y)
         self.bird_v = np.where(live, new_v, self.bird_v)
         self.pipe_x = np.where(live, self.pipe_x - self.pipe_speed, self.pipe_x)
+        self.prev_pipe_x = np.where(live, self.prev_pipe_x - self.pipe_speed, self.prev_pipe_x)
         crashed = pipe_collision(self.bird_y, self.pipe_x, self.gap1_y, self.gap2_y) & live
         # New pipes appear rarely (every ~150 steps), so a Python loop here is cheap.
         for i in np.flatnonzero(pipe_passed(self.pipe_x) & live):
+            self.prev_pipe_x[i], self.prev_gaps[i] = self.pipe_x[i], (self.gap1_y[i], self.gap2_y[i])
             self.pipes_passed[i] += 1
             self.pipe_x[i] += PIPE_SPACING
             self.gap1_y[i], self.gap2_y[i] = draw_gaps(self._rngs[i], self.difficulty,
                                                        int(self.pipes_passed[i]))
         self.steps += live
         self.done |= crashed | (self.steps >= MAX_EPISODE_STEPS)
+
+    def frame(self, i: int, plan=None) -> np.ndarray:
+        """Episode `i` drawn like `FlappyBirdEnv.render()`, uint8 (H, W, 3).
+
+        Args:
+            plan: optional target heights (T,) the policy executes next, drawn ahead of
+                the bird.
+        """
+        from env.render import draw_frame  # lazy, like FlappyBirdEnv.render
+
+        pipes = [(self.pipe_x[i], (self.gap1_y[i], self.gap2_y[i]))]
+        if not np.isnan(self.prev_pipe_x[i]):
+            pipes.append((self.prev_pipe_x[i], tuple(self.prev_gaps[i])))
+        return draw_frame(self.bird_y[i], pipes, plan, self.pipe_speed)

@@ -10,7 +10,8 @@ import main
 from results import read_results
 
 ROOT = Path(__file__).resolve().parent.parent
-TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--steps", "2", "--steps-per-round", "2", "--no-progress", "--threads", "1"]
+TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--steps", "2", "--no-progress", "--threads", "1"]
+TINY_DAGGER = [*TINY, "--steps-per-round", "2", "--episodes-per-round", "1"]
 
 
 def run_cli(*args):
@@ -28,7 +29,7 @@ def test_help_documents_every_option():
 
 def test_dagger_run_writes_results_and_plot_makes_pngs(tmp_path):
     code = main.main(["--method", "dagger", "--env", "hard", "--rounds", "2",
-                      "--episodes-per-round", "1", "--results-dir", str(tmp_path), *TINY])
+                      "--results-dir", str(tmp_path), *TINY_DAGGER])
     assert code == 0
     res = read_results(tmp_path / "dagger_hard.txt")
     assert list(res.column("round")) == [1, 2] and res.meta["seed"] == "0"
@@ -78,8 +79,7 @@ def test_interrupted_dagger_run_keeps_the_finished_rounds(tmp_path):
     import time
 
     proc = subprocess.Popen([sys.executable, str(ROOT / "main.py"), "--method", "dagger",
-                             "--rounds", "60", "--episodes-per-round", "1",
-                             "--results-dir", str(tmp_path), *TINY],
+                             "--rounds", "60", "--results-dir", str(tmp_path), *TINY_DAGGER],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     path = tmp_path / "dagger_hard.txt"
     deadline = time.time() + 120

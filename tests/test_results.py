@@ -1,10 +1,16 @@
 import numpy as np
 import pytest
 
-from results import COLUMNS, ResultsError, read_results, write_results
+from results import (COLUMNS, SUMMARY_SEED, ResultsError, read_results, summarise, t_interval,
+                     with_episode_ci, write_results)
 
-ROWS = [{"round": 1, "mean": 239.0, "std": 0.5, "n_episodes": 100, "n_samples": 19620},
-        {"round": 2, "mean": 612.25, "std": 301.0, "n_episodes": 100, "n_samples": 30120}]
+ROWS = [with_episode_ci({"round": 1, "mean": 239.0, "std": 0.5, "n_episodes": 100, "n_samples": 19620}, 0),
+        with_episode_ci({"round": 2, "mean": 612.25, "std": 301.0, "n_episodes": 100, "n_samples": 30120}, 0)]
+
+
+def seed_rows(means_by_seed: dict) -> list[dict]:
+    return [with_episode_ci({"round": r, "mean": m, "std": 10.0, "n_episodes": 100, "n_samples": 5}, seed)
+            for seed, means in means_by_seed.items() for r, m in enumerate(means, start=1)]
 
 
 def test_results_round_trip_and_load_with_numpy(tmp_path):
@@ -31,3 +37,46 @@ def test_corrupt_results_file_raises_one_clear_error(tmp_path, text):
 def test_missing_results_file_raises_results_error(tmp_path):
     with pytest.raises(ResultsError, match="rerun"):
         read_results(tmp_path / "nope.txt")
+
+
+def test_single_seed_file_without_seed_column_still_reads(tmp_path):
+    path = tmp_path / "bc_reg_hard.txt"
+    path.write_text("# seed: 3\nround mean std n_episodes n_samples\n1 300 20 100 49000\n")
+    res = read_results(path)
+    assert res.seeds() == [3] and res.column("mean")[0] == 300
+    curve = res.curve()
+    assert curve["low"][0] == 280 and curve["high"][0] == 320, "one seed: the band is mean -/+ std"
+
+
+def test_summary_is_mean_and_t_interval_over_seeds():
+    summary = summarise(seed_rows({0: [100.0], 1: [200.0], 2: [300.0]}))
+    assert len(summary) == 1 and summary[0]["seed"] == SUMMARY_SEED
+    assert summary[0]["mean"] == 200.0 and summary[0]["std"] == 100.0
+    # t_{0.975, 2} = 4.303: half-width 4.303 * 100 / sqrt(3) = 248.4
+    assert summary[0]["ci95_high"] - 200.0 == pytest.approx(248.4, abs=0.1)
+    assert summary[0]["n_episodes"] == 300
+
+
+def test_summary_skips_rounds_that_not_every_seed_finished():
+    summary = summarise(seed_rows({0: [100.0, 500.0], 1: [200.0]}))
+    assert [r["round"] for r in summary] == [1]
+
+
+def test_single_seed_has_no_summary_rows():
+    assert summarise(seed_rows({4: [100.0, 200.0]})) == []
+
+
+def test_multi_seed_file_plots_the_summary_curve(tmp_path):
+    rows = seed_rows({0: [100.0, 900.0], 1: [300.0, 1000.0]})
+    path = tmp_path / "dagger_hard.txt"
+    write_results(path, {"method": "dagger", "seed": "0 1"}, rows + summarise(rows))
+    res = read_results(path)
+    assert res.seeds() == [0, 1]
+    curve = res.curve()
+    np.testing.assert_allclose(curve["mean"], [200.0, 950.0])
+    assert (curve["low"] < curve["mean"]).all() and "ci95" in res.meta
+
+
+def test_episode_interval_of_a_seed_row_uses_its_std_and_count():
+    low, high = t_interval(500.0, std=100.0, n=100)
+    assert high - 500.0 == pytest.approx(1.984 * 100 / np.sqrt(99), rel=1e-3)

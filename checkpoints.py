@@ -1,0 +1,128 @@
+"""Saved policies, and the DAgger state that `--resume` continues from.
+
+    results/checkpoints/<run>_<env>_seed<k>.pt            BC / flow policy
+    results/checkpoints/<run>_<env>_seed<k>_round<r>.pt   DAgger policy after round r
+    results/checkpoints/<run>_<env>_seed<k>_data.npz      DAgger's aggregated data, last round
+
+A checkpoint is a dict of tensors, numbers and strings: {"config", "policy", "optimizer"}.
+It is loaded with `torch.load(..., weights_only=True)` only, which refuses to unpickle
+arbitrary objects, so a checkpoint from elsewhere cannot run code. Every write is atomic.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from bc import BCPolicy
+from flow import FlowMatchingPolicy
+
+POLICIES = {"BCPolicy": BCPolicy, "FlowMatchingPolicy": FlowMatchingPolicy}
+
+
+class CheckpointError(Exception):
+    """A checkpoint that cannot be used; the message names the file and what to do."""
+
+
+def checkpoint_path(checkpoint_dir, run: str, difficulty: str, seed: int,
+                    dagger_round: int | None = None) -> Path:
+    suffix = "" if dagger_round is None else f"_round{dagger_round}"
+    return Path(checkpoint_dir) / f"{run}_{difficulty}_seed{seed}{suffix}.pt"
+
+
+def data_path(checkpoint_dir, run: str, difficulty: str, seed: int) -> Path:
+    return Path(checkpoint_dir) / f"{run}_{difficulty}_seed{seed}_data.npz"
+
+
+def _atomic(path: Path, write) -> None:
+    """Call write(file object) on a temp file beside `path`, then rename it to `path`."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_checkpoint(path, config: dict, policy_state: dict, optimizer_state: dict | None = None) -> None:
+    """Save a policy's weights (and its optimiser's state) with `config`.
+
+    Args:
+        config: numbers, strings, lists and dicts only, with "policy_class" (a key of
+            POLICIES) among them.
+        policy_state, optimizer_state: `state_dict()`s.
+    """
+    payload = {"config": config, "policy": policy_state, "optimizer": optimizer_state or {}}
+    _atomic(Path(path), lambda f: torch.save(payload, f))
+
+
+def load_checkpoint(path, expected: dict) -> dict:
+    """Load a checkpoint and check that its config matches `expected`.
+
+    Returns:
+        {"config", "policy", "optimizer"}.
+
+    Raises:
+        CheckpointError: unreadable, not a checkpoint, or made for other settings.
+    """
+    path = Path(path)
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: no such checkpoint; train the method first")
+    except Exception as err:  # torch raises many types for a corrupt or unsafe file
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(err).__name__}); "
+                              f"delete it and rerun the method")
+    if not isinstance(payload, dict) or not {"config", "policy", "optimizer"} <= set(payload):
+        raise CheckpointError(f"{path}: not a flappy-dagger checkpoint; delete it and rerun the method")
+    config = payload["config"]
+    for key, value in expected.items():
+        if config.get(key) != value:
+            raise CheckpointError(f"{path}: made with {key}={config.get(key)!r}, not {value!r}; "
+                                  f"delete it or rerun with the settings it was made with")
+    return payload
+
+
+def load_policy(path, expected: dict, device) -> torch.nn.Module:
+    """Load a checkpoint into a new policy of the class it records, on `device`."""
+    payload = load_checkpoint(path, expected)
+    policy_class = POLICIES.get(payload["config"].get("policy_class"))
+    if policy_class is None:
+        raise CheckpointError(f"{path}: unknown policy class; delete it and rerun the method")
+    policy = policy_class()
+    try:
+        policy.load_state_dict(payload["policy"])
+    except RuntimeError:  # missing keys or wrong shapes
+        raise CheckpointError(f"{path}: its weights do not fit a {policy_class.__name__}; "
+                              f"delete it and rerun the method")
+    return policy.to(device).eval()
+
+
+def save_data(path, states: np.ndarray, actions: np.ndarray, dagger_round: int) -> None:
+    """Save DAgger's aggregated data after `dagger_round` (atomically)."""
+    _atomic(Path(path), lambda f: np.savez(f, states=states, actions=actions,
+                                           round=np.int64(dagger_round)))
+
+
+def load_data(path, dagger_round: int) -> tuple[np.ndarray, np.ndarray]:
+    """Load the data saved after `dagger_round`, or raise CheckpointError."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            states, actions, saved_round = data["states"], data["actions"], int(data["round"])
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: missing, so round {dagger_round} cannot be resumed; "
+                              f"rerun without --resume")
+    except Exception as err:
+        raise CheckpointError(f"{path}: not readable ({type(err).__name__}); rerun without --resume")
+    if saved_round != dagger_round or len(states) != len(actions):
+        raise CheckpointError(f"{path}: holds round {saved_round}'s data, not round {dagger_round}'s; "
+                              f"rerun without --resume")
+    return states, actions

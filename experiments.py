@@ -1,0 +1,120 @@
+"""Running a method over several training seeds, in a process pool, into one results file.
+
+Each seed is an independent run (its own env seed block, seeds.py), so seeds run in
+parallel worker processes. Each worker gets `threads_per_worker` torch threads, so that
+the workers together use the cores once instead of fighting over them.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import platform
+import signal
+import time
+
+import gymnasium
+import numpy
+import torch
+
+from methods import run_method, run_name
+from results import results_path, summarise, with_episode_ci, write_results
+from seeds import seed_everything, seed_ranges
+
+
+def default_workers(num_seeds: int) -> int:
+    """A process per seed, at most one per core."""
+    return max(1, min(num_seeds, os.cpu_count() or 1))
+
+
+def threads_per_worker(workers: int) -> int:
+    return max(1, (os.cpu_count() or 1) // workers)
+
+
+class ResultsRecorder:
+    """Collects rows from any number of seeds and rewrites the results file after each.
+
+    Rewriting the whole file every time means an interrupted run leaves a valid file with
+    everything that finished.
+    """
+
+    def __init__(self, results_dir, method: str, difficulty: str, seeds: list[int],
+                 settings: dict, pipe_speed: float, device: torch.device, threads: int):
+        name = run_name(method, settings)
+        self.path = results_path(results_dir, name, difficulty)
+        self.rows = []
+        self.start = time.perf_counter()
+        ranges = [seed_ranges(seed, settings["demo_episodes"], settings["eval_episodes"],
+                              settings.get("rounds", 1), settings.get("episodes_per_round", 0))
+                  for seed in seeds]
+        self.meta = {"method": name, "env": difficulty,
+                     "seed": " ".join(str(s) for s in seeds),
+                     "settings": json.dumps(settings, sort_keys=True), "pipe_speed": pipe_speed,
+                     "device": str(device), "threads": threads,
+                     **{key: "; ".join(r[key] for r in ranges) for key in ranges[0]},
+                     "versions": f"python={platform.python_version()} torch={torch.__version__} "
+                                 f"numpy={numpy.__version__} gymnasium={gymnasium.__version__}"}
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.start
+
+    def add(self, seed: int, row: dict) -> None:
+        self.rows.append(with_episode_ci(row, seed))
+        self.rows.sort(key=lambda r: (r["seed"], r["round"]))
+        meta = {**self.meta, "wall_time_s": f"{self.elapsed():.2f}"}
+        write_results(self.path, meta, self.rows + summarise(self.rows))
+
+
+def _ignore_sigint() -> None:
+    # Ctrl-C goes to the parent, which terminates the pool; workers must not each print a
+    # KeyboardInterrupt traceback.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_seed(job: dict) -> tuple[int, list[dict]]:
+    """One seed in a worker process (top level so that it can be pickled)."""
+    seed_everything(job["seed"], job.pop("threads"))
+    return job["seed"], run_method(**job)
+
+
+def run_seeds(method: str, difficulty: str, seeds: list[int], settings: dict, device,
+              pipe_speed: float, recorder: ResultsRecorder, workers: int, threads: int,
+              checkpoint_dir, resume: bool, progress: bool, report=print) -> None:
+    """Run `method` for every seed and record every row.
+
+    With one worker the seeds run here, one after the other, and the file is rewritten
+    after every DAgger round; with more, each seed runs in a worker process ("spawn", which
+    is safe with torch's threads) and its rows are recorded when it finishes.
+
+    Raises:
+        KeyboardInterrupt: after terminating the workers; the file keeps what finished.
+    """
+    common = dict(method=method, difficulty=difficulty, settings=settings, device=device,
+                  pipe_speed=pipe_speed, checkpoint_dir=checkpoint_dir, resume=resume)
+    if workers == 1:
+        for seed in seeds:
+            seed_everything(seed, threads)
+
+            def on_row(row, seed=seed):
+                recorder.add(seed, row)
+                report(f"{recorder.meta['method']} {difficulty} seed {seed} round {row['round']}: "
+                       f"mean episode length {row['mean']:.1f} +- {row['std']:.1f} "
+                       f"over {row['n_episodes']} episodes")
+
+            run_method(seed=seed, on_row=on_row, progress=progress, **common)
+        return
+    jobs = [dict(common, seed=seed, threads=threads) for seed in seeds]
+    pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
+    try:
+        for seed, rows in pool.imap_unordered(_run_seed, jobs):
+            for row in rows:
+                recorder.add(seed, row)
+            report(f"{recorder.meta['method']} {difficulty} seed {seed}: mean episode length "
+                   + " ".join(f"{r['mean']:.0f}" for r in rows))
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()

@@ -1,0 +1,196 @@
+"""Pictures of what the policies do: an episode as a GIF, and where they go near a pipe.
+
+    python main.py --render dagger --env hard    # results/dagger_hard.gif
+    python main.py --plot                        # also distribution_shift_<env>.png and
+                                                 # coverage_<env>.png from DAgger's checkpoints
+
+Both reuse the checkpoints in results/checkpoints/ instead of retraining.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only, no window
+import imageio.v3 as iio  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from checkpoints import checkpoint_path, data_path, load_checkpoint, load_policy  # noqa: E402
+from chunks import EXECUTE_STEPS  # noqa: E402
+from env.flappy import (DOUBLE_GAP_CENTRES, GAP_HALF_HEIGHT, PIPE_SPACING,  # noqa: E402
+                        PIPE_WIDTH)
+from evaluation import rollout_batch  # noqa: E402
+from expert import Expert, collect_expert_data  # noqa: E402
+from methods import DAGGER_VARIANTS, run_config, run_name  # noqa: E402
+from seeds import eval_seeds  # noqa: E402
+
+GIF_FPS = 50
+FRAME_STRIDE = 2  # keep every 2nd step: half the file, still smooth at GIF_FPS
+
+
+def final_checkpoint(checkpoint_dir, method: str, difficulty: str, seed: int, settings: dict) -> Path:
+    """The checkpoint of the policy `method` ends with (DAgger: its last round)."""
+    dagger_round = settings["rounds"] if method in DAGGER_VARIANTS else None
+    return checkpoint_path(checkpoint_dir, run_name(method, settings), difficulty, seed, dagger_round)
+
+
+def render_episode(method: str, difficulty: str, seed: int, settings: dict, device, pipe_speed: float,
+                   results_dir, train=None, progress: bool = False) -> Path:
+    """Write results/<run>_<env>.gif: the first held-out episode of the seed's policy.
+
+    Each frame shows the pipes with both gaps, the bird, and as red dots the part of the
+    current chunk still to be executed before the next re-plan.
+
+    Args:
+        train: called as train() when the checkpoint does not exist yet; it must create it.
+
+    Returns:
+        The GIF's path.
+    """
+    results_dir = Path(results_dir)
+    path = final_checkpoint(results_dir / "checkpoints", method, difficulty, seed, settings)
+    if not path.exists():
+        if train is None:
+            raise FileNotFoundError(path)
+        print(f"no checkpoint {path.name} yet: training {method} first", file=sys.stderr)
+        train()
+    policy = load_policy(path, run_config(method, difficulty, seed, settings, pipe_speed),
+                         device)
+    frames = []
+
+    def on_step(batch, live, chunks, k):
+        if batch.steps[0] % FRAME_STRIDE == 0:
+            frames.append(batch.frame(0, plan=chunks[0, k:EXECUTE_STEPS]))
+
+    episode_seed = eval_seeds(seed, 1)[0]
+    lengths = rollout_batch(policy, difficulty, [episode_seed], pipe_speed, device,
+                            progress=progress, on_step=on_step)
+    gif = results_dir / f"{run_name(method, settings)}_{difficulty}.gif"
+    tmp = gif.with_name(f".{gif.name}.tmp.gif")
+    iio.imwrite(tmp, np.stack(frames), duration=1000 / GIF_FPS, loop=0)
+    tmp.replace(gif)
+    print(f"{method} {difficulty}: held-out episode {episode_seed} lasted {lengths[0]} steps "
+          f"({len(frames)} frames)")
+    return gif
+
+
+def _dagger_rounds(checkpoint_dir, difficulty: str):
+    """The lowest seed with DAgger checkpoints, its rounds' paths and its saved config."""
+    checkpoint_dir = Path(checkpoint_dir)
+    seeds = sorted(int(p.name.split("_seed")[1].split("_")[0])
+                   for p in checkpoint_dir.glob(f"dagger_{difficulty}_seed*_round1.pt"))
+    if not seeds:
+        return None
+    seed = seeds[0]
+    paths = []
+    while checkpoint_path(checkpoint_dir, "dagger", difficulty, seed, len(paths) + 1).exists():
+        paths.append(checkpoint_path(checkpoint_dir, "dagger", difficulty, seed, len(paths) + 1))
+    config = load_checkpoint(paths[-1], {"run": "dagger", "env": difficulty})["config"]
+    return seed, paths, config
+
+
+def _near_double_pipe(states: np.ndarray) -> np.ndarray:
+    """Mask of states whose next pipe has two gaps and is close: where the choice happens."""
+    x = -states[:, 3] * PIPE_SPACING  # the bird's position relative to the pipe's left edge
+    return (states[:, 1] != states[:, 2]) & (x > -0.3) & (x < PIPE_WIDTH + 0.02)
+
+
+def _draw_double_pipe(ax) -> None:
+    upper, lower = DOUBLE_GAP_CENTRES
+    for low, high in ((upper + GAP_HALF_HEIGHT, 1.0), (lower + GAP_HALF_HEIGHT, upper - GAP_HALF_HEIGHT),
+                      (0.0, lower - GAP_HALF_HEIGHT)):
+        ax.fill_between([0, PIPE_WIDTH], low, high, color="tab:green", alpha=0.35, linewidth=0)
+    ax.set_xlim(-0.3, PIPE_WIDTH + 0.02)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("bird position relative to the pipe")
+
+
+def _trajectories(ax, episodes, colour, alpha, label) -> None:
+    """Draw each episode's approach to double-gap pipes as lines; x marks a crash."""
+    first = True
+    for states in episodes:
+        x = -states[:, 3] * PIPE_SPACING
+        near = _near_double_pipe(states)
+        # Split where a new pipe comes into view (x jumps back) or the bird is elsewhere.
+        breaks = np.flatnonzero(np.diff(x) < 0) + 1
+        for segment in np.split(np.arange(len(states)), breaks):
+            segment = segment[near[segment]]
+            if len(segment) < 2:
+                continue
+            ax.plot(x[segment], states[segment, 0], color=colour, alpha=alpha, linewidth=1,
+                    label=label if first else None)
+            first = False
+        if len(states) and near[-1] and len(states) < 1000:
+            ax.plot(x[-1], states[-1, 0], "x", color=colour, alpha=min(1, 2 * alpha))
+
+
+def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, device="cpu") -> list[Path]:
+    """distribution_shift_<env>.png and coverage_<env>.png from DAgger's checkpoints.
+
+    Returns:
+        The paths written (none if there are no DAgger checkpoints for this env).
+    """
+    from plots import save_figure
+
+    results_dir = Path(results_dir)
+    found = _dagger_rounds(results_dir / "checkpoints", difficulty)
+    if found is None:
+        return []
+    seed, paths, config = found
+    seeds = eval_seeds(seed, episodes)
+    expert_episodes = [collect_expert_data(difficulty, 1, s, expert=Expert(seed=s))[0] for s in seeds]
+    visited = []
+    for path in paths:
+        policy = load_policy(path, {"run": "dagger", "env": difficulty, "seed": seed}, device)
+        visited.append(rollout_batch(policy, difficulty, seeds, config["pipe_speed"], device,
+                                     record_states=True)[1])
+    fig, axes = plt.subplots(1, len(paths) + 1, figsize=(3 * (len(paths) + 1), 3.4), sharey=True)
+    _draw_double_pipe(axes[0])
+    _trajectories(axes[0], expert_episodes, "black", 0.4, "expert (random gap)")
+    _trajectories(axes[0], visited[0], "tab:red", 0.5, "BC (round 1)")
+    axes[0].set_title("expert vs BC")
+    axes[0].set_ylabel("bird height")
+    for dagger_round, (ax, episodes_r) in enumerate(zip(axes[1:], visited), start=1):
+        _draw_double_pipe(ax)
+        _trajectories(ax, visited[0], "tab:red", 0.15, "BC (round 1)")
+        if dagger_round > 1:
+            _trajectories(ax, episodes_r, "tab:green", 0.5, f"DAgger round {dagger_round}")
+        ax.set_title("round 1 = BC" if dagger_round == 1 else f"DAgger round {dagger_round}")
+    for ax in axes:
+        ax.legend(loc="lower left", fontsize="x-small")
+    fig.suptitle(f"Near double-gap pipes, {difficulty} mode, {episodes} held-out episodes "
+                 f"(seed {seed}); x = crash")
+    written = [results_dir / f"distribution_shift_{difficulty}.png"]
+    save_figure(fig, written[0])
+
+    data = results_dir / "checkpoints" / f"dagger_{difficulty}_seed{seed}_data.npz"
+    if data.exists():
+        with np.load(data, allow_pickle=False) as saved:
+            states = saved["states"]
+        # The aggregate is demos, then each round's rollouts, in order; rows say where each ends.
+        ends = [int(row["n_samples"]) for row in config["rows"]]
+        if ends[-1] == len(states):
+            written.append(results_dir / f"coverage_{difficulty}.png")
+            _plot_coverage(states, ends, difficulty, seed, written[-1])
+    return written
+
+
+def _plot_coverage(states, ends, difficulty, seed, path) -> None:
+    from plots import save_figure
+
+    fig, axes = plt.subplots(1, len(ends), figsize=(3 * len(ends), 3.4), sharey=True)
+    axes = np.atleast_1d(axes)
+    bins = [np.linspace(-0.3, PIPE_WIDTH + 0.02, 40), np.linspace(0, 1, 40)]
+    for k, ax in enumerate(axes):
+        new = states[(ends[k - 1] if k else 0):ends[k]]
+        new = new[_near_double_pipe(new)]
+        ax.hist2d(-new[:, 3] * PIPE_SPACING, new[:, 0], bins=bins, cmap="Blues", cmin=1)
+        _draw_double_pipe(ax)
+        ax.set_title("expert demos" if k == 0 else f"round {k + 1}: rollouts of round {k} ({len(new)})")
+    axes[0].set_ylabel("bird height")
+    fig.suptitle(f"States added to the DAgger data set near double-gap pipes ({difficulty}, seed {seed})")
+    save_figure(fig, path)
