@@ -203,6 +203,8 @@ def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 5
     Returns:
         One dict per round: {"round", "mean", "std", "n_episodes", "n_samples"}.
     """
+    if labeller not in ("deterministic", "stochastic"):
+        raise ValueError(f"labeller must be 'deterministic' or 'stochastic', got {labeller!r}")
     policy = BCPolicy().to(device)
     optimizer = make_optimizer(policy, lr)
     if resume is None:

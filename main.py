@@ -209,7 +209,10 @@ def main(argv=None) -> int:
                 if args.render:
                     from pictures import render_episode  # lazy: imageio is only needed here
 
-                    print(f"wrote {render_episode(method, args.env, seeds[0], settings, device, args.pipe_speed, args.results_dir, train, progress=not args.no_progress)}")
+                    gif = render_episode(method, args.env, seeds[0], settings, device,
+                                         args.pipe_speed, args.results_dir, train,
+                                         progress=not args.no_progress)
+                    print(f"wrote {gif}")
                 else:
                     train()
             except KeyboardInterrupt:

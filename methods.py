@@ -141,8 +141,10 @@ def _run_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row, 
     else:
         snapshot = None
         # A fresh run replaces an earlier one: drop its rounds, so none can be resumed into.
-        for dagger_round in range(1, settings["rounds"] + 1) if checkpoint_dir else ():
-            checkpoint_path(checkpoint_dir, name, difficulty, seed, dagger_round).unlink(missing_ok=True)
+        if checkpoint_dir is not None:
+            last = checkpoint_path(checkpoint_dir, name, difficulty, seed, 0)
+            for stale in last.parent.glob(last.name.replace("_round0.pt", "_round*.pt")):
+                stale.unlink()
     for row in snapshot["rows"] if snapshot else []:
         on_row(row)
 

@@ -34,6 +34,11 @@ def label(run: str) -> str:
     return LABELS.get(method, run) + (run[len(method):].replace("_", " ") if run != method else "")
 
 
+def colour(run: str) -> str:
+    """The method's colour; a variant of a method (DAgger with beta) gets its own."""
+    return COLOURS[run] if run in COLOURS else "tab:olive"
+
+
 def load_available(results_dir) -> dict:
     """Read every known results file that exists; name the missing and the corrupt ones.
 
@@ -75,7 +80,7 @@ def _bars(ax, found: dict, runs, difficulty: str) -> bool:
         names.append(label(run) + (f"\n(round {rounds})" if rounds > 1 else ""))
         means.append(mean)
         errors.append((mean - low, high - mean))
-        colours.append(COLOURS.get(RUNS.get(run, run), "tab:grey"))
+        colours.append(colour(run))
     if not names:
         return False
     ax.bar(names, means, yerr=np.array(errors).T, capsize=6, color=colours)
@@ -99,13 +104,16 @@ def plot_comparison(found: dict, difficulty: str, path: Path) -> bool:
     return True
 
 
-def _curve(ax, res, colour: str, name: str) -> np.ndarray:
+def band_name(res) -> str:
+    return "95% CI over seeds" if len(res.seeds()) > 1 else "± std over episodes"
+
+
+def _curve(ax, res, line_colour: str, name: str, band_label: bool = True) -> np.ndarray:
     curve = res.curve()
-    many = len(res.seeds()) > 1
-    ax.plot(curve["round"], curve["mean"], "o-", color=colour, label=name)
+    ax.plot(curve["round"], curve["mean"], "o-", color=line_colour, label=name)
     ax.fill_between(curve["round"], np.maximum(curve["low"], 0),
-                    np.minimum(curve["high"], MAX_EPISODE_STEPS), color=colour, alpha=0.2,
-                    label=f"{name}: " + ("95% CI over seeds" if many else "± std over episodes"))
+                    np.minimum(curve["high"], MAX_EPISODE_STEPS), color=line_colour, alpha=0.2,
+                    label=f"{name}: {band_name(res)}" if band_label else None)
     return curve["round"]
 
 
@@ -120,6 +128,7 @@ def plot_dagger_curve(found: dict, difficulty: str, path: Path) -> bool:
     if bc is not None:
         ax.axhline(final(bc)[0], color=COLOURS["bc_reg"], linestyle=":", label="BC regression")
     _finish_curve(ax, rounds, f"DAgger on {difficulty} mode")
+    ax.legend(loc="upper left", ncol=2, fontsize="x-small")
     save_figure(fig, path)
     return True
 
@@ -131,7 +140,6 @@ def _finish_curve(ax, rounds, title: str) -> None:
     ax.set_xlabel("DAgger round (1 = BC on expert demonstrations)")
     ax.set_ylabel("mean episode length")
     ax.set_title(title)
-    ax.legend(loc="upper left", ncol=2, fontsize="x-small")
 
 
 def plot_ablations_figure(found: dict, difficulty: str, path: Path) -> bool:
@@ -142,13 +150,14 @@ def plot_ablations_figure(found: dict, difficulty: str, path: Path) -> bool:
     _bars(bars, found, RUNS, difficulty)
     bars.set_title(f"Ablations on {difficulty} mode (held-out seeds)")
     bars.tick_params(axis="x", labelrotation=30)
-    rounds = [1]
-    for run, method in RUNS.items():
+    rounds, bands = [1], ""
+    for run in RUNS:
         res = found.get((run, difficulty))
         if res is not None and res.column("round").max() > 1:
-            colour = COLOURS[method] if run == method else "tab:olive"
-            rounds = _curve(curves, res, colour, label(run))
-    _finish_curve(curves, rounds, "DAgger variants per round")
+            rounds = _curve(curves, res, colour(run), label(run), band_label=False)
+            bands = band_name(res)
+    _finish_curve(curves, rounds, f"DAgger variants per round (bands: {bands})")
+    curves.legend(loc="center right", fontsize="x-small")
     save_figure(fig, path)
     return True
 

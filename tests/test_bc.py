@@ -49,12 +49,6 @@ def test_bc_loss_calls_the_policy_on_the_given_states_and_has_gradients():
         "no gradient reached the policy: do not detach or convert to numpy inside bc_loss")
 
 
-def test_bc_policy_maps_states_to_chunks_in_the_action_range():
-    out = BCPolicy()(torch.rand(6, 4) * 3 - 1)
-    assert out.shape == (6, 20) and out.dtype == torch.float32
-    assert (out >= 0).all() and (out <= 1).all()
-
-
 def test_train_bc_fits_a_simple_mapping():
     rng = np.random.default_rng(0)
     states = rng.uniform(0, 1, (512, 4)).astype(np.float32)

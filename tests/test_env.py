@@ -148,3 +148,17 @@ def test_batch_matches_single_env_bit_for_bit(difficulty):
             if terminated or truncated:
                 break
         assert t + 1 == batch.steps[i], f"episode {seed}: lengths differ"
+
+
+def test_batch_frames_match_the_env_render():
+    from expert import Expert
+
+    env = FlappyBirdEnv("hard", render_mode="rgb_array")
+    obs, _ = env.reset(seed=5)
+    batch, expert = FlappyBirdBatch("hard", [5]), Expert()
+    for step in range(300):  # past the first pipe, so the passed pipe is drawn too
+        if step % 50 == 0:
+            np.testing.assert_array_equal(batch.frame(0), env.render(), err_msg=f"step {step}")
+        action = expert.act(obs)
+        obs, *_ = env.step(np.array([action], np.float32))
+        batch.step(np.array([action]))

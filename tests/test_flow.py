@@ -91,16 +91,6 @@ def test_euler_sample_clamps_to_the_action_range():
     assert out.min() >= 0.0
 
 
-def test_velocity_field_depends_on_state_and_on_time():
-    torch.manual_seed(4)
-    model = FlowMatchingPolicy()
-    x, t, s = torch.randn(4, 20), torch.full((4,), 0.3), torch.rand(4, 4)
-    base = model(x, t, s)
-    assert base.shape == (4, 20)
-    assert not torch.allclose(base, model(x, t, s + 0.1)), "the state must change the velocity"
-    assert not torch.allclose(base, model(x, t + 0.2, s)), "the flow time must change the velocity"
-
-
 def test_get_action_chunk_returns_one_numpy_chunk():
     chunk = FlowMatchingPolicy().get_action_chunk(torch.rand(1, 4))
     assert isinstance(chunk, np.ndarray) and chunk.shape == (20,)

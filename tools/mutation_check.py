@@ -10,15 +10,12 @@ reference must pass its autograder file, and every mutant must fail it. Prints
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-AUTOGRADER = {"dagger.py": "tests/test_dagger.py", "bc.py": "tests/test_bc.py",
-              "flow.py": "tests/test_flow.py"}
+from tools.assignment import AUTOGRADER, copy_project
 
 # (file, exact reference text, wrong replacement, name)
 MUTANTS = [
@@ -70,19 +67,12 @@ def grade(tree: Path, test_file: str) -> bool:
     return result.returncode == 0
 
 
-def copy_tree(dest: Path) -> None:
-    for path in ROOT.iterdir():
-        if path.name in (".git", "results") or path.name.startswith("."):
-            continue
-        (shutil.copytree if path.is_dir() else shutil.copy2)(path, dest / path.name)
-
-
 def main(only: list[str]) -> int:
     mutants = [m for m in MUTANTS if not only or Path(m[0]).stem in only]
     with tempfile.TemporaryDirectory() as tmp:
         tree = Path(tmp) / "tree"
         tree.mkdir()
-        copy_tree(tree)
+        copy_project(tree)
         for name in sorted({m[0] for m in mutants}):
             if not grade(tree, AUTOGRADER[name]):
                 print(f"the reference {name} fails {AUTOGRADER[name]}; fix that first")

@@ -1,0 +1,51 @@
+"""Several training seeds in a process pool, into one results file (experiments.py)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import main
+from results import SUMMARY_SEED, read_results
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY = ["--eval-episodes", "3", "--demo-episodes", "2", "--steps", "5", "--no-progress"]
+
+
+def test_seeds_in_a_pool_give_per_seed_rows_a_summary_and_the_single_seed_numbers(tmp_path):
+    assert main.main(["--method", "bc_reg", "--seeds", "1", "0", "--workers", "2",
+                      "--results-dir", str(tmp_path / "pool"), *TINY]) == 0
+    res = read_results(tmp_path / "pool" / "bc_reg_hard.txt")
+    assert res.seeds() == [0, 1] and SUMMARY_SEED in res.column("seed")
+    assert "t" in res.meta["ci95"] and res.meta["seed"] == "0 1"
+    assert main.main(["--method", "bc_reg", "--seed", "1", "--threads", "1",
+                      "--results-dir", str(tmp_path / "one"), *TINY]) == 0
+    one = read_results(tmp_path / "one" / "bc_reg_hard.txt")
+    pooled = res.rows[res.column("seed") == 1]
+    np.testing.assert_array_equal(pooled, one.rows), "a seed gives the same row in the pool as alone"
+    summary = res.rows[res.column("seed") == SUMMARY_SEED][0]
+    assert summary[res.columns.index("mean")] == res.column("mean")[:2].mean()
+
+
+def test_ablations_write_every_run_and_one_figure(tmp_path):
+    assert main.main(["--ablations", "--seeds", "0", "--results-dir", str(tmp_path), *TINY,
+                      "--rounds", "2", "--episodes-per-round", "1", "--steps-per-round", "2"]) == 0
+    names = {p.name for p in tmp_path.glob("*_hard.txt")}
+    assert names == {"bc_reg_hard.txt", "bc_flow_hard.txt", "dagger_hard.txt", "bc_det_hard.txt",
+                     "dagger_stochastic_hard.txt", "dagger_noagg_hard.txt",
+                     "dagger_beta0.5_linear_hard.txt"}
+    assert (tmp_path / "ablations_hard.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, str(ROOT / "main.py"), *args], capture_output=True,
+                          text=True, cwd=ROOT, timeout=300)
+
+
+def test_dagger_only_flags_and_bad_beta_are_argparse_errors():
+    for args in (["--method", "dagger", "--beta", "1.5"], ["--method", "bc_reg", "--beta", "0.5"],
+                 ["--method", "bc_flow", "--resume"], ["--method", "dagger", "--beta-schedule", "linear"],
+                 ["--method", "dagger", "--seeds"], ["--method", "dagger", "--plot"]):
+        out = run_cli(*args)
+        assert out.returncode == 2 and "error:" in out.stderr and "Traceback" not in out.stderr, args

@@ -1,0 +1,369 @@
+"""The homework tooling: the student handout, the grader and the Gradescope bundle.
+
+The handout tests run on one fresh handout, made by the command course staff run, and
+look at it as a student does. The bundle tests unpack the Gradescope zip into a folder laid
+out like Gradescope's and run its run_autograder there.
+"""
+# STAFF ONLY: tools.make_handout leaves this file out of the student handout.
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree
+
+import pytest
+
+from test_main import TINY
+from tools.assignment import PROBLEMS, ROOT, STAFF_ONLY, project_files
+from tools.build_autograder import BundleError, build_autograder, pinned_requirements
+from tools.grade import list_tests
+from tools.make_handout import BEGIN, END, HINTS, HandoutError, placeholder, solution_regions
+from tools.mutation_check import MUTANTS
+
+STUDENT_FILES = [p.student_file for p in PROBLEMS]
+AUTOGRADER_FILES = [p.test_file for p in PROBLEMS]
+
+
+def run(*args, cwd, env=None, timeout=300):
+    """Run `python *args` in `cwd`."""
+    return subprocess.run([sys.executable, *args], cwd=cwd, capture_output=True, text=True,
+                          env=env, timeout=timeout)
+
+
+def reference(name):
+    return (ROOT / name).read_text()
+
+
+def region_lines(text, filename):
+    """The stripped, non-empty lines inside the solution regions of `text`."""
+    lines = text.split("\n")
+    return {lines[i].strip() for r in solution_regions(text, filename)
+            for i in range(r.begin + 1, r.end) if lines[i].strip()}
+
+
+def restore(handout_text, reference_text, filename):
+    """Paste the reference's solution regions back over the handout's placeholders."""
+    lines = reference_text.split("\n")
+    for region in solution_regions(reference_text, filename):
+        blank = "\n".join(placeholder(region)) + "\n"
+        assert blank in handout_text, f"{filename}: the blank of {region.function} is missing"
+        solution = "\n".join(lines[region.begin:region.end + 1]) + "\n"
+        handout_text = handout_text.replace(blank, solution, 1)
+    return handout_text
+
+
+def copy_with_solutions(handout, dest, files):
+    """A copy of the handout at `dest` with the reference solutions of `files` pasted back."""
+    shutil.copytree(handout, dest)
+    for name in files:
+        (dest / name).write_text(restore((dest / name).read_text(), reference(name), name))
+    return dest
+
+
+def mutant(label):
+    """(file, mutated text) of the tools.mutation_check mutant called `label`."""
+    file_name, old, new, _ = next(m for m in MUTANTS if m[3] == label)
+    text = reference(file_name)
+    assert text.count(old) == 1, f"mutant {label!r} no longer applies to {file_name}"
+    return file_name, text.replace(old, new)
+
+
+@pytest.fixture(scope="module")
+def handout(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tools") / "handout"
+    made = run("-m", "tools.make_handout", str(out), cwd=ROOT)
+    assert made.returncode == 0, made.stderr
+    return out
+
+
+# ---- the handout ----------------------------------------------------------------------
+
+def test_make_handout_refuses_a_folder_that_is_not_empty(tmp_path):
+    (tmp_path / "notes.txt").write_text("my work")
+    out = run("-m", "tools.make_handout", str(tmp_path), cwd=ROOT)
+    assert out.returncode == 1
+    assert out.stderr.startswith("make_handout: error:") and "not empty" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
+    assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
+    assert (tmp_path / "notes.txt").read_text() == "my work"
+
+
+@pytest.mark.parametrize("text, complaint", [
+    ("def f():\n    # BEGIN SOLUTION\n    return 1\n", "never closed"),
+    ("def f():\n    return 1\n    # END SOLUTION\n", "without a"),
+    ("def f():\n    # BEGIN SOLUTIONS\n    return 1\n    # END SOLUTION\n", "is not a marker"),
+    ("def f():\n    # BEGIN SOLUTION\n    return 1\n  # END SOLUTION\n", "not indented like"),
+    ("# BEGIN SOLUTION\nx = 1\n# END SOLUTION\n", "inside a function"),
+])
+def test_malformed_solution_markers_are_reported_with_their_line(text, complaint):
+    with pytest.raises(HandoutError, match=complaint) as err:
+        solution_regions(text, "student.py")
+    assert str(err.value).startswith("student.py:")
+
+
+def test_every_student_file_has_a_blank_and_every_blank_a_hint():
+    functions = [r.function for name in STUDENT_FILES
+                 for r in solution_regions(reference(name), name)]
+    assert sorted(set(functions)) == sorted(HINTS)
+    assert len(functions) >= len(STUDENT_FILES)
+
+
+def test_handout_has_the_project_files_without_tools_results_or_staff_only_files(handout):
+    files = sorted(p.relative_to(handout).as_posix() for p in handout.rglob("*") if p.is_file())
+    assert files == project_files(ROOT)
+    for rel in ("tools/mutation_check.py", "tools/make_handout.py", "tools/build_autograder.py",
+                "tests/test_tools.py"):
+        assert rel not in files
+    assert not any(f.startswith(("results/", ".git/")) for f in files)
+    assert {"tools/grade.py", *STUDENT_FILES, *AUTOGRADER_FILES} <= set(files)
+    assert STAFF_ONLY in reference("tests/test_tools.py")
+
+
+def test_no_solution_line_appears_in_the_handout(handout):
+    solution = set().union(*(region_lines(reference(n), n) for n in STUDENT_FILES))
+    # What a student sees anyway in the provided code is no leak: expert.py's
+    # collect_expert_data, for one, shares loop lines with rollout_episode.
+    public = []
+    for rel in project_files(ROOT):
+        if not rel.startswith("tools/"):
+            text = reference(rel)
+            inside = region_lines(text, rel) if rel in STUDENT_FILES else set()
+            public += [line.strip() for line in text.split("\n") if line.strip() not in inside]
+    secret = solution - set(public)
+    # Also looked for inside longer lines, so that a solution quoted in other code is found.
+    quoted = {line for line in secret if len(line) >= 12 and line not in "\n".join(public)}
+    assert len(secret) >= 20 and len(quoted) >= 20, "too few solution lines: did the regions move?"
+    for path in handout.rglob("*"):
+        if path.is_file():
+            text = path.read_text()
+            lines = {line.strip() for line in text.split("\n")}
+            leaked = sorted(secret & lines) + sorted(line for line in quoted if line in text)
+            assert not leaked, f"{path.relative_to(handout)} leaks solution lines: {leaked[:3]}"
+            assert not {BEGIN, END} & lines, f"{path.relative_to(handout)} still has markers"
+
+
+def test_handout_differs_from_the_reference_only_in_its_blanks(handout):
+    for rel in project_files(ROOT):
+        if rel in STUDENT_FILES:
+            text = (handout / rel).read_text()
+            assert text.count("# YOUR CODE HERE") == len(solution_regions(reference(rel), rel))
+            assert restore(text, reference(rel), rel) == reference(rel), (
+                f"{rel}: with its solutions pasted back the handout is not the reference")
+        else:
+            assert (handout / rel).read_bytes() == (ROOT / rel).read_bytes(), rel
+
+
+def test_handout_main_help_works(handout):
+    out = run("main.py", "--help", cwd=handout)
+    assert out.returncode == 0 and "--method" in out.stdout, out.stderr
+
+
+def test_handout_autograder_fails_with_the_blanks_messages_not_import_errors(handout, tmp_path):
+    report = tmp_path / "junit.xml"
+    out = run("-m", "pytest", "-p", "no:cacheprovider", f"--junitxml={report}", *AUTOGRADER_FILES,
+              cwd=handout)
+    assert out.returncode == 1, f"pytest exit {out.returncode}, not plain failures:\n{out.stdout}"
+    cases = list(ElementTree.parse(report).getroot().iter("testcase"))
+    assert not any(case.find("error") is not None for case in cases), out.stdout
+    failed = {}
+    for case in cases:
+        if case.find("failure") is not None:
+            test_file = case.get("classname").replace(".", "/") + ".py"
+            failed[f"{test_file}::{case.get('name')}"] = case.find("failure").get("message")
+    expected = {f"{p.test_file}::{name}" for p in PROBLEMS
+                for name in list_tests(handout, p.test_file)}
+    assert set(failed) == expected
+    blank_errors = tuple(f"NotImplementedError: {function}: " for function in HINTS)
+    for test, reason in failed.items():
+        assert reason.startswith(blank_errors), f"{test} failed with {reason!r}"
+    for error in blank_errors:
+        assert any(reason.startswith(error) for reason in failed.values()), (
+            f"no test reaches the blank of {error}")
+
+
+def test_handout_with_the_reference_solutions_pasted_back_scores_full_marks(handout, tmp_path):
+    tree = copy_with_solutions(handout, tmp_path / "student", STUDENT_FILES)
+    out = run("-m", "tools.grade", "--gradescope", str(tmp_path / "results.json"), cwd=tree)
+    assert out.returncode == 0, out.stderr
+    assert json.loads((tmp_path / "results.json").read_text())["score"] == 6.0, out.stdout
+    assert out.stdout.strip().splitlines()[-1] == "total 6.00 / 6.00"
+
+
+@pytest.mark.parametrize("method, filled, extra", [
+    ("bc_reg", ["bc.py"], ["--env", "easy"]),
+    ("bc_flow", ["flow.py"], ["--env", "hard"]),
+    ("dagger", ["bc.py", "dagger.py"], ["--env", "hard", "--rounds", "2",
+                                        "--episodes-per-round", "1"]),
+])
+def test_handout_runs_each_method_whose_blanks_are_filled(handout, tmp_path, method, filled, extra):
+    tree = copy_with_solutions(handout, tmp_path / "student", filled)
+    out = run("main.py", "--method", method, *extra, "--results-dir", str(tmp_path / "results"),
+              *TINY, cwd=tree)
+    assert out.returncode == 0, out.stderr
+    assert list((tmp_path / "results").glob(f"{method}_*.txt"))
+
+
+# ---- the grader on bad submissions ---------------------------------------------------
+
+def write_submission(folder, files):
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, text in files.items():
+        (folder / name).write_text(text)
+    return folder
+
+
+def by_problem(results):
+    """{problem name: {test function: its Gradescope entry}}."""
+    grouped = {}
+    for test in results["tests"]:
+        problem, _, rest = test["name"].partition(" ")
+        grouped.setdefault(problem, {})[rest.split(": ", 1)[1].split(" ")[0]] = test
+    return grouped
+
+
+EULER_TESTS = {"test_euler_sample_integrates_forward_in_num_steps",
+               "test_euler_sample_clamps_to_the_action_range",
+               "test_get_action_chunk_returns_one_numpy_chunk"}
+
+
+def test_grade_scores_broken_files_per_test_and_still_grades_the_rest(tmp_path):
+    submission = write_submission(tmp_path / "submission", {
+        "bc.py": reference("bc.py").replace("def bc_loss(", "def bc_loss_renamed("),
+        "flow.py": reference("flow.py").replace("    dt = 1.0 / num_steps\n",
+                                                "    while True:\n        pass\n", 1),
+        "dagger.py": reference("dagger.py") + "\ndef broken(:\n",
+    })
+    out = run("-m", "tools.grade", "--submission", str(submission), "--timeout", "2",
+              "--gradescope", str(tmp_path / "results.json"), cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    tests = by_problem(json.loads((tmp_path / "results.json").read_text()))
+    for test in tests["P1"].values():
+        assert test["score"] == 0 and "cannot import name 'bc_loss'" in test["output"]
+    for test in tests["P3"].values():
+        assert test["score"] == 0 and "SyntaxError" in test["output"]
+    for name, test in tests["P2"].items():
+        if name in EULER_TESTS:
+            assert test["score"] == 0 and test["output"].startswith("timed out after 2 s")
+        else:
+            assert test["score"] == test["max_score"], test["output"]
+    # P2 keeps 3 of its 6 graded tests: half its 2 points; P1 and P3 score nothing.
+    assert json.loads((tmp_path / "results.json").read_text())["score"] == pytest.approx(1.0)
+
+
+def test_grade_stops_a_problem_past_its_limit_and_keeps_the_tests_that_finished(tmp_path):
+    # A blank that ignores pytest-timeout's alarm: only the limit on the whole run stops it.
+    hang = ("    import signal\n    signal.signal(signal.SIGALRM, signal.SIG_IGN)\n"
+            "    while True:\n        pass\n")
+    submission = write_submission(tmp_path / "submission", {
+        "flow.py": reference("flow.py").replace("    dt = 1.0 / num_steps\n", hang, 1)})
+    out = run("-m", "tools.grade", "flow", "--submission", str(submission),
+              "--problem-timeout", "8", "--gradescope", str(tmp_path / "results.json"), cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    tests = by_problem(json.loads((tmp_path / "results.json").read_text()))["P2"]
+    assert tests["test_euler_sample_integrates_forward_in_num_steps"]["output"].startswith(
+        "stopped after 8 s while this test was running")
+    for name in EULER_TESTS - {"test_euler_sample_integrates_forward_in_num_steps"}:
+        assert tests[name]["score"] == 0 and tests[name]["output"].startswith("did not run")
+    for name in ("test_flow_loss_interpolates_noise_to_data_and_regresses_x1_minus_x0",
+                 "test_flow_loss_draws_t_uniformly_on_zero_one",
+                 "test_flow_loss_is_a_mean_not_a_sum"):
+        assert tests[name]["output"] == "passed"
+
+
+def test_grade_rejects_an_unknown_problem_in_one_line():
+    out = run("-m", "tools.grade", "ppo", cwd=ROOT)
+    assert out.returncode == 2 and "unknown problem 'ppo'" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+# ---- the Gradescope bundle -----------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def gradescope(tmp_path_factory):
+    """/autograder laid out as Gradescope does: source/ is the unpacked bundle,
+    run_autograder is copied beside it; submission/ and results/ are filled per test."""
+    base = tmp_path_factory.mktemp("gradescope")
+    made = run("-m", "tools.build_autograder", str(base / "autograder.zip"), cwd=ROOT)
+    assert made.returncode == 0, made.stderr
+    root = base / "autograder"
+    with zipfile.ZipFile(base / "autograder.zip") as bundle:
+        bundle.extractall(root / "source")
+    shutil.copy(root / "source" / "run_autograder", root / "run_autograder")
+    return base
+
+
+def run_autograder(gradescope, files):
+    """Submit `files` ({name: text}) and run run_autograder; (its process, results.json)."""
+    root = gradescope / "autograder"
+    shutil.rmtree(root / "submission", ignore_errors=True)
+    write_submission(root / "submission", files)
+    env = {**os.environ, "AUTOGRADER_ROOT": str(root), "AUTOGRADER_PYTHON": sys.executable}
+    proc = subprocess.run(["bash", str(root / "run_autograder")], capture_output=True, text=True,
+                          env=env, timeout=600)
+    return proc, json.loads((root / "results" / "results.json").read_text())
+
+
+def test_bundle_has_executable_scripts_and_installs_every_pin(gradescope):
+    with zipfile.ZipFile(gradescope / "autograder.zip") as bundle:
+        modes = {info.filename: info.external_attr >> 16 & 0o777 for info in bundle.infolist()}
+        setup = bundle.read("setup.sh").decode()
+    assert modes["setup.sh"] == modes["run_autograder"] == 0o755
+    assert {"tools/grade.py", *STUDENT_FILES, *AUTOGRADER_FILES} <= set(modes)
+    assert "tools/mutation_check.py" not in modes and "tests/test_tools.py" not in modes
+    for requirement in pinned_requirements(ROOT):
+        assert f" {requirement}" in setup, f"setup.sh does not install {requirement}"
+    for script in ("setup.sh", "run_autograder"):
+        check = subprocess.run(["bash", "-n", str(gradescope / "autograder" / "source" / script)],
+                               capture_output=True, text=True)
+        assert check.returncode == 0, check.stderr
+
+
+def test_bundle_gives_the_reference_full_marks(gradescope):
+    proc, results = run_autograder(gradescope, {n: reference(n) for n in STUDENT_FILES})
+    assert proc.returncode == 0, proc.stderr
+    assert results["score"] == 6.0
+    assert all(t["score"] == t["max_score"] and t["status"] == "passed" for t in results["tests"])
+    assert len({t["name"] for t in results["tests"]}) == len(results["tests"])
+    assert sum(t["max_score"] for t in results["tests"]) == pytest.approx(6.0)
+    # written through a temporary file and a rename: nothing else is left in results/
+    assert [p.name for p in (gradescope / "autograder" / "results").iterdir()] == ["results.json"]
+
+
+def test_bundle_gives_a_handout_zero_without_crashing(gradescope, handout):
+    files = {n: (handout / n).read_text() for n in STUDENT_FILES}
+    proc, results = run_autograder(gradescope, files)
+    assert proc.returncode == 0, proc.stderr
+    assert results["score"] == 0
+    expected = sum(len(list_tests(ROOT, p.test_file)) for p in PROBLEMS)
+    assert len(results["tests"]) == expected and all(t["score"] == 0 for t in results["tests"])
+
+
+def test_bundle_takes_exactly_a_mutants_test_points(gradescope):
+    file_name, text = mutant("flow t half range")
+    files = {n: reference(n) for n in STUDENT_FILES} | {file_name: text}
+    proc, results = run_autograder(gradescope, files)
+    assert proc.returncode == 0, proc.stderr
+    lost = [t for t in results["tests"] if t["score"] < t["max_score"]]
+    assert [t["name"] for t in lost] == ["P2 flow.py: test_flow_loss_draws_t_uniformly_on_zero_one"]
+    assert "t should be uniform on [0, 1]" in lost[0]["output"]
+    assert results["score"] == pytest.approx(6.0 - lost[0]["max_score"])
+
+
+def test_bundle_explains_a_missing_file_and_grades_the_others(gradescope):
+    proc, results = run_autograder(gradescope, {n: reference(n) for n in ("bc.py", "flow.py")})
+    assert proc.returncode == 0, proc.stderr
+    assert "dagger.py is not in the submission" in results["output"]
+    p3 = [t for t in results["tests"] if t["name"].startswith("P3 ")]
+    assert p3 and all(t["score"] == 0 and "dagger.py is not in the submission" in t["output"]
+                      for t in p3)
+    assert results["score"] == 4.0
+
+
+def test_build_autograder_refuses_a_handout(handout, tmp_path):
+    with pytest.raises(BundleError, match="no solution region"):
+        build_autograder(tmp_path / "bundle.zip", root=handout)
+    assert not (tmp_path / "bundle.zip").exists()

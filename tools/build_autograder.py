@@ -1,0 +1,136 @@
+"""Write the Gradescope autograder bundle.
+
+    python -m tools.build_autograder OUT.zip
+
+Gradescope unpacks the zip into /autograder/source. At its top level it holds:
+- `setup.sh`: run once to build the image; installs Python and the dependencies pinned in
+  pyproject.toml (torch from PyTorch's CPU index: Gradescope has no GPU).
+- `run_autograder`: run per submission; grades the student files in
+  /autograder/submission against the reference (`tools.grade --submission`) and writes
+  /autograder/results/results.json. AUTOGRADER_ROOT (default /autograder) and
+  AUTOGRADER_PYTHON (default the image's venv) move it, so it can be tested anywhere.
+- the reference project files (`tools.assignment.project_files`), the tests among them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import re
+import shlex
+import sys
+import zipfile
+from pathlib import Path
+
+from tools.assignment import PROBLEMS, ROOT, project_files, write_atomic
+from tools.make_handout import HandoutError, solution_regions
+
+TORCH_INDEX = "https://download.pytorch.org/whl/cpu"  # CPU wheels: PyPI's pull in CUDA
+VENV = "/autograder/venv"
+ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # fixed, so the same source gives the same bundle
+
+SETUP_SH = """\
+#!/usr/bin/env bash
+# Gradescope runs this once, as root, to build the autograder image.
+# Written by tools.build_autograder from pyproject.toml's pins; edit those, not this.
+set -euo pipefail
+apt-get update
+apt-get install -y python3 python3-pip python3-venv
+python3 -m venv {venv}
+{torch_line}{venv}/bin/pip install {requirements}
+"""
+
+RUN_AUTOGRADER = """\
+#!/usr/bin/env bash
+# Gradescope runs this for every submission. Written by tools.build_autograder.
+# AUTOGRADER_ROOT and AUTOGRADER_PYTHON override Gradescope's paths (for testing).
+set -uo pipefail
+root="${{AUTOGRADER_ROOT:-/autograder}}"
+python="${{AUTOGRADER_PYTHON:-{venv}/bin/python}}"
+results="$root/results/results.json"
+mkdir -p "$root/results"
+rm -f "$results"
+cd "$root/source" || exit 1
+"$python" -m tools.grade --submission "$root/submission" --gradescope "$results"
+status=$?
+if [ ! -s "$results" ]; then
+    # The grader itself failed (its error is in the log above); still give Gradescope a result.
+    printf '{{"score": 0, "tests": [], "output": "The autograder failed before it could grade this submission (exit status %s). Please tell the course staff."}}\\n' "$status" > "$results"
+fi
+"""
+
+
+class BundleError(Exception):
+    """The bundle cannot be built; the message says why."""
+
+
+def pinned_requirements(root: Path = ROOT) -> list[str]:
+    """pyproject.toml's dependencies and its `test` extra, as written there."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:
+        raise BundleError("building the bundle needs Python 3.11 or newer (tomllib)")
+    project = tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    return [*project.get("dependencies", []),
+            *project.get("optional-dependencies", {}).get("test", [])]
+
+
+def setup_script(requirements: list[str]) -> str:
+    """setup.sh for these requirements: torch (if any) from the CPU index, then all of them."""
+    torch = [r for r in requirements if re.match(r"torch\b(?![-_.\w])", r.strip())]
+    torch_line = (f"{VENV}/bin/pip install --index-url {TORCH_INDEX} {shlex.quote(torch[0])}\n"
+                  if torch else "")
+    return SETUP_SH.format(venv=VENV, torch_line=torch_line,
+                           requirements=" ".join(shlex.quote(r) for r in requirements))
+
+
+def build_autograder(out_zip: Path, root: Path = ROOT) -> list[str]:
+    """Write the bundle for the reference project at `root` to `out_zip` (atomically).
+
+    Returns:
+        The names in the zip.
+
+    Raises:
+        BundleError: `root` is not the reference (a student file has no solution region).
+    """
+    for problem in PROBLEMS:
+        path = root / problem.student_file
+        try:
+            regions = solution_regions(path.read_text(encoding="utf-8"), problem.student_file)
+        except (HandoutError, OSError) as err:
+            raise BundleError(str(err))
+        if not regions:
+            raise BundleError(f"{problem.student_file} has no solution region: build the "
+                              f"bundle from the reference solution, not from a handout")
+    entries = [("setup.sh", setup_script(pinned_requirements(root)).encode(), 0o755),
+               ("run_autograder", RUN_AUTOGRADER.format(venv=VENV).encode(), 0o755)]
+    entries += [(rel, (root / rel).read_bytes(), (root / rel).stat().st_mode & 0o777 | 0o644)
+                for rel in project_files(root)]
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as bundle:
+        for name, data, mode in entries:
+            info = zipfile.ZipInfo(name, date_time=ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o100000 | mode) << 16  # a regular file with these permissions
+            bundle.writestr(info, data)
+    write_atomic(out_zip, buffer.getvalue())
+    return [name for name, _, _ in entries]
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m tools.build_autograder",
+                                     description="Write the Gradescope autograder zip: setup.sh, "
+                                                 "run_autograder and the reference with its tests.")
+    parser.add_argument("out_zip", type=Path, metavar="OUT.zip", help="the zip to write")
+    args = parser.parse_args(argv)
+    try:
+        names = build_autograder(args.out_zip)
+    except (BundleError, OSError) as err:
+        print(f"build_autograder: error: {err}", file=sys.stderr)
+        return 1
+    print(f"wrote {args.out_zip} ({len(names)} files); upload it as the Gradescope autograder")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

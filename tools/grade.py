@@ -1,0 +1,319 @@
+"""Grade the problems with their autograder files, locally or for Gradescope.
+
+    python -m tools.grade                              # grade this tree, print a table
+    python -m tools.grade bc flow                      # only Problems 1 and 2
+    python -m tools.grade --gradescope results.json    # also write Gradescope's results file
+    python -m tools.grade --submission DIR --gradescope results.json   # run_autograder
+
+Each problem's autograder file runs in a pytest process of its own, with a per-test time
+limit (pytest-timeout) and a limit on the whole process, so a file that does not import or
+a blank that never returns costs that problem's tests and no others. A problem's points
+(tools.assignment) are split evenly across its tests; a test scores its share when it
+passes and 0 otherwise. Tests of provided code live outside the autograder files
+(tests/test_networks.py), so a blank handout scores 0.
+
+With --submission, each problem is graded in a fresh copy of this tree in which only that
+problem's student file is the submission's: a broken bc.py costs Problem 1 alone, although
+dagger.py imports bc. The tree itself is never modified. Without it the tree is graded as
+it is: in a student's own copy, dagger.py then runs with their bc.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import importlib.util
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+
+from tools.assignment import (PROBLEMS, ROOT, Problem, copy_project,
+                              select_problems, write_atomic)
+
+TEST_TIMEOUT_S = 15.0     # per test; the slowest reference test takes under 1 s on 2 cores
+PROBLEM_TIMEOUT_S = 150.0  # per autograder file: three of them fit Gradescope's default 10 min
+OUTPUT_LINES = 60         # keep the last this many lines of a failure in a test's output
+# The line of a pytest failure that says what went wrong ("E   AssertionError: ...").
+ERROR_LINE = re.compile(r"^E\s+(\w+(Error|Exception|Exit)|Failed):")
+
+
+@dataclass
+class GradedTest:
+    """The grade of one test function.
+
+    Attributes:
+        problem: the problem it belongs to.
+        test: its name, "test_..." (or "TestClass::test_...").
+        max_score: its share of the problem's points.
+        score: max_score if it passed, else 0 (a parametrised test: its passed fraction).
+        output: "passed", or what went wrong, for the student.
+    """
+
+    problem: Problem
+    test: str
+    max_score: Fraction
+    score: Fraction
+    output: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.problem.name} {self.problem.student_file}: {self.test}"
+
+    @property
+    def summary(self) -> str:
+        """One line: "passed" or the line of the output that names the error."""
+        lines = self.output.splitlines() or [""]
+        error = next((l for l in lines if ERROR_LINE.match(l)), None)
+        line = re.sub(r"^E\s+", "", error) if error else lines[0]
+        return line if len(line) <= 160 else line[:157] + "..."
+
+
+def list_tests(tree: Path, test_file: str) -> list[str]:
+    """The test functions of an autograder file, in file order, read without importing it."""
+    module = ast.parse((tree / test_file).read_text(encoding="utf-8"), test_file)
+    names = []
+    for node in module.body:
+        is_function = isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+        if is_function and node.name.startswith("test"):
+            names.append(node.name)
+        elif isinstance(node, ast.ClassDef) and node.name.startswith("Test"):
+            names += [f"{node.name}::{f.name}" for f in node.body
+                      if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+                      and f.name.startswith("test")]
+    return names
+
+
+def shares(problem: Problem, names: list[str]) -> dict[str, Fraction]:
+    """Each test's points: the problem's points split evenly across its tests."""
+    return {n: problem.points / len(names) for n in names}
+
+
+def _tail(text: str, lines: int = OUTPUT_LINES) -> str:
+    kept = text.strip("\n").splitlines()
+    return "\n".join((["..."] if len(kept) > lines else []) + kept[-lines:])
+
+
+def run_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEOUT_S,
+                problem_timeout: float = PROBLEM_TIMEOUT_S) -> list[GradedTest]:
+    """Run one problem's autograder file in `tree` and grade each of its tests."""
+    names = list_tests(tree, problem.test_file)
+    points = shares(problem, names)
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "outcomes.jsonl"
+        # signal: a timed-out test fails and the rest go on. Windows has no SIGALRM; there
+        # pytest-timeout's thread method ends the run, and the log keeps what finished.
+        method = "signal" if hasattr(signal, "SIGALRM") else "thread"
+        command = [sys.executable, "-m", "pytest", "-p", "tools.pytest_outcomes",
+                   "--outcomes-log", str(log), "-p", "no:cacheprovider", "--tb=short",
+                   f"--timeout={test_timeout:g}", f"--timeout-method={method}", problem.test_file]
+        # On POSIX a session of its own, so a hung run is killed with all it started.
+        proc = subprocess.Popen(command, cwd=tree, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True,
+                                start_new_session=os.name == "posix")
+        try:
+            pytest_output, _ = proc.communicate(timeout=problem_timeout)
+            stopped = False
+        except subprocess.TimeoutExpired:
+            if os.name == "posix":
+                os.killpg(proc.pid, signal.SIGKILL)
+            else:
+                proc.kill()
+            pytest_output, _ = proc.communicate()
+            stopped = True
+        records = _read_log(log)
+
+    collect_errors = [r["text"] for r in records if r["when"] == "collect"]
+    cases: dict[str, dict[str, list[dict]]] = {}  # test name -> case nodeid -> its reports
+    for r in records:
+        if r["when"] != "collect":
+            name = re.sub(r"\[.*\]$", "", r["nodeid"].split("::", 1)[1])
+            cases.setdefault(name, {}).setdefault(r["nodeid"], []).append(r)
+
+    results = []
+    for name in names:
+        if collect_errors:
+            output = (f"{problem.test_file} could not be loaded, so none of its tests ran:\n"
+                      + _tail("\n".join(collect_errors)))
+            fraction = Fraction(0)
+        elif name in cases:
+            fraction, output = _grade_cases(cases[name], test_timeout, problem_timeout, stopped)
+        elif stopped:
+            output = (f"did not run: the tests of {problem.test_file} were stopped after "
+                      f"{problem_timeout:g} s (a blank that never returns?)")
+            fraction = Fraction(0)
+        else:
+            output = "did not run; pytest said:\n" + _tail(pytest_output)
+            fraction = Fraction(0)
+        results.append(GradedTest(problem, name, points[name], points[name] * fraction, output))
+    return results
+
+
+def _read_log(log: Path) -> list[dict]:
+    """The outcome records of a tools.pytest_outcomes log; a line cut short by a kill is skipped."""
+    records = []
+    lines = log.read_text(encoding="utf-8", errors="replace").splitlines() if log.exists() else []
+    for line in lines:
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(record, dict) and {"nodeid", "when", "outcome", "text"} <= set(record):
+            records.append(record)
+    return records
+
+
+def _grade_cases(cases: dict[str, list[dict]], test_timeout: float, problem_timeout: float,
+                 stopped: bool) -> tuple[Fraction, str]:
+    """(fraction of the cases that passed, output) of one test function's reports."""
+    passed, problems = 0, []
+    for reports in cases.values():
+        called = any(r["when"] == "call" and r["outcome"] == "passed" for r in reports)
+        bad = [r for r in reports if r["outcome"] != "passed"]
+        if called and not bad:
+            passed += 1
+            continue
+        if not bad:  # set up, never finished: the process was stopped inside this test
+            problems.append(f"stopped after {problem_timeout:g} s while this test was running "
+                            f"(a blank that never returns?)" if stopped else
+                            "the test process ended during this test (a crash, or a call to exit?)")
+            continue
+        for r in bad:
+            text = r["text"]
+            if r["outcome"] == "skipped":
+                problems.append(f"skipped, which scores 0: {text}")
+            elif "Timeout (>" in text:
+                problems.append(f"timed out after {test_timeout:g} s: a blank that never "
+                                f"returns or is far too slow\n" + _tail(text))
+            else:
+                problems.append(_tail(text))
+    return Fraction(passed, len(cases)), "passed" if not problems else "\n\n".join(problems)
+
+
+def find_submitted(submission: Path, file_name: str) -> Path | str:
+    """The submitted `file_name`: at the top of `submission`, else its one copy in a
+    subfolder. A string saying what is wrong if there is none, or several."""
+    top = submission / file_name
+    if top.is_file():
+        return top
+    found = sorted(p for p in submission.rglob(file_name)
+                   if p.is_file() and "__MACOSX" not in p.parts) if submission.is_dir() else []
+    if len(found) == 1:
+        return found[0]
+    wanted = ", ".join(p.student_file for p in PROBLEMS)
+    if not found:
+        return f"{file_name} is not in the submission; upload the files {wanted} themselves"
+    where = ", ".join(str(p.relative_to(submission)) for p in found)
+    return f"the submission has {len(found)} files named {file_name} ({where}); upload one"
+
+
+def grade_tree(tree: Path, problems: list[Problem], test_timeout: float = TEST_TIMEOUT_S,
+               problem_timeout: float = PROBLEM_TIMEOUT_S) -> list[GradedTest]:
+    """Grade `tree` as it is."""
+    return [r for p in problems for r in run_problem(p, tree, test_timeout, problem_timeout)]
+
+
+def grade_submission(submission: Path, problems: list[Problem], root: Path = ROOT,
+                     test_timeout: float = TEST_TIMEOUT_S,
+                     problem_timeout: float = PROBLEM_TIMEOUT_S
+                     ) -> tuple[list[GradedTest], list[str]]:
+    """Grade each problem on a copy of `root` holding only that problem's submitted file.
+
+    Returns:
+        (results, notes): notes say which files were missing; their tests score 0.
+    """
+    results, notes = [], []
+    for problem in problems:
+        found = find_submitted(submission, problem.student_file)
+        if isinstance(found, str):
+            note = f"{found}. {problem.name} scores 0."
+            notes.append(note)
+            points = shares(problem, list_tests(root, problem.test_file))
+            results += [GradedTest(problem, name, share, Fraction(0), note)
+                        for name, share in points.items()]
+            continue
+        with tempfile.TemporaryDirectory() as tmp:
+            tree = Path(tmp)
+            copy_project(tree, root)
+            shutil.copyfile(found, tree / problem.student_file)
+            results += run_problem(problem, tree, test_timeout, problem_timeout)
+    return results, notes
+
+
+def gradescope_json(results: list[GradedTest], notes: list[str]) -> dict:
+    """Gradescope's results format: the total score, one entry per test, and the notes."""
+    report = {"score": float(sum(r.score for r in results)),
+              "tests": [{"name": r.name, "score": float(r.score),
+                         "max_score": float(r.max_score),
+                         "status": "passed" if r.score == r.max_score and r.output == "passed"
+                         else "failed",
+                         "output": r.output} for r in results]}
+    if notes:
+        report["output"] = "\n".join(notes)
+    return report
+
+
+def table(results: list[GradedTest], notes: list[str]) -> str:
+    """A readable report: one line per problem, one per failed test, and the total."""
+    lines = list(notes)
+    for problem in dict.fromkeys(r.problem for r in results):
+        mine = [r for r in results if r.problem == problem]
+        ok = sum(r.output == "passed" for r in mine)
+        lines.append(f"{problem.name} {problem.student_file:10} "
+                     f"{float(sum(r.score for r in mine)):5.2f} / {float(problem.points):.2f}  "
+                     f"{ok}/{len(mine)} tests passed ({problem.test_file})")
+        lines += [f"    FAILED {r.test}: {r.summary}" for r in mine if r.output != "passed"]
+    total = float(sum(r.score for r in results))
+    possible = float(sum(p.points for p in dict.fromkeys(r.problem for r in results)))
+    lines.append(f"total {total:.2f} / {possible:.2f}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m tools.grade",
+        description="Run the autograder: each problem's tests, with partial credit per test.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("problems", nargs="*", metavar="PROBLEM",
+                        help=f"grade only these ({', '.join(p.stem for p in PROBLEMS)}); "
+                             f"default: all")
+    parser.add_argument("--gradescope", type=Path, metavar="RESULTS_JSON",
+                        help="also write Gradescope's results format to this file")
+    parser.add_argument("--submission", type=Path, metavar="DIR",
+                        help="grade the student files in DIR against this tree's other files")
+    parser.add_argument("--timeout", type=float, default=TEST_TIMEOUT_S,
+                        help="seconds one test may run")
+    parser.add_argument("--problem-timeout", type=float, default=PROBLEM_TIMEOUT_S,
+                        help="seconds one problem's whole test file may run")
+    args = parser.parse_args(argv)
+    try:
+        problems = select_problems(args.problems)
+    except ValueError as err:
+        parser.error(str(err))
+    if not (args.timeout > 0 and args.problem_timeout > 0):
+        parser.error("--timeout and --problem-timeout must be positive")
+    if importlib.util.find_spec("pytest_timeout") is None:
+        print("grade: error: pytest-timeout is not installed; run pip install -e \".[test]\"",
+              file=sys.stderr)
+        return 1
+    if args.submission is None:
+        results, notes = grade_tree(ROOT, problems, args.timeout, args.problem_timeout), []
+    else:
+        results, notes = grade_submission(args.submission, problems, ROOT, args.timeout,
+                                          args.problem_timeout)
+    if args.gradescope is not None:
+        write_atomic(args.gradescope,
+                     (json.dumps(gradescope_json(results, notes), indent=2) + "\n").encode())
+    print(table(results, notes))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,50 @@
+"""pytest plugin for `tools.grade`: log every test outcome as it happens.
+
+    python -m pytest -p tools.pytest_outcomes --outcomes-log LOG tests/test_bc.py
+
+Appends one JSON object per line to LOG, {"nodeid", "when", "outcome", "text"}: one per
+setup/call/teardown report of a test, and one with "when": "collect" for a file that
+fails to collect (a syntax error, a missing function). Each line is flushed at once, so
+a run killed for taking too long still leaves the outcomes of the tests that finished.
+"""
+
+from __future__ import annotations
+
+import json
+
+_log = None  # the open LOG of this pytest process, if --outcomes-log was given
+
+
+def pytest_addoption(parser):
+    parser.addoption("--outcomes-log", metavar="LOG", default=None,
+                     help="append one JSON line per test report to LOG (tools.grade)")
+
+
+def pytest_configure(config):
+    global _log
+    path = config.getoption("outcomes_log")
+    if path:
+        _log = open(path, "a", buffering=1, encoding="utf-8")  # line-buffered: flushed per report
+
+
+def pytest_unconfigure(config):
+    global _log
+    if _log is not None:
+        _log.close()
+        _log = None
+
+
+def _write(report, when: str) -> None:
+    if _log is not None:
+        text = "" if report.outcome == "passed" else report.longreprtext
+        _log.write(json.dumps({"nodeid": report.nodeid, "when": when,
+                               "outcome": report.outcome, "text": text}) + "\n")
+
+
+def pytest_collectreport(report):
+    if report.failed:
+        _write(report, "collect")
+
+
+def pytest_runtest_logreport(report):
+    _write(report, report.when)
