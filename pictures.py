@@ -32,6 +32,15 @@ GIF_FPS = 50
 FRAME_STRIDE = 2  # keep every 2nd step: half the file, still smooth at GIF_FPS
 
 
+def save_figure(fig, path: Path) -> None:
+    """Save atomically: render to a temp file beside `path`, then rename."""
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.tight_layout()
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    tmp.replace(path)
+
+
 def final_checkpoint(checkpoint_dir, method: str, difficulty: str, seed: int, settings: dict) -> Path:
     """The checkpoint of the policy `method` ends with (DAgger: its last round)."""
     dagger_round = settings["rounds"] if method in DAGGER_VARIANTS else None
@@ -134,8 +143,6 @@ def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, de
     Returns:
         The paths written (none if there are no DAgger checkpoints for this env).
     """
-    from plots import save_figure
-
     results_dir = Path(results_dir)
     found = _dagger_rounds(results_dir / "checkpoints", difficulty)
     if found is None:
@@ -180,8 +187,6 @@ def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, de
 
 
 def _plot_coverage(states, ends, difficulty, seed, path) -> None:
-    from plots import save_figure
-
     fig, axes = plt.subplots(1, len(ends), figsize=(3 * len(ends), 3.4), sharey=True)
     axes = np.atleast_1d(axes)
     bins = [np.linspace(-0.3, PIPE_WIDTH + 0.02, 40), np.linspace(0, 1, 40)]

@@ -15,8 +15,10 @@ matplotlib.use("Agg")  # files only, no window
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from checkpoints import CheckpointError  # noqa: E402
 from env.flappy import DIFFICULTIES, MAX_EPISODE_STEPS  # noqa: E402
 from methods import ABLATIONS, BASELINES, run_name, settings_for  # noqa: E402
+from pictures import plot_distribution_shift, save_figure  # noqa: E402
 from results import ResultsError, read_results, results_path  # noqa: E402
 
 LABELS = {"bc_reg": "BC regression", "bc_flow": "flow matching", "dagger": "DAgger",
@@ -175,8 +177,6 @@ def make_plots(results_dir) -> int:
     if not found:
         print(f"no results in {results_dir}; run e.g. `python main.py --method dagger --env hard` first")
         return 1
-    from pictures import plot_distribution_shift  # lazy: it loads checkpoints with torch
-
     written = []
     for difficulty in ("hard", "easy"):
         for name, plot in (("comparison", plot_comparison), ("dagger_curve", plot_dagger_curve),
@@ -185,15 +185,9 @@ def make_plots(results_dir) -> int:
             if plot(found, difficulty, path):
                 written.append(str(path))
         if ("dagger", difficulty) in found:
-            written += [str(p) for p in plot_distribution_shift(results_dir, difficulty)]
+            try:
+                written += [str(p) for p in plot_distribution_shift(results_dir, difficulty)]
+            except CheckpointError as err:
+                print(f"skipping the distribution-shift figure: {err}", file=sys.stderr)
     print("wrote " + ", ".join(written))
     return 0
-
-
-def save_figure(fig, path: Path) -> None:
-    """Save atomically: render to a temp file beside `path`, then rename."""
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.tight_layout()
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    tmp.replace(path)

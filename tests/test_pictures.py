@@ -36,3 +36,13 @@ def test_plot_draws_distribution_shift_and_coverage_from_dagger_checkpoints(tmp_
     for name in ("distribution_shift_hard.png", "coverage_hard.png"):
         image = iio.imread(tmp_path / name)
         assert image.ndim == 3 and image.shape[1] > image.shape[0], name
+
+
+def test_plot_names_a_corrupt_checkpoint_and_still_plots_the_rest(tmp_path, capsys):
+    assert main.main(["--method", "dagger", "--rounds", "2", "--episodes-per-round", "1",
+                      "--steps-per-round", "5", "--results-dir", str(tmp_path), *TINY]) == 0
+    (tmp_path / "checkpoints" / "dagger_hard_seed0_round2.pt").write_bytes(b"junk")
+    assert main.main(["--plot", "--results-dir", str(tmp_path)]) == 0
+    err = capsys.readouterr().err
+    assert "dagger_hard_seed0_round2.pt: not a readable checkpoint" in err
+    assert (tmp_path / "dagger_curve_hard.png").exists()
