@@ -12,11 +12,13 @@ import multiprocessing
 import os
 import platform
 import signal
+import threading
 import time
 
 import gymnasium
 import numpy
 import torch
+from tqdm.auto import tqdm
 
 from methods import run_method, run_name
 from results import results_path, summarise, with_episode_ci, write_results
@@ -66,10 +68,13 @@ class ResultsRecorder:
         write_results(self.path, meta, self.rows + summarise(self.rows))
 
 
-def _ignore_sigint() -> None:
+def _init_worker() -> None:
     # Ctrl-C goes to the parent, which terminates the pool; workers must not each print a
     # KeyboardInterrupt traceback.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # tqdm's default lock is a multiprocessing semaphore; a terminated worker would leak it
+    # and Python would warn about it at exit. A thread lock does, within one process.
+    tqdm.set_lock(threading.RLock())
 
 
 def _run_seed(job: dict) -> tuple[int, list[dict]]:
@@ -105,7 +110,7 @@ def run_seeds(method: str, difficulty: str, seeds: list[int], settings: dict, de
             run_method(seed=seed, on_row=on_row, progress=progress, **common)
         return
     jobs = [dict(common, seed=seed, threads=threads) for seed in seeds]
-    pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
+    pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_init_worker)
     try:
         for seed, rows in pool.imap_unordered(_run_seed, jobs):
             for row in rows:
