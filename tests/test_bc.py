@@ -17,6 +17,9 @@ class FixedPolicy(torch.nn.Module):
     def forward(self, states):
         return self.chunks[: len(states)]
 
+    def predict(self, states):  # BCPolicy.predict is forward too; either call is right
+        return self(states)
+
 
 def test_bc_loss_is_the_mean_squared_error():
     torch.manual_seed(0)

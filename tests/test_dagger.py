@@ -11,6 +11,7 @@ from chunks import ACTION_CHUNK
 from dagger import EXECUTE_STEPS, DeterministicExpert, rollout_and_relabel, rollout_episode
 from env.flappy import DOUBLE_GAP_CENTRES, FlappyBirdEnv
 from evaluation import rollout_batch
+from expert import Expert
 from policy import ChunkPolicy
 
 UPPER, LOWER = DOUBLE_GAP_CENTRES
@@ -222,3 +223,109 @@ def test_run_dagger_aggregates_every_round():
     assert [r["round"] for r in rows] == [1, 2, 3]
     samples = [r["n_samples"] for r in rows]
     assert samples[0] < samples[1] < samples[2], "each round adds data and keeps the old"
+
+
+
+class ConstantExpert(DeterministicExpert):
+    """Labels every state 0.123, so its labels are recognisable."""
+
+    def act(self, obs):
+        return 0.123
+
+
+class ShortEnv(gym.Wrapper):
+    """Truncates every episode after n steps."""
+
+    def __init__(self, env, n):
+        super().__init__(env)
+        self.n, self.k = n, 0
+
+    def reset(self, **kwargs):
+        self.k = 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.k += 1
+        return obs, reward, terminated, truncated or self.k >= self.n, info
+
+
+class DeviceSpyPolicy(ChunkPolicy):
+    """Records the device and dtype of every state tensor it is queried with."""
+
+    def __init__(self):
+        super().__init__()
+        self.seen = []
+
+    def get_action_chunk(self, state_tensor):
+        self.seen.append((state_tensor.device.type, state_tensor.dtype))
+        return np.full(ACTION_CHUNK, 0.5, np.float32)
+
+
+def test_rollout_episode_stores_float32_arrays():
+    _, _, states, _ = play()
+    bad = [type(s).__name__ + str(getattr(s, "dtype", "")) for s in states
+           if not (isinstance(s, np.ndarray) and s.dtype == np.float32 and s.shape == (4,))]
+    assert not bad, f"stored states must be float32 (4,) arrays (obs.copy()), got {bad[0]}"
+
+
+def test_rollout_and_relabel_uses_the_given_env_and_expert():
+    env = SpyEnv(FlappyBirdEnv("hard"))
+    states, actions = rollout_and_relabel(ScriptedPolicy(), "hard", 2, seed=0, env=env,
+                                          expert=ConstantExpert())
+    assert len(env.actions) > 0, (
+        "rollout_and_relabel did not play in the env it was given (the beta ablation passes a "
+        "wrapped one): pass env on to rollout_episode")
+    np.testing.assert_allclose(actions, 0.123, rtol=0, atol=1e-7, err_msg=(
+        "the labels are not the given expert's (the dagger_stochastic ablation passes "
+        "expert.Expert): pass expert=expert on to rollout_episode"))
+
+
+def test_rollout_and_relabel_puts_float32_states_on_the_device():
+    policy = DeviceSpyPolicy()
+    rollout_and_relabel(policy, "hard", 1, seed=0, device="meta")
+    assert policy.seen and all(seen == ("meta", torch.float32) for seen in policy.seen), (
+        f"the policy was queried with {policy.seen[0]}: pass device on to rollout_episode and "
+        "make the state a float32 tensor on it")
+
+
+def test_rollout_and_relabel_windows_with_the_given_chunk_length():
+    states, actions = rollout_and_relabel(ScriptedPolicy(gap_index=2), "hard", 1, seed=10,
+                                          action_chunk=10)
+    _, _, ep_states, ep_labels = play(ScriptedPolicy(gap_index=2), seed=10)
+    assert actions.shape == (len(ep_states) - 10 + 1, 10), (
+        f"with action_chunk=10 expected {len(ep_states) - 9} chunks of 10, got {actions.shape}: "
+        "pass action_chunk on to window_chunks")
+    np.testing.assert_allclose(actions[-1], ep_labels[-10:], rtol=0, atol=1e-7)
+
+
+def test_rollout_and_relabel_drops_episodes_shorter_than_a_chunk():
+    states, actions = rollout_and_relabel(ScriptedPolicy(), "hard", 2, seed=0,
+                                          env=ShortEnv(FlappyBirdEnv("hard"), 5))
+    assert states.shape == (0, 4) and actions.shape == (0, ACTION_CHUNK), (
+        f"episodes of 5 steps give no windows; expected shapes (0, 4) and (0, {ACTION_CHUNK}), "
+        f"got {states.shape} and {actions.shape}")
+    states, actions = rollout_and_relabel(ScriptedPolicy(), "hard", 2, seed=0,
+                                          env=ShortEnv(FlappyBirdEnv("hard"), 25))
+    assert states.shape == (12, 4) and actions.shape == (12, ACTION_CHUNK), (
+        "two 25-step episodes give 6 windows each")
+
+
+def test_deterministic_expert_is_expert_always_choosing_gap_one():
+    class GapOneCoin:  # expert.Expert picks gap 1 when rng.random() < 0.5
+        def random(self):
+            return 0.0
+
+    _, _, states, _ = play(ScriptedPolicy(gap_index=2), seed=0)
+    reference = Expert()
+    reference.rng = GapOneCoin()
+    deterministic = DeterministicExpert()
+    np.testing.assert_allclose([deterministic.act(s) for s in states],
+                               [reference.act(s) for s in states], rtol=0, atol=1e-9, err_msg=(
+        "DeterministicExpert must act exactly like expert.Expert with a coin that always says "
+        "gap 1: set raw_target and let the given _smooth_target line smooth it"))
+    expert = DeterministicExpert()  # default smoothing 0.2
+    expert.act(np.array([0.5, UPPER, LOWER, expert.commit_dist + 0.05], np.float32))
+    near = expert.act(np.array([0.5, UPPER, LOWER, expert.commit_dist - 0.05], np.float32))
+    assert near == pytest.approx(0.2 * 0.5 * (UPPER + LOWER) + 0.8 * UPPER, abs=1e-6), (
+        "the committed target must still be smoothed (EMA) like Expert's")

@@ -95,3 +95,65 @@ def test_get_action_chunk_returns_one_numpy_chunk():
     chunk = FlowMatchingPolicy().get_action_chunk(torch.rand(1, 4))
     assert isinstance(chunk, np.ndarray) and chunk.shape == (20,)
     assert (chunk >= 0).all() and (chunk <= 1).all()
+
+class ParamVelocity(torch.nn.Module):
+    """A constant velocity with one learnable parameter: shows whether gradients reach the model."""
+
+    def __init__(self, action_chunk=20):
+        super().__init__()
+        self.action_chunk = action_chunk
+        self.offset = torch.nn.Parameter(torch.tensor(0.3))
+
+    def forward(self, x_t, t, states):
+        return torch.zeros_like(x_t) + self.offset
+
+
+def test_flow_loss_has_gradients():
+    model = ParamVelocity()
+    loss = flow_matching_loss(model, torch.rand(64, 4), torch.rand(64, 20))
+    assert loss.requires_grad, (
+        "flow_matching_loss returned a loss with no graph: do not detach the prediction or "
+        "compute it under torch.no_grad, or train_flow cannot call loss.backward()")
+    loss.backward()
+    assert model.offset.grad is not None and model.offset.grad.abs() > 0, (
+        "no gradient reached the model's parameters")
+
+
+def test_flow_draws_noise_and_time_on_the_states_device():
+    # "meta" tensors stand in for a GPU: a tensor drawn without device= lands on the CPU.
+    states, actions = torch.rand(8, 4, device="meta"), torch.rand(8, 20, device="meta")
+    spy = SpyVelocity()
+    try:
+        flow_matching_loss(spy, states, actions)
+    except RuntimeError as e:
+        pytest.fail(f"flow_matching_loss mixed devices ({e}): draw x0 and t on states.device "
+                    "(torch.randn_like, torch.rand(..., device=...))")
+    x_t, t, _ = spy.calls[0]
+    assert x_t.device == states.device and t.device == states.device, (
+        "flow_matching_loss must draw x0 and t on states.device")
+    spy = SpyVelocity()
+    out = euler_sample(spy, states, num_steps=2)
+    assert all(x.device == states.device and tt.device == states.device for x, tt, _ in spy.calls), (
+        "euler_sample must draw the noise and build t on states.device")
+    assert out.device == states.device
+
+
+def test_euler_sample_uses_the_models_chunk_length():
+    out = euler_sample(SpyVelocity(action_chunk=8), torch.rand(3, 4), num_steps=2)
+    assert out.shape == (3, 8), (
+        f"got shape {tuple(out.shape)}: draw the noise with shape (B, model.action_chunk), "
+        "not a hard-coded chunk length")
+
+
+def test_flow_does_not_reseed_the_global_generator():
+    states, actions = torch.rand(16, 4), torch.rand(16, 20)
+    spy = SpyVelocity()
+    flow_matching_loss(spy, states, actions)
+    flow_matching_loss(spy, states, actions)
+    assert not torch.equal(spy.calls[0][1], spy.calls[1][1]), (
+        "two calls of flow_matching_loss drew the same t: do not call torch.manual_seed inside it")
+    spy = SpyVelocity()
+    euler_sample(spy, states, 1)
+    euler_sample(spy, states, 1)
+    assert not torch.equal(spy.calls[0][0], spy.calls[1][0]), (
+        "two calls of euler_sample started from the same noise: do not call torch.manual_seed inside it")

@@ -1,11 +1,13 @@
 """Apply known-wrong solutions to a temporary copy and check the autograder rejects each.
 
-    python -m tools.mutation_check          # all mutants
+    python -m tools.mutation_check          # all mutants and variants
     python -m tools.mutation_check bc       # only those of bc.py
 
 Every mutant is one mistake students make (the list in the autograder issue). The
-reference must pass its autograder file, and every mutant must fail it. Prints
-`killed K/N` and exits 1 if any mutant survives or the reference fails.
+reference must pass its autograder file, and every mutant must fail it. Every variant is a
+*correct* solution written differently from the reference; it must pass, so that the
+autograder grades what the code does, not how it is spelled. Prints `killed K/N` and
+`variants passed P/Q`, and exits 1 unless all mutants fail and all variants pass.
 """
 
 from __future__ import annotations
@@ -57,6 +59,66 @@ MUTANTS = [
  ("flow.py", "    return from_flow_space(x).clamp(0.0, 1.0)", "    return x.clamp(0.0, 1.0)", "euler no unscale"),
  ("flow.py", "    dt = 1.0 / num_steps", "    dt = 1.0 / (num_steps + 1)", "euler dt"),
  ("flow.py", "        t = torch.full((states.shape[0],), i * dt, device=states.device)", "        t = torch.full((states.shape[0],), (i + 1) * dt, device=states.device)", "euler t shifted"),
+ # Found by a review that tried 101 further wrong solutions; each one survived the
+ # autograder until a test was added for it.
+ ('flow.py', '    predicted = model(x_t, t, states)                        # (B, T)', '    predicted = model(x_t, t, states).detach()', 'flow detach prediction'),
+ ('flow.py', '    predicted = model(x_t, t, states)                        # (B, T)', '    with torch.no_grad():\n        predicted = model(x_t, t, states)', 'flow no_grad'),
+ ('flow.py', '    t = torch.rand(x1.shape[0], device=x1.device)            # (B,)', '    t = torch.rand(x1.shape[0])', 'flow t on CPU (no device)'),
+ ('flow.py', '    x0 = torch.randn_like(x1)                                # (B, T)', '    x0 = torch.randn(x1.shape)', 'flow x0 on CPU (no device)'),
+ ('flow.py', '    x = torch.randn(states.shape[0], model.action_chunk, device=states.device)  # (B, T)', '    x = torch.randn(states.shape[0], model.action_chunk)', 'euler noise on CPU (no device)'),
+ ('flow.py', '        t = torch.full((states.shape[0],), i * dt, device=states.device)    # (B,)', '        t = torch.full((states.shape[0],), i * dt)', 'euler t on CPU (no device)'),
+ ('flow.py', '    x = torch.randn(states.shape[0], model.action_chunk, device=states.device)  # (B, T)', '    x = torch.randn(states.shape[0], 20, device=states.device)', 'euler hard-coded chunk 20'),
+ ('dagger.py', '        ep_states.append(obs.copy())', '        ep_states.append(obs.astype(np.float64))', 'states as float64'),
+ ('dagger.py', '        ep_states.append(obs.copy())', '        ep_states.append(obs.tolist())', 'states as python lists'),
+ ('dagger.py', '        ep_states, ep_expert_actions = rollout_episode(env, policy, seed + ep, action_chunk,\n                                                       device, expert=expert)', '        ep_states, ep_expert_actions = rollout_episode(env, policy, seed + ep, action_chunk, device)', 'expert argument not passed on'),
+ ('dagger.py', '        ep_states, ep_expert_actions = rollout_episode(env, policy, seed + ep, action_chunk,\n                                                       device, expert=expert)', '        ep_states, ep_expert_actions = rollout_episode(FlappyBirdEnv(difficulty, pipe_speed=pipe_speed), policy, seed + ep, action_chunk, device, expert=expert)', 'env argument ignored (new env per episode)'),
+ ('dagger.py', '        ep_states, ep_expert_actions = rollout_episode(env, policy, seed + ep, action_chunk,\n                                                       device, expert=expert)', '        ep_states, ep_expert_actions = rollout_episode(env, policy, seed + ep, action_chunk, expert=expert)', 'device not passed on'),
+ ('dagger.py', '            state_t = torch.as_tensor(obs, dtype=torch.float32, device=device).unsqueeze(0)', '            state_t = torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0)', 'state tensor on CPU (no device)'),
+ ('dagger.py', '        ep_pairs = window_chunks(ep_states, ep_expert_actions, action_chunk)\n        states += ep_pairs[0]\n        actions += ep_pairs[1]', '        ep_pairs = window_chunks(ep_states, ep_expert_actions)\n        states += ep_pairs[0]\n        actions += ep_pairs[1]', 'window ignores action_chunk'),
+ ('dagger.py', '    return stack_pairs(states, actions, action_chunk)\n    # END', '    return np.array(states, dtype=np.float32), np.array(actions, dtype=np.float32)\n    # END', 'np.array without reshape (empty -> (0,))'),
+ ('dagger.py', '            raw_target = float(gap1_y)', '            return float(gap1_y)', 'det expert skips smoothing'),
+ ('flow.py', '    x1 = to_flow_space(action_chunks)                        # (B, T)', '    torch.manual_seed(0)\n    x1 = to_flow_space(action_chunks)', 'flow loss reseeds torch'),
+ ('flow.py', '    dt = 1.0 / num_steps', '    torch.manual_seed(0)\n    dt = 1.0 / num_steps', 'euler reseeds torch'),
+ ('dagger.py', '        ep_pairs = window_chunks(ep_states, ep_expert_actions, action_chunk)\n        states += ep_pairs[0]\n        actions += ep_pairs[1]', '        labels = np.asarray(ep_expert_actions, dtype=np.float32)\n        windows = np.lib.stride_tricks.sliding_window_view(labels, action_chunk)\n        states += list(ep_states[:len(windows)])\n        actions += list(windows)', 'sliding_window_view (fails on short episodes)'),
+]
+
+# (file, exact reference text, a correct alternative, name)
+VARIANTS = [
+ ('bc.py', '    return ((predicted - action_chunks) ** 2).mean()', '    return torch.nn.functional.mse_loss(predicted, action_chunks)', 'bc F.mse_loss'),
+ ('bc.py', '    return ((predicted - action_chunks) ** 2).mean()', '    return torch.nn.MSELoss()(predicted, action_chunks)', 'bc nn.MSELoss'),
+ ('bc.py', '    return ((predicted - action_chunks) ** 2).mean()', '    return ((action_chunks - predicted) ** 2).mean(dim=1).mean()', 'bc mean of row means'),
+ ('bc.py', '    return ((predicted - action_chunks) ** 2).mean()', '    diff = predicted - action_chunks\n    diff.pow_(2)\n    return diff.mean()', 'bc in-place pow_ on fresh tensor'),
+ ('bc.py', '    return ((predicted - action_chunks) ** 2).mean()', '    return torch.mean(torch.square(predicted - action_chunks), dim=(0, 1))', 'bc torch.square dims'),
+ ('flow.py', '    t = torch.rand(x1.shape[0], device=x1.device)            # (B,)\n    x_t = (1.0 - t[:, None]) * x0 + t[:, None] * x1          # (B, T)\n    predicted = model(x_t, t, states)                        # (B, T)', '    t = torch.rand(x1.shape[0], 1, device=x1.device)\n    x_t = (1.0 - t) * x0 + t * x1\n    predicted = model(x_t, t.squeeze(1), states)', 'flow t (B,1) squeezed for model'),
+ ('flow.py', '    x0 = torch.randn_like(x1)                                # (B, T)\n    t = torch.rand(x1.shape[0], device=x1.device)            # (B,)', '    t = torch.rand(x1.shape[0], device=states.device)\n    x0 = torch.randn_like(action_chunks)', 'flow t drawn before x0'),
+ ('flow.py', '    return ((predicted - (x1 - x0)) ** 2).mean()', '    return torch.nn.functional.mse_loss(predicted, x1 - x0)', 'flow F.mse_loss'),
+ ('flow.py', '    x_t = (1.0 - t[:, None]) * x0 + t[:, None] * x1          # (B, T)', '    x_t = x0 + t.view(-1, 1) * (x1 - x0)', 'flow x_t = x0 + t (x1 - x0)'),
+ ('flow.py', '    t = torch.rand(x1.shape[0], device=x1.device)            # (B,)', '    t = torch.rand_like(x1[:, 0])', 'flow rand_like column'),
+ ('flow.py', '    x0 = torch.randn_like(x1)                                # (B, T)', '    x0 = torch.randn(x1.shape, device=x1.device, dtype=x1.dtype)', 'flow randn with shape'),
+ ('flow.py', '    return from_flow_space(x).clamp(0.0, 1.0)', '    return from_flow_space(x.clamp(-1.0, 1.0))', 'euler clamp in flow space'),
+ ('flow.py', '        x = x + dt * model(x, t, states)', '        x += dt * model(x, t, states)', 'euler in-place update'),
+ ('flow.py', '    for i in range(num_steps):\n        t = torch.full((states.shape[0],), i * dt, device=states.device)    # (B,)', '    for tv in torch.linspace(0, 1, num_steps + 1)[:-1]:\n        t = tv.expand(states.shape[0]).to(states.device)', 'euler linspace[:-1]'),
+ ('flow.py', '        t = torch.full((states.shape[0],), i * dt, device=states.device)    # (B,)\n        x = x + dt * model(x, t, states)', '        t = torch.ones(len(states), device=states.device) * i / num_steps\n        x = x + model(x, t, states) / num_steps', 'euler divide by num_steps'),
+ ('flow.py', '    return from_flow_space(x).clamp(0.0, 1.0)', '    return torch.clamp(0.5 * x + 0.5, min=0.0, max=1.0)', 'euler manual unscale'),
+ ('dagger.py', '            raw_target = float(gap1_y)', '            if self._committed_gap is None:\n                self._committed_gap = float(gap1_y)\n            raw_target = self._committed_gap', 'det expert via _committed_gap'),
+ ('dagger.py', '            raw_target = float(gap1_y)', '            raw_target = gap1_y', 'det expert no float()'),
+ ('dagger.py', '            raw_target = float(gap1_y)', '            raw_target = float(max(gap1_y, gap2_y))', 'det expert max (upper)'),
+ ('dagger.py', '            raw_target = float(gap1_y)', '            raw_target = float(obs[1])', 'det expert obs[1]'),
+ ('dagger.py', '    expert.reset()\n', '    expert.reset(seed=seed)\n', 'expert.reset(seed=seed)'),
+ ('dagger.py', '        ep_states, ep_expert_actions = rollout_episode(env, policy, seed + ep, action_chunk,\n                                                       device, expert=expert)', '        expert.reset()\n        ep_states, ep_expert_actions = rollout_episode(env, policy, seed + ep, action_chunk,\n                                                       device, expert=expert)', 'extra reset in rollout_and_relabel'),
+ ('dagger.py', '    while not done:\n        if t % EXECUTE_STEPS == 0:\n            state_t = torch.as_tensor(obs, dtype=torch.float32, device=device).unsqueeze(0)\n            chunk = policy.get_action_chunk(state_t)  # (action_chunk,)\n        ep_states.append(obs.copy())\n        ep_expert_actions.append(expert.act(obs))\n        action = chunk[t % EXECUTE_STEPS]\n        obs, _, terminated, truncated, _ = env.step(np.array([action], dtype=np.float32))\n        done = terminated or truncated\n        t += 1\n', '    for t in range(10 ** 9):\n        if t % EXECUTE_STEPS == 0:\n            state_t = torch.as_tensor(obs, dtype=torch.float32, device=device).unsqueeze(0)\n            chunk = policy.get_action_chunk(state_t)  # (action_chunk,)\n        ep_states.append(obs.copy())\n        ep_expert_actions.append(expert.act(obs))\n        action = chunk[t % EXECUTE_STEPS]\n        obs, _, terminated, truncated, _ = env.step(np.array([action], dtype=np.float32))\n        if terminated or truncated:\n            break\n', 'for-loop with break'),
+ ('dagger.py', '        ep_states.append(obs.copy())\n        ep_expert_actions.append(expert.act(obs))', '        ep_expert_actions.append(expert.act(obs))\n        ep_states.append(np.array(obs, dtype=np.float32))', 'label first, np.array copy'),
+ ('dagger.py', '        ep_states.append(obs.copy())\n        ep_expert_actions.append(expert.act(obs))', '        ep_states.append(np.copy(obs))\n        ep_expert_actions.append(expert.act(ep_states[-1]))', 'np.copy, label stored copy'),
+ ('dagger.py', '    return ep_states, ep_expert_actions\n    # END', '    return np.array(ep_states), np.array(ep_expert_actions)\n    # END', 'rollout_episode returns arrays'),
+ ('dagger.py', '        obs, _, terminated, truncated, _ = env.step(np.array([action], dtype=np.float32))', '        obs, _, terminated, truncated, _ = env.step([action])', 'env.step([action])'),
+ ('dagger.py', '        obs, _, terminated, truncated, _ = env.step(np.array([action], dtype=np.float32))', '        obs, _, terminated, truncated, _ = env.step(np.float32(action))', 'env.step(scalar)'),
+ ('dagger.py', '            state_t = torch.as_tensor(obs, dtype=torch.float32, device=device).unsqueeze(0)', '            state_t = torch.from_numpy(obs).to(device)[None]', 'torch.from_numpy state'),
+ ('dagger.py', '            state_t = torch.as_tensor(obs, dtype=torch.float32, device=device).unsqueeze(0)', '            state_t = torch.tensor(obs, device=device)', 'state_t shape (4,)'),
+ ('dagger.py', '        if t % EXECUTE_STEPS == 0:\n', '        if len(ep_states) % EXECUTE_STEPS == 0:\n', 'requery by len(ep_states)'),
+ ('dagger.py', '        ep_pairs = window_chunks(ep_states, ep_expert_actions, action_chunk)\n        states += ep_pairs[0]\n        actions += ep_pairs[1]', '        ep_pairs = window_chunks(ep_states, ep_expert_actions, action_chunk)\n        states += ep_states[:len(ep_pairs[1])]\n        actions += ep_pairs[1]', 'states sliced to window count'),
+ ('dagger.py', '    states, actions = [], []\n    for ep in range(num_episodes):\n        ep_states, ep_expert_actions = rollout_episode(env, policy, seed + ep, action_chunk,\n                                                       device, expert=expert)\n        ep_pairs = window_chunks(ep_states, ep_expert_actions, action_chunk)\n        states += ep_pairs[0]\n        actions += ep_pairs[1]\n    return stack_pairs(states, actions, action_chunk)\n', '    parts = []\n    for ep in range(num_episodes):\n        ep_states, ep_expert_actions = rollout_episode(env, policy, seed + ep, action_chunk,\n                                                       device, expert=expert)\n        parts.append(stack_pairs(*window_chunks(ep_states, ep_expert_actions, action_chunk), action_chunk))\n    return (np.concatenate([p[0] for p in parts] + [np.zeros((0, 4), np.float32)]),\n            np.concatenate([p[1] for p in parts] + [np.zeros((0, action_chunk), np.float32)]))\n', 'per-episode arrays concatenated'),
+ ('dagger.py', '        ep_pairs = window_chunks(ep_states, ep_expert_actions, action_chunk)\n        states += ep_pairs[0]\n        actions += ep_pairs[1]', '        n = len(ep_states) - action_chunk + 1\n        for i in range(max(n, 0)):\n            states.append(ep_states[i])\n            actions.append(np.asarray(ep_expert_actions[i:i + action_chunk], dtype=np.float32))', 'hand-written windowing'),
+ ("bc.py", "    predicted = policy(states)  # (B, T)", "    predicted = policy.predict(states)", "bc via predict"),
 ]
 
 
@@ -67,31 +129,53 @@ def grade(tree: Path, test_file: str) -> bool:
     return result.returncode == 0
 
 
+def apply_each(tree: Path, changes: list):
+    """Grade `tree` with each change applied on its own; yields (label, passed) in order.
+
+    Raises:
+        ValueError: a change's reference text is not found exactly once.
+    """
+    for file_name, old, new, label in changes:
+        path = tree / file_name
+        reference = path.read_text()
+        if reference.count(old) != 1:
+            raise ValueError(f"{label!r}: its reference text is not found once in {file_name}; "
+                             f"update tools/mutation_check.py")
+        path.write_text(reference.replace(old, new))
+        try:
+            passed = grade(tree, AUTOGRADER[file_name])
+        finally:
+            path.write_text(reference)
+        yield label, passed
+
+
 def main(only: list[str]) -> int:
     mutants = [m for m in MUTANTS if not only or Path(m[0]).stem in only]
+    variants = [v for v in VARIANTS if not only or Path(v[0]).stem in only]
     with tempfile.TemporaryDirectory() as tmp:
         tree = Path(tmp) / "tree"
         tree.mkdir()
         copy_project(tree)
-        for name in sorted({m[0] for m in mutants}):
+        for name in sorted({m[0] for m in mutants + variants}):
             if not grade(tree, AUTOGRADER[name]):
                 print(f"the reference {name} fails {AUTOGRADER[name]}; fix that first")
                 return 1
-        killed = 0
-        for file_name, old, new, label in mutants:
-            path = tree / file_name
-            reference = path.read_text()
-            if reference.count(old) != 1:
-                print(f"mutant {label!r}: its reference text is not found once in {file_name}; "
-                      f"update tools/mutation_check.py")
-                return 1
-            path.write_text(reference.replace(old, new))
-            survived = grade(tree, AUTOGRADER[file_name])
-            path.write_text(reference)
-            killed += not survived
-            print(f"{'SURVIVED' if survived else 'killed  '} {file_name}: {label}", flush=True)
+        try:
+            killed = 0
+            for (file_name, *_), (label, survived) in zip(mutants, apply_each(tree, mutants)):
+                killed += not survived
+                print(f"{'SURVIVED' if survived else 'killed  '} {file_name}: {label}", flush=True)
+            passed = 0
+            for (file_name, *_), (label, ok) in zip(variants, apply_each(tree, variants)):
+                passed += ok
+                print(f"{'passed  ' if ok else 'REJECTED'} {file_name}: correct variant {label}",
+                      flush=True)
+        except ValueError as err:
+            print(f"mutant or variant {err}")
+            return 1
     print(f"killed {killed}/{len(mutants)}")
-    return 0 if killed == len(mutants) else 1
+    print(f"variants passed {passed}/{len(variants)}")
+    return 0 if killed == len(mutants) and passed == len(variants) else 1
 
 
 if __name__ == "__main__":
