@@ -125,6 +125,8 @@ def test_flow_draws_noise_and_time_on_the_states_device():
     spy = SpyVelocity()
     try:
         flow_matching_loss(spy, states, actions)
+    except NotImplementedError:
+        raise
     except RuntimeError as e:
         pytest.fail(f"flow_matching_loss mixed devices ({e}): draw x0 and t on states.device "
                     "(torch.randn_like, torch.rand(..., device=...))")

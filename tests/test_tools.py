@@ -227,7 +227,10 @@ def by_problem(results):
 
 EULER_TESTS = {"test_euler_sample_integrates_forward_in_num_steps",
                "test_euler_sample_clamps_to_the_action_range",
-               "test_get_action_chunk_returns_one_numpy_chunk"}
+               "test_get_action_chunk_returns_one_numpy_chunk",
+               "test_flow_draws_noise_and_time_on_the_states_device",
+               "test_euler_sample_uses_the_models_chunk_length",
+               "test_flow_does_not_reseed_the_global_generator"}
 
 
 def test_grade_scores_broken_files_per_test_and_still_grades_the_rest(tmp_path):
@@ -250,8 +253,9 @@ def test_grade_scores_broken_files_per_test_and_still_grades_the_rest(tmp_path):
             assert test["score"] == 0 and test["output"].startswith("timed out after 2 s")
         else:
             assert test["score"] == test["max_score"], test["output"]
-    # P2 keeps 3 of its 6 graded tests: half its 2 points; P1 and P3 score nothing.
-    assert json.loads((tmp_path / "results.json").read_text())["score"] == pytest.approx(1.0)
+    # P2 keeps its tests that do not call euler_sample; P1 and P3 score nothing.
+    kept = 2 * (len(tests["P2"]) - len(EULER_TESTS)) / len(tests["P2"])
+    assert json.loads((tmp_path / "results.json").read_text())["score"] == pytest.approx(kept)
 
 
 def test_grade_stops_a_problem_past_its_limit_and_keeps_the_tests_that_finished(tmp_path):
