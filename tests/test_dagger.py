@@ -213,7 +213,7 @@ def test_deterministic_expert_commits_to_gap_one_every_time():
         near = expert.act(np.array([0.5, UPPER, LOWER, expert.commit_dist - 0.05], np.float32))
         assert near == pytest.approx(UPPER, abs=1e-6), (
             f"once committed the DeterministicExpert must target gap 1 ({UPPER}), got {near:.3f}: "
-            f"set raw_target = float(gap1_y), never gap 2, a random gap or the midpoint")
+            f"the raw target is the upper gap on every pipe, never gap 2, a random gap or the midpoint")
         assert isinstance(near, float)
 
 
