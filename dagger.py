@@ -75,7 +75,8 @@ def rollout_episode(env: FlappyBirdEnv, policy, seed: int, action_chunk: int = A
         env: a FlappyBirdEnv (or a wrapper of one).
         policy: a ChunkPolicy (bc.BCPolicy, flow.FlowMatchingPolicy, ...).
         seed: reset the env with `env.reset(seed=seed)`.
-        action_chunk: length of the policy's chunks.
+        action_chunk: length of the policy's chunks. Only EXECUTE_STEPS (< action_chunk) of
+            each chunk are executed; the re-query interval is EXECUTE_STEPS, not this.
         device: where the policy lives; put the state tensor there.
         expert: the labeller (default: a new DeterministicExpert). Call `expert.reset()`
             before the episode: it remembers the last pipe and its smoothed target.
@@ -122,6 +123,7 @@ def rollout_and_relabel(policy, difficulty: str, num_episodes: int,
     expert, on env seed `seed + ep`, then window each episode exactly like the expert demonstrations
     (`chunks.window_chunks`): pair i is (ep_states[i], ep_expert_actions[i:i + action_chunk]),
     and an episode of T steps gives T - action_chunk + 1 pairs (none if T < action_chunk).
+    `chunks.stack_pairs` turns the pairs into the returned arrays, also when there are none.
 
     Args:
         policy: the current ChunkPolicy.

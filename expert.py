@@ -116,7 +116,7 @@ def collect_expert_data(difficulty: str, num_episodes: int, seed: int,
         done = False
         while not done:
             action = expert.act(obs)
-            ep_states.append(obs)
+            ep_states.append(obs.copy())  # some envs reuse one observation buffer
             ep_actions.append(action)
             obs, _, terminated, truncated, _ = env.step(np.array([action], dtype=np.float32))
             done = terminated or truncated

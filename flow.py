@@ -226,7 +226,8 @@ def euler_sample(model: FlowMatchingPolicy, states: torch.Tensor, num_steps: int
 
     Returns:
         float32 (B, T) action chunks in [0, 1]. Pitfalls: time runs forwards from 0 (noise)
-        to 1 (data), never backwards; the last model call is at t = 1 - dt, not t = 1.
+        to 1 (data), never backwards; the last model call is at t = 1 - dt, not t = 1;
+        create x and t on `states.device` (the policy may live on a GPU); do not reseed.
     """
     # BEGIN SOLUTION
     dt = 1.0 / num_steps

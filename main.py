@@ -39,14 +39,14 @@ def positive_int(text: str) -> int:
     return value
 
 
-def nonnegative_int(text: str) -> int:
-    """argparse type: an integer >= 0 (env seeds must not be negative)."""
+def seed_int(text: str) -> int:
+    """argparse type: a training seed, an integer in [0, 2**32 - 1] (what numpy accepts)."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer")
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be at least 0, got {value}")
+    if not 0 <= value < 2 ** 32:
+        raise argparse.ArgumentTypeError(f"must be between 0 and 2**32 - 1, got {value}")
     return value
 
 
@@ -113,9 +113,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="plot whatever results (and checkpoints) exist in --results-dir")
     parser.add_argument("--env", choices=DIFFICULTIES, default="hard",
                         help="easy: single-gap pipes; hard: single- and double-gap pipes alternate")
-    parser.add_argument("--seed", type=nonnegative_int, default=0,
+    parser.add_argument("--seed", type=seed_int, default=0,
                         help="training seed; demo, rollout and evaluation env seeds derive from it")
-    parser.add_argument("--seeds", type=nonnegative_int, nargs="+", metavar="SEED",
+    parser.add_argument("--seeds", type=seed_int, nargs="+", metavar="SEED",
                         help="several training seeds: per-seed rows plus their mean and a 95%% "
                              "t-interval, in one results file (overrides --seed)")
     parser.add_argument("--workers", type=positive_int, default=None,
@@ -164,11 +164,15 @@ def main(argv=None) -> int:
         return make_plots(args.results_dir)
     if not (args.method or args.ablations or args.render):
         parser.error("choose a --method, --ablations, --render METHOD or --plot")
+    if args.results_dir.exists() and not args.results_dir.is_dir():
+        parser.error(f"--results-dir {args.results_dir} is a file, not a folder")
     if args.device == "cuda" and not torch.cuda.is_available():
         parser.error("--device cuda: no CUDA device is available here; use --device cpu")
     use_cuda = args.device == "cuda" or (args.device == "auto" and torch.cuda.is_available())
     device = torch.device("cuda" if use_cuda else "cpu")
     seeds = sorted(set(args.seeds)) if args.seeds else [args.seed]
+    if args.render:
+        seeds = seeds[:1]  # one episode of one policy
     workers = args.workers or default_workers(len(seeds))
     threads = args.threads or (threads_per_worker(workers) if len(seeds) > 1 else 1)
     overrides = {"rounds": args.rounds, "episodes_per_round": args.episodes_per_round,
@@ -216,11 +220,19 @@ def main(argv=None) -> int:
                 else:
                     train()
             except KeyboardInterrupt:
-                print(f"interrupted; {recorder.path} keeps the {len(recorder.rows)} finished "
-                      f"evaluation(s)", file=sys.stderr)
+                if recorder.rows:
+                    print(f"interrupted; {recorder.path} keeps the {len(recorder.rows)} finished "
+                          f"evaluation(s)", file=sys.stderr)
+                else:
+                    print(f"interrupted before the first evaluation; {recorder.path} is unchanged",
+                          file=sys.stderr)
                 return 130
     except CheckpointError as err:
         print(f"error: {err}", file=sys.stderr)
+        return 1
+    except NotImplementedError as err:  # a student blank not filled in yet
+        print(f"error: not implemented yet: {err}; the autograder file of that problem "
+              f"(e.g. python -m pytest tests/test_bc.py) checks it", file=sys.stderr)
         return 1
     if args.ablations:
         from plots import plot_ablations

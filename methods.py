@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import sys
 
 import torch
 
@@ -136,20 +137,23 @@ def _run_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row, 
                 checkpoint_dir, resume, config) -> list[dict]:
     """run_dagger with this method's variant, saving a checkpoint after every round."""
     name = config["run"]
+    snapshot = None
     if resume:
         snapshot = _last_snapshot(checkpoint_dir, name, difficulty, seed, settings["rounds"], config)
-    else:
-        snapshot = None
-        # A fresh run replaces an earlier one: drop its rounds, so none can be resumed into.
-        if checkpoint_dir is not None:
-            last = checkpoint_path(checkpoint_dir, name, difficulty, seed, 0)
-            for stale in last.parent.glob(last.name.replace("_round0.pt", "_round*.pt")):
-                stale.unlink()
+        if snapshot is None:
+            print(f"{name} {difficulty} seed {seed}: no saved round to resume from; starting at "
+                  f"round 1", file=sys.stderr)
     for row in snapshot["rows"] if snapshot else []:
         on_row(row)
 
     def on_round(row: dict, state: dict) -> None:
         if checkpoint_dir is not None:
+            if state["round"] == 1:
+                # A fresh run replaces an earlier one once it has a round of its own: drop
+                # the earlier rounds, so that none of them can be resumed into.
+                first = checkpoint_path(checkpoint_dir, name, difficulty, seed, 1)
+                for stale in first.parent.glob(first.name.replace("_round1.pt", "_round*.pt")):
+                    stale.unlink()
             # The data first: a round whose checkpoint exists always has its data too.
             save_data(data_path(checkpoint_dir, name, difficulty, seed), state["states"],
                       state["actions"], state["round"])

@@ -19,7 +19,8 @@ import imageio.v3 as iio  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from checkpoints import checkpoint_path, data_path, load_checkpoint, load_policy  # noqa: E402
+from checkpoints import (checkpoint_path, data_path, load_checkpoint, load_data,  # noqa: E402
+                         load_policy)
 from chunks import EXECUTE_STEPS  # noqa: E402
 from env.flappy import (DOUBLE_GAP_CENTRES, GAP_HALF_HEIGHT, PIPE_SPACING,  # noqa: E402
                         PIPE_WIDTH)
@@ -174,10 +175,9 @@ def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, de
     written = [results_dir / f"distribution_shift_{difficulty}.png"]
     save_figure(fig, written[0])
 
-    data = results_dir / "checkpoints" / f"dagger_{difficulty}_seed{seed}_data.npz"
+    data = data_path(results_dir / "checkpoints", "dagger", difficulty, seed)
     if data.exists():
-        with np.load(data, allow_pickle=False) as saved:
-            states = saved["states"]
+        states, _ = load_data(data, config["round"])
         # The aggregate is demos, then each round's rollouts, in order; rows say where each ends.
         ends = [int(row["n_samples"]) for row in config["rows"]]
         if ends[-1] == len(states):

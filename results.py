@@ -165,6 +165,7 @@ def write_results(path, meta: dict, rows: list[dict]) -> None:
     try:
         with os.fdopen(fd, "w") as f:
             f.write("\n".join(lines) + "\n")
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; a results file is an ordinary file
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

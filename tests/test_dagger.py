@@ -217,13 +217,15 @@ def test_deterministic_expert_commits_to_gap_one_every_time():
         assert isinstance(near, float)
 
 
-def test_run_dagger_aggregates_every_round():
+def test_run_dagger_aggregates_every_round(monkeypatch):
+    # Problem 1's bc_loss is replaced by a plain MSE, so this grades Problem 3 alone.
+    import bc
+    monkeypatch.setattr(bc, "bc_loss", lambda policy, s, a: ((policy(s) - a) ** 2).mean())
     rows = dagger.run_dagger("hard", rounds=3, demo_episodes=1, episodes_per_round=1, eval_episodes=2,
                              steps=2, steps_per_round=2)
     assert [r["round"] for r in rows] == [1, 2, 3]
     samples = [r["n_samples"] for r in rows]
     assert samples[0] < samples[1] < samples[2], "each round adds data and keeps the old"
-
 
 
 class ConstantExpert(DeterministicExpert):
@@ -316,7 +318,8 @@ def test_deterministic_expert_is_expert_always_choosing_gap_one():
         def random(self):
             return 0.0
 
-    _, _, states, _ = play(ScriptedPolicy(gap_index=2), seed=0)
+    # States from the provided evaluator, so that this grades DeterministicExpert.act alone.
+    states = rollout_batch(ScriptedPolicy(gap_index=2), "hard", [0], record_states=True)[1][0]
     reference = Expert()
     reference.rng = GapOneCoin()
     deterministic = DeterministicExpert()

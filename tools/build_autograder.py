@@ -33,9 +33,16 @@ SETUP_SH = """\
 #!/usr/bin/env bash
 # Gradescope runs this once, as root, to build the autograder image.
 # Written by tools.build_autograder from pyproject.toml's pins; edit those, not this.
+# The pins need Python 3.11 or newer: choose Gradescope's Ubuntu 24.04 base image (3.12).
 set -euo pipefail
+export DEBIAN_FRONTEND=noninteractive
 apt-get update
 apt-get install -y python3 python3-pip python3-venv
+if ! python3 -c 'import sys; sys.exit(sys.version_info < (3, 11))'; then
+    echo "setup.sh: python3 is $(python3 --version 2>&1); the pinned packages need 3.11 or newer." >&2
+    echo "setup.sh: choose the Ubuntu 24.04 base image in Gradescope's autograder settings." >&2
+    exit 1
+fi
 python3 -m venv {venv}
 {torch_line}{venv}/bin/pip install {requirements}
 """

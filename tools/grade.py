@@ -43,6 +43,10 @@ PROBLEM_TIMEOUT_S = 150.0  # per autograder file: three of them fit Gradescope's
 OUTPUT_LINES = 60         # keep the last this many lines of a failure in a test's output
 # The line of a pytest failure that says what went wrong ("E   AssertionError: ...").
 ERROR_LINE = re.compile(r"^E\s+(\w+(Error|Exception|Exit)|Failed):")
+# np.testing's own lines around the test's err_msg, skipped when picking the summary.
+NUMPY_NOISE = ("Not equal to tolerance", "Arrays are not", "Mismatched elements",
+               "Mismatch:", "Max absolute", "Max relative", " x:", " y:", "(shapes")
+SUMMARY_CHARS = 300
 
 
 @dataclass
@@ -71,9 +75,16 @@ class GradedTest:
     def summary(self) -> str:
         """One line: "passed" or the line of the output that names the error."""
         lines = self.output.splitlines() or [""]
-        error = next((l for l in lines if ERROR_LINE.match(l)), None)
-        line = re.sub(r"^E\s+", "", error) if error else lines[0]
-        return line if len(line) <= 160 else line[:157] + "..."
+        at = next((i for i, l in enumerate(lines) if ERROR_LINE.match(l)), None)
+        if at is None:
+            line = lines[0]
+        else:
+            line = re.sub(r"^E\s+", "", lines[at]).rstrip()
+            if line.endswith(":"):  # np.testing puts its message on the following E lines
+                details = [re.sub(r"^E\s+", "", l) for l in lines[at + 1:at + 8] if l.startswith("E ")]
+                words = next((d for d in details if d.strip() and not d.startswith(NUMPY_NOISE)), "")
+                line = f"{line} {words.strip()}"
+        return line if len(line) <= SUMMARY_CHARS else line[:SUMMARY_CHARS - 3] + "..."
 
 
 def list_tests(tree: Path, test_file: str) -> list[str]:
@@ -299,6 +310,10 @@ def main(argv=None) -> int:
         parser.error(str(err))
     if not (args.timeout > 0 and args.problem_timeout > 0):
         parser.error("--timeout and --problem-timeout must be positive")
+    if args.submission is not None and not args.submission.is_dir():
+        parser.error(f"--submission {args.submission}: no such folder")
+    if args.gradescope is not None and not args.gradescope.parent.is_dir():
+        parser.error(f"--gradescope {args.gradescope}: its folder does not exist")
     if importlib.util.find_spec("pytest_timeout") is None:
         print("grade: error: pytest-timeout is not installed; run pip install -e \".[test]\"",
               file=sys.stderr)
@@ -308,10 +323,14 @@ def main(argv=None) -> int:
     else:
         results, notes = grade_submission(args.submission, problems, ROOT, args.timeout,
                                           args.problem_timeout)
-    if args.gradescope is not None:
-        write_atomic(args.gradescope,
-                     (json.dumps(gradescope_json(results, notes), indent=2) + "\n").encode())
     print(table(results, notes))
+    if args.gradescope is not None:
+        try:
+            write_atomic(args.gradescope,
+                         (json.dumps(gradescope_json(results, notes), indent=2) + "\n").encode())
+        except OSError as err:
+            print(f"grade: error: cannot write {args.gradescope}: {err.strerror}", file=sys.stderr)
+            return 1
     return 0
 
 
