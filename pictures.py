@@ -113,7 +113,8 @@ def _draw_double_pipe(ax) -> None:
     upper, lower = DOUBLE_GAP_CENTRES
     for low, high in ((upper + GAP_HALF_HEIGHT, 1.0), (lower + GAP_HALF_HEIGHT, upper - GAP_HALF_HEIGHT),
                       (0.0, lower - GAP_HALF_HEIGHT)):
-        ax.fill_between([0, PIPE_WIDTH], low, high, color="tab:green", alpha=0.35, linewidth=0)
+        ax.fill_between([0, PIPE_WIDTH], low, high, color="dimgrey", alpha=0.5, linewidth=0,
+                        label="pipe walls" if low == 0.0 else None)
     ax.set_xlim(-0.3, PIPE_WIDTH + 0.02)
     ax.set_ylim(0, 1)
     ax.set_xlabel("bird position relative to the pipe")
@@ -156,18 +157,19 @@ def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, de
         policy = load_policy(path, {"run": "dagger", "env": difficulty, "seed": seed}, device)
         visited.append(rollout_batch(policy, difficulty, seeds, config["pipe_speed"], device,
                                      record_states=True)[1])
-    fig, axes = plt.subplots(1, len(paths) + 1, figsize=(3 * (len(paths) + 1), 3.4), sharey=True)
+    # Panel 0: expert and BC (round 1); then one panel per DAgger round over BC's states.
+    fig, axes = plt.subplots(1, len(paths), figsize=(3 * len(paths), 3.4), sharey=True)
+    axes = np.atleast_1d(axes)
     _draw_double_pipe(axes[0])
     _trajectories(axes[0], expert_episodes, "black", 0.4, "expert (random gap)")
     _trajectories(axes[0], visited[0], "tab:red", 0.5, "BC (round 1)")
     axes[0].set_title("expert vs BC")
     axes[0].set_ylabel("bird height")
-    for dagger_round, (ax, episodes_r) in enumerate(zip(axes[1:], visited), start=1):
+    for dagger_round, (ax, episodes_r) in enumerate(zip(axes[1:], visited[1:]), start=2):
         _draw_double_pipe(ax)
         _trajectories(ax, visited[0], "tab:red", 0.15, "BC (round 1)")
-        if dagger_round > 1:
-            _trajectories(ax, episodes_r, "tab:green", 0.5, f"DAgger round {dagger_round}")
-        ax.set_title("round 1 = BC" if dagger_round == 1 else f"DAgger round {dagger_round}")
+        _trajectories(ax, episodes_r, "tab:green", 0.5, f"DAgger round {dagger_round}")
+        ax.set_title(f"DAgger round {dagger_round}")
     for ax in axes:
         ax.legend(loc="lower left", fontsize="x-small")
     fig.suptitle(f"Near double-gap pipes, {difficulty} mode, {episodes} held-out episodes "
@@ -195,7 +197,10 @@ def _plot_coverage(states, ends, difficulty, seed, path) -> None:
         new = new[_near_double_pipe(new)]
         ax.hist2d(-new[:, 3] * PIPE_SPACING, new[:, 0], bins=bins, cmap="Blues", cmin=1)
         _draw_double_pipe(ax)
-        ax.set_title("expert demos" if k == 0 else f"round {k + 1}: rollouts of round {k} ({len(new)})")
+        ax.set_title("expert demos" if k == 0 else f"round {k}'s rollouts", fontsize="medium")
+        ax.text(0.02, 0.97, f"{len(new)} states", transform=ax.transAxes, va="top",
+                fontsize="small")
     axes[0].set_ylabel("bird height")
-    fig.suptitle(f"States added to the DAgger data set near double-gap pipes ({difficulty}, seed {seed})")
+    fig.suptitle(f"States added to the DAgger data set near double-gap pipes ({difficulty}, "
+                 f"seed {seed}); round r's rollouts are trained on in round r + 1")
     save_figure(fig, path)

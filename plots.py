@@ -77,6 +77,7 @@ def _bars(ax, found: dict, runs, difficulty: str) -> bool:
         if res is None:
             continue
         mean, low, high, n_seeds = final(res)
+        low, high = max(low, 0), min(high, MAX_EPISODE_STEPS)  # lengths lie in [0, 1000]
         many_seeds |= n_seeds > 1
         rounds = int(res.column("round").max())
         names.append(label(run) + (f"\n(round {rounds})" if rounds > 1 else ""))

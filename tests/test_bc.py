@@ -45,9 +45,14 @@ def test_bc_loss_calls_the_policy_on_the_given_states_and_has_gradients():
     policy = BCPolicy()
     states, target = torch.rand(5, 4), torch.rand(5, 20)
     loss = bc_loss(policy, states, target)
+    assert isinstance(loss, torch.Tensor) and loss.requires_grad, (
+        "bc_loss returned a loss with no graph: do not detach, call .item() or use "
+        "torch.no_grad, or training cannot call loss.backward()")
     loss.backward()
     expected = ((policy(states) - target) ** 2).mean()
-    assert torch.allclose(loss, expected, rtol=1e-6), "bc_loss must compare policy(states) to action_chunks"
+    assert torch.allclose(loss, expected, rtol=1e-6), (
+        f"bc_loss returned {float(loss):.6f} for a real BCPolicy, but the mean squared error of "
+        f"policy(states) against action_chunks is {float(expected):.6f}")
     assert policy.net[0].weight.grad is not None and policy.net[0].weight.grad.abs().sum() > 0, (
         "no gradient reached the policy: do not detach or convert to numpy inside bc_loss")
 
