@@ -71,14 +71,14 @@ def final(res) -> tuple[float, float, float, int]:
 
 
 def _bars(ax, found: dict, runs, difficulty: str) -> bool:
-    names, means, errors, colours, many_seeds = [], [], [], [], False
+    names, means, errors, colours, seed_counts = [], [], [], [], set()
     for run in runs:
         res = found.get((run, difficulty))
         if res is None:
             continue
         mean, low, high, n_seeds = final(res)
         low, high = max(low, 0), min(high, MAX_EPISODE_STEPS)  # lengths lie in [0, 1000]
-        many_seeds |= n_seeds > 1
+        seed_counts.add(n_seeds > 1)
         rounds = int(res.column("round").max())
         names.append(label(run) + (f"\n(round {rounds})" if rounds > 1 else ""))
         means.append(mean)
@@ -90,7 +90,9 @@ def _bars(ax, found: dict, runs, difficulty: str) -> bool:
     ax.axhline(MAX_EPISODE_STEPS, color="black", linestyle="--",
                label=f"expert: survives all {MAX_EPISODE_STEPS} steps")
     ax.set_ylim(0, Y_MAX)
-    ax.set_ylabel("mean episode length " + ("(95% CI over seeds)" if many_seeds else "(± std)"))
+    bars = {frozenset({True}): "95% CI over seeds", frozenset({False}): "± std over episodes"}
+    ax.set_ylabel("mean episode length\n(" + bars.get(frozenset(seed_counts),
+                                                       "95% CI over seeds; ± std if one seed") + ")")
     ax.legend(loc="upper left")
     ax.tick_params(axis="x", labelsize="small")
     return True
