@@ -81,7 +81,8 @@ def test_rollout_episode_returns_one_state_and_label_per_step():
     assert len(states) == len(labels) == len(env.actions), (
         f"rollout_episode returned {len(states)} states and {len(labels)} labels for an episode "
         f"of {len(env.actions)} steps; store exactly one (state, expert action) pair per step")
-    assert all(np.asarray(s).shape == (4,) for s in states)
+    assert all(np.asarray(s).shape == (4,) for s in states), (
+        "each stored state must be one (4,) observation, the one seen before the step")
 
 
 def test_relabel_uses_expert_not_policy_actions():
@@ -171,7 +172,9 @@ def test_rollout_and_relabel_windows_each_episode_separately():
         f"expected {len(expected_states)} windows (T - {ACTION_CHUNK} + 1 per episode), got "
         f"{states.shape[0]}: window each episode separately, dropping the last "
         f"{ACTION_CHUNK - 1} states")
-    assert actions.shape == (len(expected_states), ACTION_CHUNK)
+    assert actions.shape == (len(expected_states), ACTION_CHUNK), (
+        f"expected actions of shape {(len(expected_states), ACTION_CHUNK)}, got {actions.shape}: "
+        f"one chunk of {ACTION_CHUNK} labels per window")
     np.testing.assert_array_equal(states, np.array(expected_states, np.float32), err_msg=(
         "window i must start at state i of its episode, episodes in order with seeds seed + ep"))
     np.testing.assert_allclose(actions, np.array(expected_actions, np.float32), rtol=0, atol=1e-7,
@@ -180,10 +183,13 @@ def test_rollout_and_relabel_windows_each_episode_separately():
 
 def test_rollout_and_relabel_returns_float32_arrays():
     states, actions = rollout_and_relabel(ScriptedPolicy(), "hard", 1, seed=0)
-    assert isinstance(states, np.ndarray) and isinstance(actions, np.ndarray)
+    assert isinstance(states, np.ndarray) and isinstance(actions, np.ndarray), (
+        f"rollout_and_relabel must return numpy arrays, got {type(states).__name__} and "
+        f"{type(actions).__name__} (chunks.stack_pairs makes them)")
     assert states.dtype == np.float32 and actions.dtype == np.float32, (
         f"got {states.dtype} and {actions.dtype}; return float32 arrays")
-    assert states.ndim == 2 and states.shape[1] == 4 and actions.shape[1] == ACTION_CHUNK
+    assert states.ndim == 2 and states.shape[1] == 4 and actions.shape[1:] == (ACTION_CHUNK,), (
+        f"expected shapes (N, 4) and (N, {ACTION_CHUNK}), got {states.shape} and {actions.shape}")
 
 
 def test_rollout_and_relabel_uses_seed_plus_episode_index():
@@ -214,7 +220,7 @@ def test_deterministic_expert_commits_to_gap_one_every_time():
         assert near == pytest.approx(UPPER, abs=1e-6), (
             f"once committed the DeterministicExpert must target gap 1 ({UPPER}), got {near:.3f}: "
             f"the raw target is the upper gap on every pipe, never gap 2, a random gap or the midpoint")
-        assert isinstance(near, float)
+        assert isinstance(near, float), f"act must return a Python float, got {type(near).__name__}"
 
 
 def test_run_dagger_aggregates_every_round(monkeypatch):
@@ -223,7 +229,7 @@ def test_run_dagger_aggregates_every_round(monkeypatch):
     monkeypatch.setattr(bc, "bc_loss", lambda policy, s, a: ((policy(s) - a) ** 2).mean())
     rows = dagger.run_dagger("hard", rounds=3, demo_episodes=1, episodes_per_round=1, eval_episodes=2,
                              steps=2, steps_per_round=2)
-    assert [r["round"] for r in rows] == [1, 2, 3]
+    assert [r["round"] for r in rows] == [1, 2, 3], "run_dagger must evaluate every round"
     samples = [r["n_samples"] for r in rows]
     assert samples[0] < samples[1] < samples[2], "each round adds data and keeps the old"
 

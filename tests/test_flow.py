@@ -85,16 +85,18 @@ def test_euler_sample_integrates_forward_in_num_steps():
 
 def test_euler_sample_clamps_to_the_action_range():
     out = euler_sample(SpyVelocity(velocity=50.0), torch.rand(16, 4), num_steps=3)
-    assert out.shape == (16, 20)
+    assert out.shape == (16, 20), f"euler_sample must return (B, T) = (16, 20), got {tuple(out.shape)}"
     assert out.max() <= 1.0 and out.min() >= 0.0, "clamp the chunk to [0, 1]"
     out = euler_sample(SpyVelocity(velocity=-50.0), torch.rand(16, 4), num_steps=3)
-    assert out.min() >= 0.0
+    assert out.min() >= 0.0, "clamp the chunk to [0, 1]: a large negative velocity went below 0"
 
 
 def test_get_action_chunk_returns_one_numpy_chunk():
     chunk = FlowMatchingPolicy().get_action_chunk(torch.rand(1, 4))
-    assert isinstance(chunk, np.ndarray) and chunk.shape == (20,)
-    assert (chunk >= 0).all() and (chunk <= 1).all()
+    assert isinstance(chunk, np.ndarray) and chunk.shape == (20,), (
+        f"get_action_chunk must return a numpy (20,) chunk, got {type(chunk).__name__} "
+        f"{getattr(chunk, 'shape', '')}: euler_sample returns (B, T) and the policy takes row 0")
+    assert (chunk >= 0).all() and (chunk <= 1).all(), "the sampled chunk must lie in [0, 1]"
 
 class ParamVelocity(torch.nn.Module):
     """A constant velocity with one learnable parameter: shows whether gradients reach the model."""
@@ -137,7 +139,7 @@ def test_flow_draws_noise_and_time_on_the_states_device():
     out = euler_sample(spy, states, num_steps=2)
     assert all(x.device == states.device and tt.device == states.device for x, tt, _ in spy.calls), (
         "euler_sample must draw the noise and build t on states.device")
-    assert out.device == states.device
+    assert out.device == states.device, "euler_sample must return the chunk on states.device"
 
 
 def test_euler_sample_uses_the_models_chunk_length():
