@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 import main
+from test_main import interrupt_once_written
 from results import SUMMARY_SEED, read_results
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -52,21 +53,12 @@ def test_dagger_only_flags_and_bad_beta_are_argparse_errors():
 
 
 def test_ctrl_c_stops_the_pool_and_keeps_the_finished_seeds(tmp_path):
-    import signal
-    import time
-
-    proc = subprocess.Popen([sys.executable, str(ROOT / "main.py"), "--method", "dagger",
-                             "--seeds", "0", "1", "2", "--workers", "2", "--rounds", "80",
-                             "--episodes-per-round", "4", "--steps-per-round", "2",
-                             "--results-dir", str(tmp_path), *TINY],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     path = tmp_path / "dagger_hard.txt"
-    deadline = time.time() + 120
-    while not path.exists() and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "keeps the" in err, err
+    code, err = interrupt_once_written(
+        ["--method", "dagger", "--seeds", "0", "1", "2", "--workers", "2", "--rounds", "80",
+         "--episodes-per-round", "4", "--steps-per-round", "2", "--results-dir", str(tmp_path),
+         *TINY], path)
+    assert code == 130 and "keeps the" in err, err
     assert "Traceback" not in err and "leaked" not in err, err
     seeds = read_results(path).seeds()
     assert 1 <= len(seeds) < 3, "the finished seeds are kept, the unfinished one is not"

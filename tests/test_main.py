@@ -74,19 +74,25 @@ def test_device_cuda_without_cuda_is_a_one_line_error():
     assert out.returncode == 2 and "no CUDA" in out.stderr and "Traceback" not in out.stderr
 
 
-def test_interrupted_dagger_run_keeps_the_finished_rounds(tmp_path):
+def interrupt_once_written(args: list, path: Path) -> tuple[int, str]:
+    """Run main.py with `args`, press Ctrl-C once `path` exists; (exit status, stderr)."""
     import signal
     import time
 
-    proc = subprocess.Popen([sys.executable, str(ROOT / "main.py"), "--method", "dagger",
-                             "--rounds", "60", "--results-dir", str(tmp_path), *TINY_DAGGER],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    path = tmp_path / "dagger_hard.txt"
+    proc = subprocess.Popen([sys.executable, str(ROOT / "main.py"), *args], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while not path.exists() and time.time() < deadline and proc.poll() is None:
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "keeps the" in err and "Traceback" not in err
+    return proc.returncode, err
+
+
+def test_interrupted_dagger_run_keeps_the_finished_rounds(tmp_path):
+    path = tmp_path / "dagger_hard.txt"
+    code, err = interrupt_once_written(["--method", "dagger", "--rounds", "60", "--results-dir",
+                                        str(tmp_path), *TINY_DAGGER], path)
+    assert code == 130 and "keeps the" in err and "Traceback" not in err
     rows = read_results(path).rows
     assert 1 <= len(rows) < 60
