@@ -14,9 +14,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from chunks import ACTION_CHUNK
-from policy import ChunkPolicy
-from training import fit
+from provided.chunks import ACTION_CHUNK
+from provided.policy import ChunkPolicy
+from provided.training import fit
 
 
 class BCPolicy(ChunkPolicy):

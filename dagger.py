@@ -23,12 +23,12 @@ import numpy as np
 import torch
 
 from bc import BCPolicy, make_optimizer, train_bc
-from chunks import ACTION_CHUNK, EXECUTE_STEPS, stack_pairs, window_chunks
+from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS, stack_pairs, window_chunks
 from env.flappy import DEFAULT_PIPE_SPEED, FlappyBirdEnv
-from evaluation import evaluate_policy
+from provided.evaluation import evaluate_policy
 from expert import Expert, GapTrackingExpert, collect_expert_data
-from mixing import ExpertMixing, beta_for_round
-from seeds import demo_seed, eval_seeds, rollout_seed
+from provided.mixing import ExpertMixing, beta_for_round
+from provided.seeds import demo_seed, eval_seeds, rollout_seed
 
 __all__ = ["EXECUTE_STEPS", "DeterministicExpert", "rollout_episode", "rollout_and_relabel",
            "run_dagger"]

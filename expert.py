@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from chunks import ACTION_CHUNK, stack_pairs, window_chunks
+from provided.chunks import ACTION_CHUNK, stack_pairs, window_chunks
 from env.flappy import DEFAULT_PIPE_SPEED, FlappyBirdEnv
 
 

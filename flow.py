@@ -22,9 +22,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from chunks import ACTION_CHUNK
-from policy import ChunkPolicy
-from training import fit
+from provided.chunks import ACTION_CHUNK
+from provided.policy import ChunkPolicy
+from provided.training import fit
 
 TIME_EMBED_SCALE = 100.0  # flow time t in [0, 1] is embedded as t * 100, as diffusion steps
 STATE_OCTAVES = 6         # the state enters as Fourier features at frequencies pi * 2^0..2^5

@@ -6,8 +6,8 @@
     python main.py --render dagger --env hard
     python main.py --plot
 
-This file only parses arguments and calls library functions (methods.py, experiments.py,
-plots.py, pictures.py), so everything it does can be imported and tested.
+This file only parses arguments and calls library functions (provided.methods, .experiments,
+.plots, .pictures), so everything it does can be imported and tested.
 """
 
 from __future__ import annotations
@@ -18,12 +18,12 @@ from pathlib import Path
 
 import torch
 
-from checkpoints import CheckpointError
+from provided.checkpoints import CheckpointError
 from env.flappy import DEFAULT_PIPE_SPEED, DIFFICULTIES
-from experiments import ResultsRecorder, default_workers, run_seeds, threads_per_worker
-from methods import ABLATIONS, COMMON, DAGGER_VARIANTS, DEFAULTS, METHODS, settings_for
-from mixing import BETA_SCHEDULES
-from seeds import check_budget
+from provided.experiments import ResultsRecorder, default_workers, run_seeds, threads_per_worker
+from provided.methods import ABLATIONS, COMMON, DAGGER_VARIANTS, DEFAULTS, METHODS, settings_for
+from provided.mixing import BETA_SCHEDULES
+from provided.seeds import check_budget
 
 DEFAULT_RESULTS_DIR = Path(__file__).resolve().parent / "results"
 
@@ -159,7 +159,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.plot:
-        from plots import make_plots  # lazy: matplotlib is only needed here
+        from provided.plots import make_plots  # lazy: matplotlib is only needed here
 
         return make_plots(args.results_dir)
     if not (args.method or args.ablations or args.render):
@@ -211,7 +211,7 @@ def main(argv=None) -> int:
 
             try:
                 if args.render:
-                    from pictures import render_episode  # lazy: imageio is only needed here
+                    from provided.pictures import render_episode  # lazy: imageio is only needed here
 
                     gif = render_episode(method, args.env, seeds[0], settings, device,
                                          args.pipe_speed, args.results_dir, train,
@@ -235,7 +235,7 @@ def main(argv=None) -> int:
               f"(e.g. python -m pytest tests/test_bc.py) checks it", file=sys.stderr)
         return 1
     if args.ablations:
-        from plots import plot_ablations
+        from provided.plots import plot_ablations
 
         print(f"wrote {plot_ablations(args.results_dir, args.env)}")
     return 0

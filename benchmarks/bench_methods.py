@@ -14,11 +14,11 @@ import numpy as np
 import torch
 
 from env.flappy import DEFAULT_PIPE_SPEED, FlappyBirdEnv
-from evaluation import rollout_batch
+from provided.evaluation import rollout_batch
 from expert import collect_expert_data
 from flow import FlowMatchingPolicy, train_flow
-from methods import run_method, settings_for
-from seeds import seed_everything
+from provided.methods import run_method, settings_for
+from provided.seeds import seed_everything
 
 RUNS = [("bc_reg", "easy"), ("bc_reg", "hard"), ("bc_flow", "hard"), ("dagger", "hard")]
 THREADS = 1

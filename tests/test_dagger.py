@@ -7,12 +7,12 @@ import pytest
 import torch
 
 import dagger
-from chunks import ACTION_CHUNK
+from provided.chunks import ACTION_CHUNK
 from dagger import EXECUTE_STEPS, DeterministicExpert, rollout_and_relabel, rollout_episode
 from env.flappy import DOUBLE_GAP_CENTRES, FlappyBirdEnv
-from evaluation import rollout_batch
+from provided.evaluation import rollout_batch
 from expert import Expert
-from policy import ChunkPolicy
+from provided.policy import ChunkPolicy
 
 UPPER, LOWER = DOUBLE_GAP_CENTRES
 

@@ -8,7 +8,7 @@ import numpy as np
 
 import main
 from test_main import interrupt_once_written
-from results import SUMMARY_SEED, read_results
+from provided.results import SUMMARY_SEED, read_results
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ["--eval-episodes", "3", "--demo-episodes", "2", "--steps", "5", "--no-progress"]

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 import main
-from results import read_results
+from provided.results import read_results
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--steps", "2", "--no-progress", "--threads", "1"]

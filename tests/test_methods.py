@@ -5,11 +5,11 @@ import pytest
 
 import dagger
 import main
-import methods
+from provided import methods
 from dagger import DeterministicExpert
 from expert import Expert
-from mixing import ExpertMixing
-from results import read_results
+from provided.mixing import ExpertMixing
+from provided.results import read_results
 
 TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--steps", "5", "--no-progress",
         "--threads", "1"]

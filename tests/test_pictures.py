@@ -4,11 +4,11 @@ import imageio.v3 as iio
 import numpy as np
 
 import main
-from checkpoints import load_policy
+from provided.checkpoints import load_policy
 from env.render import FRAME_SIZE
-from evaluation import rollout_batch
-from pictures import FRAME_STRIDE
-from seeds import eval_seeds
+from provided.evaluation import rollout_batch
+from provided.pictures import FRAME_STRIDE
+from provided.seeds import eval_seeds
 
 TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--steps", "5", "--no-progress",
         "--threads", "1"]

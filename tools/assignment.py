@@ -49,7 +49,7 @@ AUTOGRADER = {p.student_file: p.test_file for p in PROBLEMS}
 # The project files, as glob patterns relative to the root. Students get these (with the
 # blanks) and the grader runs on these (with the reference). Not the development tools:
 # tools/mutation_check.py spells out the reference lines it mutates.
-PROJECT_FILES = ("*.py", "pyproject.toml", "README.md", ".gitignore", "env/*.py",
+PROJECT_FILES = ("*.py", "pyproject.toml", "README.md", ".gitignore", "env/*.py", "provided/*.py",
                  "tests/*.py", "benchmarks/*.py",
                  "tools/__init__.py", "tools/assignment.py", "tools/grade.py",
                  "tools/pytest_outcomes.py")

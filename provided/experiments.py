@@ -20,9 +20,9 @@ import numpy
 import torch
 from tqdm.auto import tqdm
 
-from methods import run_method, run_name
-from results import results_path, summarise, with_episode_ci, write_results
-from seeds import seed_everything, seed_ranges
+from provided.methods import run_method, run_name
+from provided.results import results_path, summarise, with_episode_ci, write_results
+from provided.seeds import seed_everything, seed_ranges
 
 
 def default_workers(num_seeds: int) -> int:

@@ -19,15 +19,15 @@ import imageio.v3 as iio  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from checkpoints import (checkpoint_path, data_path, load_checkpoint, load_data,  # noqa: E402
+from provided.checkpoints import (checkpoint_path, data_path, load_checkpoint, load_data,  # noqa: E402
                          load_policy)
-from chunks import EXECUTE_STEPS  # noqa: E402
+from provided.chunks import EXECUTE_STEPS  # noqa: E402
 from env.flappy import (DOUBLE_GAP_CENTRES, GAP_HALF_HEIGHT, PIPE_SPACING,  # noqa: E402
                         PIPE_WIDTH)
-from evaluation import rollout_batch  # noqa: E402
+from provided.evaluation import rollout_batch  # noqa: E402
 from expert import Expert, collect_expert_data  # noqa: E402
-from methods import DAGGER_VARIANTS, run_config, run_name  # noqa: E402
-from seeds import eval_seeds  # noqa: E402
+from provided.methods import DAGGER_VARIANTS, run_config, run_name  # noqa: E402
+from provided.seeds import eval_seeds  # noqa: E402
 
 GIF_FPS = 50
 FRAME_STRIDE = 2  # keep every 2nd step: half the file, still smooth at GIF_FPS

@@ -12,10 +12,10 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from chunks import EXECUTE_STEPS
+from provided.chunks import EXECUTE_STEPS
 from env.batch import FlappyBirdBatch
 from env.flappy import DEFAULT_PIPE_SPEED, MAX_EPISODE_STEPS
-from policy import ChunkPolicy, predict_chunks
+from provided.policy import ChunkPolicy, predict_chunks
 
 
 def rollout_batch(policy: ChunkPolicy, difficulty: str, seeds, pipe_speed: float = DEFAULT_PIPE_SPEED,

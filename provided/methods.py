@@ -15,13 +15,13 @@ import sys
 import torch
 
 from bc import BCPolicy, train_bc
-from checkpoints import (checkpoint_path, data_path, load_checkpoint, load_data, save_checkpoint,
+from provided.checkpoints import (checkpoint_path, data_path, load_checkpoint, load_data, save_checkpoint,
                          save_data)
 from dagger import DeterministicExpert, run_dagger
-from evaluation import evaluate_policy
+from provided.evaluation import evaluate_policy
 from expert import collect_expert_data
 from flow import FlowMatchingPolicy, train_flow
-from seeds import demo_seed, eval_seeds
+from provided.seeds import demo_seed, eval_seeds
 
 # What each DAgger-style method changes in run_dagger.
 DAGGER_VARIANTS = {

@@ -1,0 +1,17 @@
+"""Provided code: the machinery around the three problems. Nothing here is a blank.
+
+Read it if you like; you edit only bc.py, flow.py and dagger.py (and their tests tell
+you what is wrong). Each module has one job:
+
+    chunks       the chunk length, EXECUTE_STEPS and windowing (numpy only)
+    policy       the ChunkPolicy interface every policy offers
+    training     the minibatch loop shared by BC and flow matching
+    evaluation   the vectorised, receding-horizon evaluator
+    seeds        seed_everything and the disjoint env seed ranges
+    methods      the methods and ablations, with their defaults
+    mixing       DAgger's beta-mixture env wrapper
+    experiments  several training seeds in a process pool
+    results      the results-file format
+    checkpoints  saved policies and DAgger data
+    plots, pictures   figures and GIFs
+"""
