@@ -16,14 +16,13 @@ import argparse
 import sys
 from pathlib import Path
 
-import torch
-
-from provided.checkpoints import CheckpointError
+# Only what the argument parser needs is imported up front: --help and argument errors
+# must answer at once, and `import torch` alone takes seconds. Training imports it later.
 from env.flappy import DEFAULT_PIPE_SPEED, DIFFICULTIES
-from provided.experiments import ResultsRecorder, default_workers, run_seeds, threads_per_worker
-from provided.methods import ABLATIONS, COMMON, DAGGER_VARIANTS, DEFAULTS, METHODS, settings_for
 from provided.mixing import BETA_SCHEDULES
 from provided.seeds import check_budget
+from provided.settings import (ABLATIONS, COMMON, DAGGER_VARIANTS, METHODS, SettingsError,
+                               defaults, settings_for)
 
 DEFAULT_RESULTS_DIR = Path(__file__).resolve().parent / "results"
 
@@ -82,13 +81,13 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def method_defaults(setting: str) -> str:
-    """Help text listing each method's default for `setting`, read from methods.DEFAULTS."""
+    """Help text listing each method's default for `setting`, read from settings.defaults()."""
     if setting in COMMON:
         return f"default: {COMMON[setting]}"
     by_value = {}
     for method in METHODS:
-        if setting in DEFAULTS[method]:
-            by_value.setdefault(DEFAULTS[method][setting], []).append(method)
+        if setting in defaults()[method]:
+            by_value.setdefault(defaults()[method][setting], []).append(method)
     return "default: " + "; ".join(f"{value} for {', '.join(methods)}"
                                    for value, methods in by_value.items())
 
@@ -156,7 +155,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    try:
+        parser = build_parser()
+    except SettingsError as err:  # a student file that does not parse
+        print(f"error: {err}", file=sys.stderr)
+        return 1
     args = parser.parse_args(argv)
     if args.plot:
         from provided.plots import make_plots  # lazy: matplotlib is only needed here
@@ -166,15 +169,9 @@ def main(argv=None) -> int:
         parser.error("choose a --method, --ablations, --render METHOD or --plot")
     if args.results_dir.exists() and not args.results_dir.is_dir():
         parser.error(f"--results-dir {args.results_dir} is a file, not a folder")
-    if args.device == "cuda" and not torch.cuda.is_available():
-        parser.error("--device cuda: no CUDA device is available here; use --device cpu")
-    use_cuda = args.device == "cuda" or (args.device == "auto" and torch.cuda.is_available())
-    device = torch.device("cuda" if use_cuda else "cpu")
     seeds = sorted(set(args.seeds)) if args.seeds else [args.seed]
     if args.render:
         seeds = seeds[:1]  # one episode of one policy
-    workers = args.workers or default_workers(len(seeds))
-    threads = args.threads or (threads_per_worker(workers) if len(seeds) > 1 else 1)
     overrides = {"rounds": args.rounds, "episodes_per_round": args.episodes_per_round,
                  "demo_episodes": args.demo_episodes, "steps": args.steps,
                  "steps_per_round": args.steps_per_round, "beta": args.beta,
@@ -197,6 +194,18 @@ def main(argv=None) -> int:
                          settings["eval_episodes"], settings.get("rounds", 1))
         except ValueError as err:
             parser.error(str(err))
+    import torch  # the arguments are fine: now the slow imports
+
+    from provided.checkpoints import CheckpointError
+    from provided.experiments import (ResultsRecorder, default_workers, run_seeds,
+                                      threads_per_worker)
+
+    if args.device == "cuda" and not torch.cuda.is_available():
+        parser.error("--device cuda: no CUDA device is available here; use --device cpu")
+    use_cuda = args.device == "cuda" or (args.device == "auto" and torch.cuda.is_available())
+    device = torch.device("cuda" if use_cuda else "cpu")
+    workers = args.workers or default_workers(len(seeds))
+    threads = args.threads or (threads_per_worker(workers) if len(seeds) > 1 else 1)
     checkpoint_dir = args.results_dir / "checkpoints"
     try:
         for method, settings in jobs:

@@ -17,7 +17,8 @@ from env.flappy import DEFAULT_PIPE_SPEED, FlappyBirdEnv
 from provided.evaluation import rollout_batch
 from expert import collect_expert_data
 from flow import FlowMatchingPolicy, train_flow
-from provided.methods import run_method, settings_for
+from provided.methods import run_method
+from provided.settings import settings_for
 from provided.seeds import seed_everything
 
 RUNS = [("bc_reg", "easy"), ("bc_reg", "hard"), ("bc_flow", "hard"), ("dagger", "hard")]

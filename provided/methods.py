@@ -1,4 +1,4 @@
-"""The homework methods and the ablations as runnable experiments, with their defaults.
+"""The homework methods and the ablations as runnable experiments (settings.py names them).
 
 `run_method` is what `main.py` calls (and what the benchmarks call): it trains, evaluates
 on held-out seeds and hands every evaluated row to a callback, so the caller can write the
@@ -8,78 +8,20 @@ policy, and for DAgger the aggregated data that `--resume` continues from.
 
 from __future__ import annotations
 
-import inspect
-import json
 import sys
 
 import torch
 
 from bc import BCPolicy, train_bc
-from provided.checkpoints import (checkpoint_path, data_path, load_checkpoint, load_data, save_checkpoint,
-                         save_data)
-from dagger import DeterministicExpert, run_dagger
-from provided.evaluation import evaluate_policy
+from dagger import DeterministicExpert
 from expert import collect_expert_data
 from flow import FlowMatchingPolicy, train_flow
+from provided.checkpoints import (checkpoint_path, data_path, load_checkpoint, load_data,
+                                  save_checkpoint, save_data)
+from provided.dagger_runs import run_dagger_variant
+from provided.evaluation import evaluate_policy
 from provided.seeds import demo_seed, eval_seeds
-
-# What each DAgger-style method changes in run_dagger.
-DAGGER_VARIANTS = {
-    "dagger": {},
-    "dagger_stochastic": {"labeller": "stochastic"},  # relabel with the multimodal Expert
-    "dagger_noagg": {"aggregate": False},             # replace the data each round
-}
-BASELINES = ("bc_reg", "bc_flow", "dagger")
-METHODS = (*BASELINES, "bc_det", "dagger_stochastic", "dagger_noagg")
-# `--ablations` runs these: every method, and DAgger with a linearly decaying beta.
-ABLATIONS = [(method, {}) for method in METHODS] + [("dagger", {"beta": 0.5, "beta_schedule": "linear"})]
-
-
-def _defaults(fn, **names) -> dict:
-    """Read defaults from a function's signature, so each default has one home.
-
-    Args:
-        names: setting name -> parameter name of `fn`.
-    """
-    params = inspect.signature(fn).parameters
-    return {setting: params[param].default for setting, param in names.items()}
-
-
-_TRAINING = dict(steps="steps", batch_size="batch_size", lr="lr")
-_BC = {"demo_episodes": 50, **_defaults(train_bc, **_TRAINING)}
-_DAGGER = _defaults(run_dagger, demo_episodes="demo_episodes", steps="steps",
-                    steps_per_round="steps_per_round", batch_size="batch_size", lr="lr",
-                    rounds="rounds", episodes_per_round="episodes_per_round", beta="beta",
-                    beta_schedule="beta_schedule")
-# Defaults per method. Every one can be overridden from the command line.
-DEFAULTS = {
-    "bc_reg": _BC,
-    "bc_flow": {"demo_episodes": 100, **_defaults(train_flow, **_TRAINING)},
-    "bc_det": _BC,
-    **{method: _DAGGER for method in DAGGER_VARIANTS},
-}
-COMMON = {"eval_episodes": 100}
-
-
-def settings_for(method: str, overrides: dict) -> dict:
-    """The method's defaults, updated with the overrides that are not None."""
-    settings = {**COMMON, **DEFAULTS[method]}
-    settings.update({k: v for k, v in overrides.items() if v is not None and k in settings})
-    return settings
-
-
-def run_name(method: str, settings: dict) -> str:
-    """The name results and checkpoints are filed under: the method, plus beta if used."""
-    if settings.get("beta", 0) > 0:
-        return f"{method}_beta{settings['beta']:g}_{settings['beta_schedule']}"
-    return method
-
-
-def run_config(method: str, difficulty: str, seed: int, settings: dict, pipe_speed: float) -> dict:
-    """What a checkpoint records about its run, and what loading it checks."""
-    return {"run": run_name(method, settings), "env": difficulty, "seed": seed,
-            "pipe_speed": pipe_speed, "settings": json.dumps(settings, sort_keys=True)}
-
+from provided.settings import DAGGER_VARIANTS, METHODS, run_config
 
 def run_method(method: str, difficulty: str, seed: int, settings: dict, device: torch.device,
                pipe_speed: float, on_row=None, progress: bool = False, checkpoint_dir=None,
@@ -135,7 +77,7 @@ def run_method(method: str, difficulty: str, seed: int, settings: dict, device: 
 
 def _run_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row, progress,
                 checkpoint_dir, resume, config) -> list[dict]:
-    """run_dagger with this method's variant, saving a checkpoint after every round."""
+    """run_dagger_variant with this method's variant, saving a checkpoint after every round."""
     name = config["run"]
     snapshot = None
     if resume:
@@ -162,20 +104,16 @@ def _run_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row, 
                              "rows": state["rows"]}, state["policy"], state["optimizer"])
         on_row(row)
 
-    return run_dagger(difficulty, rounds=settings["rounds"],
-                      demo_episodes=settings["demo_episodes"],
-                      episodes_per_round=settings["episodes_per_round"],
-                      eval_episodes=settings["eval_episodes"], pipe_speed=pipe_speed, seed=seed,
-                      device=device, steps=settings["steps"],
-                      steps_per_round=settings["steps_per_round"],
-                      batch_size=settings["batch_size"], lr=settings["lr"],
-                      beta=settings["beta"], beta_schedule=settings["beta_schedule"],
-                      resume=snapshot, on_round=on_round, progress=progress,
-                      **DAGGER_VARIANTS[method])
+    return run_dagger_variant(
+        difficulty, settings["rounds"], settings["demo_episodes"],
+        settings["episodes_per_round"], settings["eval_episodes"], pipe_speed, seed, device,
+        settings["steps"], settings["steps_per_round"], settings["batch_size"], settings["lr"],
+        beta=settings["beta"], beta_schedule=settings["beta_schedule"], resume=snapshot,
+        on_round=on_round, progress=progress, **DAGGER_VARIANTS[method])
 
 
 def _last_snapshot(checkpoint_dir, name, difficulty, seed, rounds, config) -> dict | None:
-    """The run_dagger `resume` dict of the last saved round, or None if nothing was saved."""
+    """The run_dagger_variant `resume` dict of the last saved round, or None if nothing was saved."""
     if checkpoint_dir is None:
         raise ValueError("resume needs a checkpoint folder")
     for dagger_round in range(rounds, 0, -1):

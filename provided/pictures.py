@@ -26,7 +26,7 @@ from env.flappy import (DOUBLE_GAP_CENTRES, GAP_HALF_HEIGHT, PIPE_SPACING,  # no
                         PIPE_WIDTH)
 from provided.evaluation import rollout_batch  # noqa: E402
 from expert import Expert, collect_expert_data  # noqa: E402
-from provided.methods import DAGGER_VARIANTS, run_config, run_name  # noqa: E402
+from provided.settings import DAGGER_VARIANTS, run_config, run_name  # noqa: E402
 from provided.seeds import eval_seeds  # noqa: E402
 
 GIF_FPS = 50

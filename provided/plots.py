@@ -17,7 +17,7 @@ import numpy as np  # noqa: E402
 
 from provided.checkpoints import CheckpointError  # noqa: E402
 from env.flappy import DIFFICULTIES, MAX_EPISODE_STEPS  # noqa: E402
-from provided.methods import ABLATIONS, BASELINES, run_name, settings_for  # noqa: E402
+from provided.settings import ABLATIONS, BASELINES, run_name, settings_for  # noqa: E402
 from provided.pictures import plot_distribution_shift, save_figure  # noqa: E402
 from provided.results import ResultsError, read_results, results_path  # noqa: E402
 

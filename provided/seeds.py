@@ -10,7 +10,6 @@ from __future__ import annotations
 import random
 
 import numpy as np
-import torch
 
 RUN_STRIDE = 10_000_000    # env seeds owned by one training seed
 DEMO_OFFSET = 0            # expert demonstrations: [0, 1M) inside the block
@@ -25,6 +24,8 @@ def seed_everything(seed: int, num_threads: int = 1) -> None:
     One thread is the default: on small MLPs and a 2-core machine it is as fast as two
     (see benchmarks/bench_methods.py) and it keeps parallel seeds from fighting for cores.
     """
+    import torch  # here, not at the top: main.py checks seed budgets before torch loads
+
     random.seed(seed)
     np.random.seed(seed)
     torch.manual_seed(seed)

@@ -1,0 +1,164 @@
+"""DAgger as `main.py` runs it: the loop of `dagger.run_dagger`, plus the ablations and --resume.
+
+It composes the same pieces as `dagger.run_dagger` (expert demonstrations, `bc.train_bc`,
+the evaluator, the student's `dagger.rollout_and_relabel`) and adds what the homework's
+loop leaves out: a callback after every round (checkpoints), resuming after a saved round,
+progress bars, and the variants. The rollout semantics stay in one place, the student's
+functions: a variant reaches them only through the names their code looks up, exactly
+as the study guide's code does. While `rollout_and_relabel` runs,
+- the stochastic labeller (`dagger_stochastic`) stands in for `dagger.DeterministicExpert`;
+- with β > 0, `dagger.FlappyBirdEnv` makes envs in which the expert sometimes drives
+  (`mixing.ExpertMixing`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import numpy as np
+import torch
+
+import dagger
+from bc import BCPolicy, make_optimizer, train_bc
+from env.flappy import FlappyBirdEnv
+from expert import Expert, collect_expert_data
+from provided.chunks import ACTION_CHUNK, stack_pairs
+from provided.evaluation import evaluate_policy
+from provided.mixing import ExpertMixing, beta_for_round
+from provided.seeds import demo_seed, eval_seeds, rollout_seed
+
+LABELLERS = ("deterministic", "stochastic")
+
+
+class StochasticLabeller(Expert):
+    """The multimodal `Expert` as a DAgger labeller, with a coin of its own per episode.
+
+    Student code makes a labeller per episode, or one per call, as it likes. So that the
+    labels do not depend on that, the coin is reseeded at the first observation of every
+    episode, from `seed` and that observation (which the episode's env seed determines).
+    """
+
+    def __init__(self, seed: int = 0):
+        self.base_seed = seed
+        super().__init__(seed=seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self._fresh = True
+
+    def act(self, obs) -> float:
+        if self._fresh:
+            entropy = np.frombuffer(np.asarray(obs, np.float32).tobytes(), np.uint32)
+            self.rng = np.random.default_rng([self.base_seed, *entropy.tolist()])
+            self._fresh = False
+        return super().act(obs)
+
+
+@contextlib.contextmanager
+def student_names(**replacements):
+    """Replace module globals of dagger.py while the block runs, then restore them."""
+    saved = {name: getattr(dagger, name) for name in replacements}
+    try:
+        for name, value in replacements.items():
+            setattr(dagger, name, value)
+        yield
+    finally:
+        for name, value in saved.items():
+            setattr(dagger, name, value)
+
+
+def collect(policy, difficulty: str, num_episodes: int, pipe_speed: float, first_seed: int,
+            device, labeller: str = "deterministic", beta: float = 0.0):
+    """One round's DAgger data from the student's `rollout_and_relabel`, as float32 arrays.
+
+    Args:
+        labeller: one of LABELLERS: "deterministic" (the homework) or "stochastic"
+            (relabel with the multimodal expert, the dagger_stochastic ablation).
+        beta: probability that the expert's action is executed at a rollout step.
+
+    Returns:
+        (states, actions): float32 (N, 4) and (N, ACTION_CHUNK); N may be 0 (student code
+        may return lists, or arrays of shape (0,) when no episode was long enough).
+    """
+    labeller_class = (dagger.DeterministicExpert if labeller == "deterministic"
+                      else lambda: StochasticLabeller(seed=first_seed))
+    replacements = {"DeterministicExpert": labeller_class}
+    if beta > 0:
+        def mixing_env(difficulty=difficulty, pipe_speed=pipe_speed, **kwargs):
+            # The driver is an expert of its own: experts keep per-episode state.
+            return ExpertMixing(FlappyBirdEnv(difficulty, pipe_speed=pipe_speed, **kwargs),
+                                labeller_class(), beta)
+
+        replacements["FlappyBirdEnv"] = mixing_env
+    with student_names(**replacements):
+        new_states, new_actions = dagger.rollout_and_relabel(
+            policy, difficulty, num_episodes, pipe_speed, first_seed, ACTION_CHUNK, device)
+    return stack_pairs(new_states, new_actions)
+
+
+def run_dagger_variant(difficulty: str, rounds: int, demo_episodes: int,
+                       episodes_per_round: int, eval_episodes: int, pipe_speed: float,
+                       seed: int, device: str | torch.device, steps: int,
+                       steps_per_round: int, batch_size: int, lr: float, *,
+                       labeller: str = "deterministic", aggregate: bool = True,
+                       beta: float = 0.0, beta_schedule: str = "none",
+                       resume: dict | None = None, on_round=None,
+                       progress: bool = False) -> list[dict]:
+    """`dagger.run_dagger` with its variants, a callback per round and resuming.
+
+    The first twelve arguments are run_dagger's (its signature holds their defaults); with
+    the defaults of the rest it gives run_dagger's rows exactly.
+
+    Args:
+        labeller: see `collect`.
+        aggregate: False replaces the data set with each round's rollouts instead of
+            adding them (the dagger_noagg ablation).
+        beta, beta_schedule: the expert drives the rollouts with probability β per step
+            (mixing.py); 0 is pure DAgger.
+        resume: continue after a finished round: {"round", "rows", "policy", "optimizer",
+            "states", "actions"}, as handed to `on_round`.
+        on_round: called as on_round(row, snapshot) after every evaluated round, where
+            snapshot is the `resume` dict for continuing after this round.
+        progress: show progress bars.
+
+    Returns:
+        One dict per round: {"round", "mean", "std", "n_episodes", "n_samples"}.
+    """
+    if labeller not in LABELLERS:
+        raise ValueError(f"labeller must be one of {LABELLERS}, got {labeller!r}")
+    policy = BCPolicy().to(device)
+    optimizer = make_optimizer(policy, lr)
+    train = dict(batch_size=batch_size, lr=lr, device=device, optimizer=optimizer,
+                 progress=progress)
+    if resume is None:
+        states, actions = collect_expert_data(difficulty, demo_episodes, demo_seed(seed),
+                                              pipe_speed=pipe_speed)
+        train_bc(policy, states, actions, steps=steps, seed=seed, **train)
+        rows = []
+    else:
+        policy.load_state_dict(resume["policy"])
+        optimizer.load_state_dict(resume["optimizer"])
+        states, actions, rows = resume["states"], resume["actions"], list(resume["rows"])
+    for dagger_round in range(len(rows) + 1, rounds + 1):
+        if dagger_round > 1:
+            round_beta = beta_for_round(beta, beta_schedule, dagger_round - 2, rounds - 1)
+            new_states, new_actions = collect(policy, difficulty, episodes_per_round,
+                                              pipe_speed, rollout_seed(seed, dagger_round),
+                                              device, labeller, round_beta)
+            if aggregate:  # keep everything
+                states = np.concatenate([states, new_states])
+                actions = np.concatenate([actions, new_actions])
+            else:
+                states, actions = new_states, new_actions
+            train_bc(policy, states, actions, steps=steps_per_round, seed=seed + dagger_round,
+                     **train)
+        result = evaluate_policy(policy, difficulty, eval_seeds(seed, eval_episodes), pipe_speed,
+                                 device, progress=progress)
+        row = {"round": dagger_round, "mean": result["mean"], "std": result["std"],
+               "n_episodes": result["n_episodes"], "n_samples": len(states)}
+        rows.append(row)
+        if on_round is not None:
+            on_round(row, {"round": dagger_round, "rows": list(rows),
+                           "policy": policy.state_dict(), "optimizer": optimizer.state_dict(),
+                           "states": states, "actions": actions})
+    return rows
