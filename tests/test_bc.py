@@ -1,68 +1,79 @@
-"""Autograder for Problem 1 (bc.py): bc_loss."""
+"""Autograder for Problem 1 (bc.py): bc_loss.
+
+The student's bc_loss runs in a process of its own (tools/sandbox.py, provided/harness.py)
+on a linear policy whose weights this file chooses, so this file can compute the loss and
+its gradients itself and compare. It never imports bc.py.
+"""
 
 import numpy as np
 import pytest
 import torch
 
-from bc import BCPolicy, bc_loss, train_bc
+from tools.sandbox import StudentError, call
 
 
-class FixedPolicy(torch.nn.Module):
-    """Returns a fixed chunk per row, whatever the state: lets us know the exact loss."""
+def student(cases):
+    try:
+        return call("bc_loss", "bc", cases=cases)
+    except StudentError as err:
+        pytest.fail(str(err), pytrace=False)
 
-    def __init__(self, chunks):
-        super().__init__()
-        self.chunks = chunks
 
-    def forward(self, states):
-        return self.chunks[: len(states)]
+def make_case(seed, batch=7, chunk=20):
+    rng = np.random.default_rng(seed)
+    return {"weight": rng.normal(0, 0.3, (4, chunk)).astype(np.float32).tolist(),
+            "bias": rng.normal(0, 0.3, chunk).astype(np.float32).tolist(),
+            "states": rng.uniform(0, 1, (batch, 4)).astype(np.float32).tolist(),
+            "targets": rng.uniform(0, 1, (batch, chunk)).astype(np.float32).tolist()}
 
-    def predict(self, states):  # BCPolicy.predict is forward too; either call is right
-        return self(states)
+
+def expected(case):
+    """The mean squared error of the linear policy on the case, and its gradients."""
+    weight = torch.tensor(case["weight"], requires_grad=True)
+    bias = torch.tensor(case["bias"], requires_grad=True)
+    predicted = torch.tensor(case["states"]) @ weight + bias
+    loss = ((predicted - torch.tensor(case["targets"])) ** 2).mean()
+    loss.backward()
+    return loss.item(), weight.grad.numpy(), bias.grad.numpy()
 
 
 def test_bc_loss_is_the_mean_squared_error():
-    torch.manual_seed(0)
-    predicted, target = torch.rand(7, 20), torch.rand(7, 20)
-    loss = bc_loss(FixedPolicy(predicted), torch.rand(7, 4), target)
-    expected = ((predicted - target) ** 2).mean()
-    assert loss.dim() == 0, "bc_loss must return a scalar tensor (reduce with .mean())"
-    assert torch.allclose(loss, expected, rtol=1e-6, atol=0), (
-        f"bc_loss returned {loss.item():.6f}, but the mean squared error over all B*T entries "
-        f"is {expected.item():.6f}; check the square, the reduction (mean, not sum) and the order")
+    case = make_case(0)
+    answer = student([case])
+    assert answer["dims"][0] == 0, "bc_loss must return a scalar tensor (reduce with .mean())"
+    want = expected(case)[0]
+    assert answer["losses"][0] == pytest.approx(want, rel=1e-6), (
+        f"bc_loss returned {answer['losses'][0]:.6f}, but the mean squared error over all B*T "
+        f"entries is {want:.6f}; check the square, the reduction (mean, not sum) and the order")
 
 
 def test_bc_loss_does_not_depend_on_batch_size_or_chunk_length():
-    torch.manual_seed(1)
-    predicted, target = torch.rand(4, 20), torch.rand(4, 20)
-    small = bc_loss(FixedPolicy(predicted), torch.rand(4, 4), target)
-    big = bc_loss(FixedPolicy(predicted.repeat(3, 1)), torch.rand(12, 4), target.repeat(3, 1))
-    assert torch.allclose(small, big, rtol=1e-6), (
+    small = make_case(1, batch=4)
+    big = {**small, "states": small["states"] * 3, "targets": small["targets"] * 3}
+    short = make_case(2, batch=4, chunk=5)
+    answer = student([small, big])
+    assert answer["losses"][0] == pytest.approx(answer["losses"][1], rel=1e-6), (
         "repeating the batch 3 times changed the loss: use the mean over all entries, not a sum")
+    losses = [*answer["losses"], *student([short])["losses"]]
+    for loss, case in zip(losses, (small, big, short)):
+        assert loss == pytest.approx(expected(case)[0], rel=1e-6), (
+            f"bc_loss returned {loss:.6f} where the mean over all B*T entries is "
+            f"{expected(case)[0]:.6f} (B={len(case['states'])}, T={len(case['bias'])})")
 
 
 def test_bc_loss_calls_the_policy_on_the_given_states_and_has_gradients():
-    policy = BCPolicy()
-    states, target = torch.rand(5, 4), torch.rand(5, 20)
-    loss = bc_loss(policy, states, target)
-    assert isinstance(loss, torch.Tensor) and loss.requires_grad, (
+    case = make_case(3, batch=5)
+    answer = student([case])
+    assert answer["graphs"][0], (
         "bc_loss returned a loss with no graph: do not detach, call .item() or use "
         "torch.no_grad, or training cannot call loss.backward()")
-    loss.backward()
-    expected = ((policy(states) - target) ** 2).mean()
-    assert torch.allclose(loss, expected, rtol=1e-6), (
-        f"bc_loss returned {float(loss):.6f} for a real BCPolicy, but the mean squared error of "
-        f"policy(states) against action_chunks is {float(expected):.6f}")
-    assert policy.net[0].weight.grad is not None and policy.net[0].weight.grad.abs().sum() > 0, (
+    loss, weight_grad, bias_grad = expected(case)
+    assert answer["losses"][0] == pytest.approx(loss, rel=1e-6), (
+        f"bc_loss returned {answer['losses'][0]:.6f}, but the mean squared error of "
+        f"policy(states) against action_chunks is {loss:.6f}")
+    assert np.abs(answer["weight_grads"][0]).sum() > 0, (
         "no gradient reached the policy: do not detach or convert to numpy inside bc_loss")
-
-
-def test_train_bc_fits_a_simple_mapping():
-    rng = np.random.default_rng(0)
-    states = rng.uniform(0, 1, (512, 4)).astype(np.float32)
-    actions = np.repeat(states[:, :1], 20, axis=1)  # "aim at your own height"
-    policy = BCPolicy(hidden=64)
-    before = bc_loss(policy, torch.from_numpy(states), torch.from_numpy(actions)).item()
-    train_bc(policy, states, actions, steps=300, batch_size=64)
-    after = bc_loss(policy, torch.from_numpy(states), torch.from_numpy(actions)).item()
-    assert after < 0.05 * before, f"training reduced the loss only from {before:.4f} to {after:.4f}"
+    np.testing.assert_allclose(answer["weight_grads"][0], weight_grad, rtol=1e-4, atol=1e-7,
+                               err_msg="the gradient of bc_loss is not the gradient of the "
+                                       "mean squared error of policy(states)")
+    np.testing.assert_allclose(answer["bias_grads"][0], bias_grad, rtol=1e-4, atol=1e-7)

@@ -27,6 +27,7 @@ from tools.make_handout import HandoutError, solution_regions
 
 TORCH_INDEX = "https://download.pytorch.org/whl/cpu"  # CPU wheels: PyPI's pull in CUDA
 VENV = "/autograder/venv"
+STUDENT_USER = "student"  # runs the student code on Gradescope (setup.sh creates it)
 ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # fixed, so the same source gives the same bundle
 
 SETUP_SH = """\
@@ -45,20 +46,31 @@ if ! python3 -c 'import sys; sys.exit(sys.version_info < (3, 11))'; then
 fi
 python3 -m venv {venv}
 {torch_line}{venv}/bin/pip install {requirements}
+# The unprivileged user the student code runs as (tools/sandbox.py), on lines of their own
+# so that a test layout can create it without the apt and pip part above.
+id -u {student} >/dev/null 2>&1 || \
+    useradd --system --no-create-home --shell /usr/sbin/nologin {student}
 """
 
 RUN_AUTOGRADER = """\
 #!/usr/bin/env bash
-# Gradescope runs this for every submission. Written by tools.build_autograder.
-# AUTOGRADER_ROOT and AUTOGRADER_PYTHON override Gradescope's paths (for testing).
+# Gradescope runs this for every submission, as root. Written by tools.build_autograder.
+# AUTOGRADER_ROOT and AUTOGRADER_PYTHON override Gradescope's paths (for testing); the
+# student code runs with that Python too, so it must live where the student user can run it.
 set -uo pipefail
 root="${{AUTOGRADER_ROOT:-/autograder}}"
 python="${{AUTOGRADER_PYTHON:-{venv}/bin/python}}"
 results="$root/results/results.json"
-mkdir -p "$root/results"
+mkdir -p "$root/results" "$root/submission"
 rm -f "$results"
+# The reference and the tests, the submission as uploaded and the results are root's alone:
+# the student code (run as {student} by tools.grade) can neither read nor write them.
+chmod 700 "$root/source" "$root/submission" "$root/results"
+chmod go-w "$root" "$0"
 cd "$root/source" || exit 1
-"$python" -m tools.grade --submission "$root/submission" --gradescope "$results"
+user=()
+if [ "$(id -u)" = 0 ]; then user=(--student-user {student}); fi
+"$python" -m tools.grade --submission "$root/submission" --gradescope "$results" "${{user[@]}}"
 status=$?
 if [ ! -s "$results" ]; then
     # The grader itself failed (its error is in the log above); still give Gradescope a result.
@@ -87,7 +99,7 @@ def setup_script(requirements: list[str]) -> str:
     torch = [r for r in requirements if re.match(r"torch\b(?![-_.\w])", r.strip())]
     torch_line = (f"{VENV}/bin/pip install --index-url {TORCH_INDEX} {shlex.quote(torch[0])}\n"
                   if torch else "")
-    return SETUP_SH.format(venv=VENV, torch_line=torch_line,
+    return SETUP_SH.format(venv=VENV, torch_line=torch_line, student=STUDENT_USER,
                            requirements=" ".join(shlex.quote(r) for r in requirements))
 
 
@@ -110,7 +122,7 @@ def build_autograder(out_zip: Path, root: Path = ROOT) -> list[str]:
             raise BundleError(f"{problem.student_file} has no solution region: build the "
                               f"bundle from the reference solution, not from a handout")
     entries = [("setup.sh", setup_script(pinned_requirements(root)).encode(), 0o755),
-               ("run_autograder", RUN_AUTOGRADER.format(venv=VENV).encode(), 0o755)]
+               ("run_autograder", RUN_AUTOGRADER.format(venv=VENV, student=STUDENT_USER).encode(), 0o755)]
     entries += [(rel, (root / rel).read_bytes(), (root / rel).stat().st_mode & 0o777 | 0o644)
                 for rel in project_files(root)]
     buffer = io.BytesIO()

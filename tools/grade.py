@@ -12,10 +12,16 @@ a blank that never returns costs that problem's tests and no others. A problem's
 passes and 0 otherwise. Tests of provided code live outside the autograder files
 (tests/test_networks.py), so a blank handout scores 0.
 
-With --submission, each problem is graded in a fresh copy of this tree in which only that
-problem's student file is the submission's: a broken bc.py costs Problem 1 alone, although
-dagger.py imports bc. The tree itself is never modified. Without it the tree is graded as
-it is: in a student's own copy, dagger.py then runs with their bc.py.
+The pytest process is the trusted side: it never imports a student file. The student's
+code runs in a student process (tools/sandbox.py) that returns plain data, and the tests
+decide from what they can check themselves. With --submission, each problem's student
+process runs in a fresh *student tree*: the handout (every blank unfilled, no tests, no
+tools) plus that one submitted file, so it holds no solution of any problem, and a broken
+bc.py costs Problem 1 alone. The trusted side grades against this tree, which is never
+modified. With --student-user (root only, as on Gradescope) the student process runs as
+that unprivileged user, and every process of that user is killed after each problem,
+before any result is written. Without --submission the tree is graded as it is: in a
+student's own copy, dagger.py then runs with their bc.py.
 """
 
 from __future__ import annotations
@@ -35,8 +41,8 @@ from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
-from tools.assignment import (PROBLEMS, ROOT, Problem, copy_project,
-                              select_problems, write_atomic)
+from tools.assignment import PROBLEMS, ROOT, Problem, select_problems, write_atomic
+from tools.sandbox import kill_user, pwd
 
 TEST_TIMEOUT_S = 15.0     # per test; the slowest reference test takes under 1 s on 2 cores
 PROBLEM_TIMEOUT_S = 150.0  # per autograder file: three of them fit Gradescope's default 10 min
@@ -113,8 +119,14 @@ def _tail(text: str, lines: int = OUTPUT_LINES) -> str:
 
 
 def run_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEOUT_S,
-                problem_timeout: float = PROBLEM_TIMEOUT_S) -> list[GradedTest]:
-    """Run one problem's autograder file in `tree` and grade each of its tests."""
+                problem_timeout: float = PROBLEM_TIMEOUT_S, student_tree: Path | None = None,
+                student_user: str | None = None) -> list[GradedTest]:
+    """Run one problem's autograder file in `tree` and grade each of its tests.
+
+    Args:
+        student_tree: where the student code runs (default: `tree`).
+        student_user: run the student code as this user (root only).
+    """
     names = list_tests(tree, problem.test_file)
     points = shares(problem, names)
     with tempfile.TemporaryDirectory() as tmp:
@@ -125,9 +137,14 @@ def run_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEOUT
         command = [sys.executable, "-m", "pytest", "-p", "tools.pytest_outcomes",
                    "--outcomes-log", str(log), "-p", "no:cacheprovider", "--tb=short",
                    f"--timeout={test_timeout:g}", f"--timeout-method={method}", problem.test_file]
+        environment = {**os.environ, "FLAPPY_STUDENT_TREE": str(student_tree or tree),
+                       "FLAPPY_STUDENT_PYTHON": sys.executable}
+        environment.pop("FLAPPY_STUDENT_USER", None)
+        if student_user:
+            environment["FLAPPY_STUDENT_USER"] = student_user
         # On POSIX a session of its own, so a hung run is killed with all it started.
         proc = subprocess.Popen(command, cwd=tree, stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, text=True,
+                                stderr=subprocess.STDOUT, text=True, env=environment,
                                 start_new_session=os.name == "posix")
         try:
             pytest_output, _ = proc.communicate(timeout=problem_timeout)
@@ -139,6 +156,8 @@ def run_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEOUT
                 proc.kill()
             pytest_output, _ = proc.communicate()
             stopped = True
+        if student_user:  # the student process and all it left behind, detached or not
+            kill_user(pwd.getpwnam(student_user).pw_uid)
         records = _read_log(log)
 
     collect_errors = [r["text"] for r in records if r["when"] == "collect"]
@@ -226,16 +245,36 @@ def find_submitted(submission: Path, file_name: str) -> Path | str:
 
 
 def grade_tree(tree: Path, problems: list[Problem], test_timeout: float = TEST_TIMEOUT_S,
-               problem_timeout: float = PROBLEM_TIMEOUT_S) -> list[GradedTest]:
+               problem_timeout: float = PROBLEM_TIMEOUT_S,
+               student_user: str | None = None) -> list[GradedTest]:
     """Grade `tree` as it is."""
-    return [r for p in problems for r in run_problem(p, tree, test_timeout, problem_timeout)]
+    return [r for p in problems
+            for r in run_problem(p, tree, test_timeout, problem_timeout, None, student_user)]
+
+
+def student_tree(dest: Path, problem: Problem, submitted: Path, root: Path = ROOT) -> None:
+    """Write the tree a problem's student code runs in: the handout of `root` without its
+    tests and tools, with `submitted` as the problem's file, readable by everyone (the
+    student user among them) and holding no solution.
+
+    Raises:
+        HandoutError: `root` is not the reference (it has no solutions to blank).
+    """
+    from tools.make_handout import make_handout  # staff side: only --submission needs it
+
+    make_handout(dest, root)
+    for folder in ("tests", "tools", "benchmarks"):
+        shutil.rmtree(dest / folder, ignore_errors=True)
+    shutil.copyfile(submitted, dest / problem.student_file)
+    for path in [dest, *dest.rglob("*")]:
+        path.chmod(0o755 if path.is_dir() else 0o644)
 
 
 def grade_submission(submission: Path, problems: list[Problem], root: Path = ROOT,
                      test_timeout: float = TEST_TIMEOUT_S,
-                     problem_timeout: float = PROBLEM_TIMEOUT_S
-                     ) -> tuple[list[GradedTest], list[str]]:
-    """Grade each problem on a copy of `root` holding only that problem's submitted file.
+                     problem_timeout: float = PROBLEM_TIMEOUT_S,
+                     student_user: str | None = None) -> tuple[list[GradedTest], list[str]]:
+    """Grade each problem's submitted file, in a student tree of its own, against `root`.
 
     Returns:
         (results, notes): notes say which files were missing; their tests score 0.
@@ -250,11 +289,15 @@ def grade_submission(submission: Path, problems: list[Problem], root: Path = ROO
             results += [GradedTest(problem, name, share, Fraction(0), note)
                         for name, share in points.items()]
             continue
-        with tempfile.TemporaryDirectory() as tmp:
-            tree = Path(tmp)
-            copy_project(tree, root)
-            shutil.copyfile(found, tree / problem.student_file)
-            results += run_problem(problem, tree, test_timeout, problem_timeout)
+        parent = Path(tempfile.mkdtemp(prefix="flappy-student-tree-"))
+        try:
+            parent.chmod(0o755)  # the student user must reach the tree inside
+            tree = parent / "tree"
+            student_tree(tree, problem, found, root)
+            results += run_problem(problem, root, test_timeout, problem_timeout, tree,
+                                   student_user)
+        finally:
+            shutil.rmtree(parent, ignore_errors=True)
     return results, notes
 
 
@@ -303,6 +346,9 @@ def main(argv=None) -> int:
                         help="seconds one test may run")
     parser.add_argument("--problem-timeout", type=float, default=PROBLEM_TIMEOUT_S,
                         help="seconds one problem's whole test file may run")
+    parser.add_argument("--student-user", metavar="USER",
+                        help="run the student code as this unprivileged user (root only; "
+                             "run_autograder passes 'student')")
     args = parser.parse_args(argv)
     try:
         problems = select_problems(args.problems)
@@ -314,15 +360,31 @@ def main(argv=None) -> int:
         parser.error(f"--submission {args.submission}: no such folder")
     if args.gradescope is not None and not args.gradescope.parent.is_dir():
         parser.error(f"--gradescope {args.gradescope}: its folder does not exist")
+    if args.student_user is not None:
+        if os.geteuid() != 0:
+            parser.error("--student-user: only root can run code as another user")
+        try:
+            pwd.getpwnam(args.student_user)
+        except KeyError:
+            parser.error(f"--student-user {args.student_user}: no such user; create it with "
+                         f"useradd (setup.sh does)")
     if importlib.util.find_spec("pytest_timeout") is None:
         print("grade: error: pytest-timeout is not installed; run pip install -e \".[test]\"",
               file=sys.stderr)
         return 1
     if args.submission is None:
-        results, notes = grade_tree(ROOT, problems, args.timeout, args.problem_timeout), []
+        results, notes = grade_tree(ROOT, problems, args.timeout, args.problem_timeout,
+                                    args.student_user), []
     else:
-        results, notes = grade_submission(args.submission, problems, ROOT, args.timeout,
-                                          args.problem_timeout)
+        from tools.make_handout import HandoutError
+
+        try:
+            results, notes = grade_submission(args.submission, problems, ROOT, args.timeout,
+                                              args.problem_timeout, args.student_user)
+        except HandoutError as err:
+            print(f"grade: error: --submission grades against the reference solution, and "
+                  f"this tree is not one ({err})", file=sys.stderr)
+            return 1
     print(table(results, notes))
     if args.gradescope is not None:
         try:
