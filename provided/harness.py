@@ -424,9 +424,14 @@ def _die_with_parent() -> None:
         ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # 1 = PR_SET_PDEATHSIG
 
 
-def _run_child(request_fd: int, result_fd: int, output_fd: int) -> None:
-    """In the forked child: limits, then the task, then the answer. Never returns."""
+def _run_child(request_fd: int, result_fd: int, output_fd: int, user: tuple | None) -> None:
+    """In the forked child: become the student user, limits, the task, the answer. Never
+    returns."""
     os.setsid()  # a process group of its own, so the trusted side can kill all of it
+    if user is not None:
+        os.setgroups([])
+        os.setgid(user[1])
+        os.setuid(user[0])
     _die_with_parent()
     os.dup2(output_fd, 1)
     os.dup2(output_fd, 2)
@@ -439,12 +444,16 @@ def _run_child(request_fd: int, result_fd: int, output_fd: int) -> None:
     os._exit(0)
 
 
-def serve(sock_fd: int) -> None:
+def serve(sock_fd: int, user: tuple | None = None) -> None:
     """Answer the trusted side's requests on the Unix socket `sock_fd`, one at a time.
 
     Each request is a message "go" carrying three file descriptors: the request (JSON:
     {"task", "args", "torch_seed"}), the pipe for the answer (an .npz), and the file for
     the child's output. The reply is "pid N", then "status S" when the child has ended.
+
+    Args:
+        user: (uid, gid) that every child becomes before it reads its task (the server
+            then runs as root, and runs no student code itself).
     """
     _die_with_parent()
     sock = socket.socket(fileno=sock_fd)
@@ -458,7 +467,7 @@ def serve(sock_fd: int) -> None:
         pid = os.fork()
         if pid == 0:
             sock.close()
-            _run_child(*fds)
+            _run_child(*fds, user)
         for fd in fds:
             os.close(fd)
         sock.sendall(f"pid {pid}\n".encode())
@@ -480,4 +489,5 @@ if __name__ == "__main__":
     if sys.argv[1] == "--once":
         run_once(sys.argv[2], sys.argv[3])
     else:
-        serve(int(sys.argv[1]))
+        serve(int(sys.argv[1]),
+              tuple(int(x) for x in sys.argv[2].split(":")) if len(sys.argv) > 2 else None)

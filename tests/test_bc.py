@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 import torch
 
-from tools.sandbox import StudentError, call
+from tools.sandbox import StudentError, call, prepare
+
+prepare("bc")  # start the student process before any test's clock runs
 
 
 def student(cases):

@@ -18,7 +18,9 @@ from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS, window_chunks
 from provided.evaluation import rollout_batch
 from provided.harness import RAMP, ScriptedPolicy
 from provided.seeds import demo_seed
-from tools.sandbox import StudentError, call
+from tools.sandbox import StudentError, call, prepare
+
+prepare("dagger")  # start the student process before any test's clock runs
 
 UPPER, LOWER = DOUBLE_GAP_CENTRES
 

@@ -11,7 +11,9 @@ import pytest
 import torch
 
 from provided.chunks import ACTION_CHUNK
-from tools.sandbox import StudentError, call
+from tools.sandbox import StudentError, call, prepare
+
+prepare("flow")  # start the student process before any test's clock runs
 
 
 def student(task, **args):

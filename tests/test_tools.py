@@ -25,6 +25,8 @@ from tools.make_handout import (BEGIN, END, HINTS, HandoutError, placeholder, so
                                 strip_staff_sections)
 from tools.mutation_check import MUTANTS
 
+from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
+
 STUDENT_FILES = [p.student_file for p in PROBLEMS]
 AUTOGRADER_FILES = [p.test_file for p in PROBLEMS]
 
@@ -116,8 +118,8 @@ def test_every_student_file_has_a_blank_and_every_blank_a_hint():
 def test_handout_has_the_project_files_without_tools_results_or_staff_only_files(handout):
     files = sorted(p.relative_to(handout).as_posix() for p in handout.rglob("*") if p.is_file())
     assert files == project_files(ROOT)
-    for rel in ("tools/mutation_check.py", "tools/make_handout.py", "tools/build_autograder.py",
-                "tests/test_tools.py"):
+    for rel in ("tools/mutation_check.py", "tools/build_autograder.py", "tests/test_tools.py",
+                "tests/test_sandbox.py", "tests/gradescope.py"):
         assert rel not in files
     assert not any(f.startswith(("results/", ".git/")) for f in files)
     assert {"tools/grade.py", *STUDENT_FILES, *AUTOGRADER_FILES} <= set(files)
@@ -193,11 +195,11 @@ def test_handout_autograder_fails_with_the_blanks_messages_not_import_errors(han
     expected = {f"{p.test_file}::{name}" for p in PROBLEMS
                 for name in list_tests(handout, p.test_file)}
     assert set(failed) == expected
-    blank_errors = tuple(f"NotImplementedError: {function}: " for function in HINTS)
+    blank_errors = tuple(f"raised NotImplementedError: {function}: " for function in HINTS)
     for test, reason in failed.items():
-        assert reason.startswith(blank_errors), f"{test} failed with {reason!r}"
+        assert any(error in reason for error in blank_errors), f"{test} failed with {reason!r}"
     for error in blank_errors:
-        assert any(reason.startswith(error) for reason in failed.values()), (
+        assert any(error in reason for reason in failed.values()), (
             f"no test reaches the blank of {error}")
 
 
@@ -242,6 +244,7 @@ def by_problem(results):
 
 
 EULER_TESTS = {"test_euler_sample_integrates_forward_in_num_steps",
+               "test_euler_sample_draws_fresh_noise_for_every_row",
                "test_euler_sample_clamps_to_the_action_range",
                "test_get_action_chunk_returns_one_numpy_chunk",
                "test_flow_draws_noise_and_time_on_the_states_device",
@@ -261,7 +264,7 @@ def test_grade_scores_broken_files_per_test_and_still_grades_the_rest(tmp_path):
     assert out.returncode == 0, out.stderr
     tests = by_problem(json.loads((tmp_path / "results.json").read_text()))
     for test in tests["P1"].values():
-        assert test["score"] == 0 and "cannot import name 'bc_loss'" in test["output"]
+        assert test["score"] == 0 and "has no attribute 'bc_loss'" in test["output"]
     for test in tests["P3"].values():
         assert test["score"] == 0 and "SyntaxError" in test["output"]
     for name, test in tests["P2"].items():
@@ -290,7 +293,7 @@ def test_grade_stops_a_problem_past_its_limit_and_keeps_the_tests_that_finished(
         assert tests[name]["score"] == 0 and tests[name]["output"].startswith("did not run")
     for name in ("test_flow_loss_interpolates_noise_to_data_and_regresses_x1_minus_x0",
                  "test_flow_loss_draws_t_uniformly_on_zero_one",
-                 "test_flow_loss_is_a_mean_not_a_sum"):
+                 "test_flow_loss_is_a_mean_not_a_sum", "test_flow_loss_has_gradients"):
         assert tests[name]["output"] == "passed"
 
 
@@ -302,70 +305,56 @@ def test_grade_rejects_an_unknown_problem_in_one_line():
 
 # ---- the Gradescope bundle -----------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def gradescope(tmp_path_factory):
-    """/autograder laid out as Gradescope does: source/ is the unpacked bundle,
-    run_autograder is copied beside it; submission/ and results/ are filled per test."""
-    base = tmp_path_factory.mktemp("gradescope")
-    made = run("-m", "tools.build_autograder", str(base / "autograder.zip"), cwd=ROOT)
-    assert made.returncode == 0, made.stderr
-    root = base / "autograder"
-    with zipfile.ZipFile(base / "autograder.zip") as bundle:
-        bundle.extractall(root / "source")
-    shutil.copy(root / "source" / "run_autograder", root / "run_autograder")
-    return base
-
-
-def run_autograder(gradescope, files):
+def run_autograder(gradescope, student_python, files):
     """Submit `files` ({name: text}) and run run_autograder; (its process, results.json)."""
-    root = gradescope / "autograder"
-    shutil.rmtree(root / "submission", ignore_errors=True)
-    write_submission(root / "submission", files)
-    env = {**os.environ, "AUTOGRADER_ROOT": str(root), "AUTOGRADER_PYTHON": sys.executable}
-    proc = subprocess.run(["bash", str(root / "run_autograder")], capture_output=True, text=True,
-                          env=env, timeout=600)
-    return proc, json.loads((root / "results" / "results.json").read_text())
+    proc, results, _, _ = submit(gradescope, student_python, files)
+    return proc, results
 
 
-def test_bundle_has_executable_scripts_and_installs_every_pin(gradescope):
-    with zipfile.ZipFile(gradescope / "autograder.zip") as bundle:
+def test_bundle_has_executable_scripts_and_installs_every_pin(tmp_path):
+    build_autograder(tmp_path / "autograder.zip")
+    with zipfile.ZipFile(tmp_path / "autograder.zip") as bundle:
         modes = {info.filename: info.external_attr >> 16 & 0o777 for info in bundle.infolist()}
         setup = bundle.read("setup.sh").decode()
+        bundle.extractall(tmp_path / "source")
     assert modes["setup.sh"] == modes["run_autograder"] == 0o755
     assert {"tools/grade.py", *STUDENT_FILES, *AUTOGRADER_FILES} <= set(modes)
     assert "tools/mutation_check.py" not in modes and "tests/test_tools.py" not in modes
     for requirement in pinned_requirements(ROOT):
         assert f" {requirement}" in setup, f"setup.sh does not install {requirement}"
+    assert "useradd" in setup.split("# The unprivileged user")[1], (
+        "setup.sh creates the student user on lines of their own, after the install")
     for script in ("setup.sh", "run_autograder"):
-        check = subprocess.run(["bash", "-n", str(gradescope / "autograder" / "source" / script)],
+        check = subprocess.run(["bash", "-n", str(tmp_path / "source" / script)],
                                capture_output=True, text=True)
         assert check.returncode == 0, check.stderr
 
 
-def test_bundle_gives_the_reference_full_marks(gradescope):
-    proc, results = run_autograder(gradescope, {n: reference(n) for n in STUDENT_FILES})
+def test_bundle_gives_the_reference_full_marks(gradescope, student_python):
+    files = {n: reference(n) for n in STUDENT_FILES}
+    proc, results = run_autograder(gradescope, student_python, files)
     assert proc.returncode == 0, proc.stderr
     assert results["score"] == 6.0
     assert all(t["score"] == t["max_score"] and t["status"] == "passed" for t in results["tests"])
     assert len({t["name"] for t in results["tests"]}) == len(results["tests"])
     assert sum(t["max_score"] for t in results["tests"]) == pytest.approx(6.0)
     # written through a temporary file and a rename: nothing else is left in results/
-    assert [p.name for p in (gradescope / "autograder" / "results").iterdir()] == ["results.json"]
+    assert [p.name for p in (gradescope / "results").iterdir()] == ["results.json"]
 
 
-def test_bundle_gives_a_handout_zero_without_crashing(gradescope, handout):
+def test_bundle_gives_a_handout_zero_without_crashing(gradescope, student_python, handout):
     files = {n: (handout / n).read_text() for n in STUDENT_FILES}
-    proc, results = run_autograder(gradescope, files)
+    proc, results = run_autograder(gradescope, student_python, files)
     assert proc.returncode == 0, proc.stderr
     assert results["score"] == 0
     expected = sum(len(list_tests(ROOT, p.test_file)) for p in PROBLEMS)
     assert len(results["tests"]) == expected and all(t["score"] == 0 for t in results["tests"])
 
 
-def test_bundle_takes_exactly_a_mutants_test_points(gradescope):
+def test_bundle_takes_exactly_a_mutants_test_points(gradescope, student_python):
     file_name, text = mutant("flow t half range")
     files = {n: reference(n) for n in STUDENT_FILES} | {file_name: text}
-    proc, results = run_autograder(gradescope, files)
+    proc, results = run_autograder(gradescope, student_python, files)
     assert proc.returncode == 0, proc.stderr
     lost = [t for t in results["tests"] if t["score"] < t["max_score"]]
     assert [t["name"] for t in lost] == ["P2 flow.py: test_flow_loss_draws_t_uniformly_on_zero_one"]
@@ -373,8 +362,9 @@ def test_bundle_takes_exactly_a_mutants_test_points(gradescope):
     assert results["score"] == pytest.approx(6.0 - lost[0]["max_score"])
 
 
-def test_bundle_explains_a_missing_file_and_grades_the_others(gradescope):
-    proc, results = run_autograder(gradescope, {n: reference(n) for n in ("bc.py", "flow.py")})
+def test_bundle_explains_a_missing_file_and_grades_the_others(gradescope, student_python):
+    files = {n: reference(n) for n in ("bc.py", "flow.py")}
+    proc, results = run_autograder(gradescope, student_python, files)
     assert proc.returncode == 0, proc.stderr
     assert "dagger.py is not in the submission" in results["output"]
     p3 = [t for t in results["tests"] if t["name"].startswith("P3 ")]

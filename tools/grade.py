@@ -157,7 +157,8 @@ def run_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEOUT
             pytest_output, _ = proc.communicate()
             stopped = True
         if student_user:  # the student process and all it left behind, detached or not
-            kill_user(pwd.getpwnam(student_user).pw_uid)
+            student = pwd.getpwnam(student_user)
+            kill_user(student.pw_uid, student.pw_gid)
         records = _read_log(log)
 
     collect_errors = [r["text"] for r in records if r["when"] == "collect"]

@@ -38,6 +38,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +63,7 @@ class StudentError(Exception):
 
 
 def _limits(user_mode: bool):
+    """What the student process (and the fork server, whose children inherit it) may use."""
     import resource  # POSIX only, like the limits themselves
 
     def apply():
@@ -73,31 +75,41 @@ def _limits(user_mode: bool):
 
 
 def processes_of(uid: int) -> list[int]:
-    """The pids whose real user is `uid`, read from /proc."""
+    """The live pids whose real user is `uid`, read from /proc (zombies are already dead:
+    they wait only for a parent, perhaps init, to collect their exit status)."""
     pids = []
     for entry in os.listdir("/proc"):
         if entry.isdigit():
             try:
-                status = Path(f"/proc/{entry}/status").read_text()
+                status = dict(line.split(":", 1) for line in
+                              Path(f"/proc/{entry}/status").read_text().splitlines() if ":" in line)
             except OSError:
                 continue
-            uid_line = next((l for l in status.splitlines() if l.startswith("Uid:")), "")
-            if uid_line.split()[1:2] == [str(uid)]:
+            if status.get("Uid", "").split()[:1] == [str(uid)] and not (
+                    status.get("State", "").strip().startswith(("Z", "X"))):
                 pids.append(int(entry))
     return pids
 
 
-def kill_user(uid: int, keep: tuple = ()) -> None:
-    """SIGKILL every process of `uid` but `keep`, until none is left (forks race us)."""
-    for _ in range(100):
-        pids = [p for p in processes_of(uid) if p not in keep]
-        if not pids:
+def kill_user(uid: int, gid: int) -> None:
+    """SIGKILL every process of user `uid`, detached ones and fork bombs included.
+
+    A helper becomes the user and signals -1: the kernel then kills every process of that
+    user at once, which a loop over /proc cannot do against processes that keep forking.
+    """
+    for _ in range(50):
+        if not processes_of(uid):
             return
-        for pid in pids:
+        pid = os.fork()
+        if pid == 0:  # only system calls here, then out
             try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+                os.setgroups([])
+                os.setgid(gid)
+                os.setuid(uid)
+                os.kill(-1, signal.SIGKILL)
+            finally:
+                os._exit(0)
+        os.waitpid(pid, 0)
         time.sleep(0.01)
 
 
@@ -123,26 +135,30 @@ class StudentProcess:
         if os.name == "nt":  # Windows needs these to start Python at all
             self.environment.update({k: os.environ[k] for k in ("SYSTEMROOT", "TEMP", "TMP")
                                      if k in os.environ})
-        self.user_args = {}
         if self.user is not None:
             os.chown(self.home, self.user.pw_uid, self.user.pw_gid)
-            self.user_args = dict(user=self.user.pw_uid, group=self.user.pw_gid, extra_groups=[])
         self.server = self.sock = None
         self.replies = b""
         if mode == "fork":
+            # The server runs no student code: it only imports torch and the provided code,
+            # then forks. Under a dedicated user it stays root and each child becomes the
+            # user before it reads its task, so that killing all of the user's processes
+            # after a task spares the server, and no student process can touch it.
             ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
-            self.server = self._start([str(theirs.fileno())], pass_fds=[theirs.fileno()],
+            user = [f"{self.user.pw_uid}:{self.user.pw_gid}"] if self.user is not None else []
+            self.server = self._start([str(theirs.fileno()), *user], pass_fds=[theirs.fileno()],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
             theirs.close()
             self.sock = ours
 
-    def _start(self, argv: list[str], **kwargs) -> subprocess.Popen:
+    def _start(self, argv: list[str], as_user: bool = False, **kwargs) -> subprocess.Popen:
         posix = os.name == "posix"
+        if as_user and self.user is not None:
+            kwargs.update(user=self.user.pw_uid, group=self.user.pw_gid, extra_groups=[])
         return subprocess.Popen(
             [self.python, "-B", "-E", "-s", "-m", "provided.harness", *argv], cwd=self.tree,
             env=self.environment, stdin=subprocess.DEVNULL, start_new_session=posix,
-            preexec_fn=_limits(self.user is not None) if posix else None, **self.user_args,
-            **kwargs)
+            preexec_fn=_limits(self.user is not None) if posix else None, **kwargs)
 
     def call(self, task: str, args: dict, timeout: float = CALL_TIMEOUT_S,
              torch_seed: int = 0) -> dict:
@@ -172,6 +188,9 @@ class StudentProcess:
                                f"to exit() or os._exit(), or out of memory?); it printed "
                                f"{printed} bytes")
         try:
+            with zipfile.ZipFile(io.BytesIO(data)) as archive:  # no zip bombs
+                if sum(info.file_size for info in archive.infolist()) > RESULT_LIMIT_BYTES:
+                    raise ValueError("too large")
             with np.load(io.BytesIO(data), allow_pickle=False) as npz:
                 answer = {name: npz[name] for name in npz.files}
         except Exception:  # anything unreadable is simply not an answer
@@ -188,21 +207,28 @@ class StudentProcess:
             with open(request, "rb") as request_file:
                 socket.send_fds(self.sock, [b"go"], [request_file.fileno(), result_w,
                                                     output.fileno()])
+            sent = True
         except OSError:
-            os.close(result_r)
-            raise StudentError(self._server_gone())
+            sent = False
         finally:
             os.close(result_w)
+        if not sent:
+            os.close(result_r)
+            raise StudentError(self._server_gone())
         pid_line = self._line(START_TIMEOUT_S)
         if pid_line is None or not pid_line.startswith("pid "):
             os.close(result_r)
             raise StudentError(self._server_gone())
         pid = int(pid_line.split()[1])
+        status_line = None
         try:
             data, timed_out = _read_until_closed(result_r, timeout)
         finally:  # also when the test itself is stopped (pytest-timeout) while we wait
             self._kill(pid)
-        status = int((self._line(5.0) or "status 0").split()[1])
+            status_line = self._line(5.0)  # the server reaps the child: the call is over
+        if status_line is None or not status_line.startswith("status "):
+            raise StudentError(self._server_gone())
+        status = int(status_line.split()[1])
         return data, os.WTERMSIG(status) if os.WIFSIGNALED(status) else None, timed_out
 
     def _spawn(self, request: Path, output, timeout: float):
@@ -214,8 +240,8 @@ class StudentProcess:
             answer_path.touch(0o600)
             os.chown(answer_path, self.user.pw_uid, self.user.pw_gid)
             request.chmod(0o644)
-        proc = self._start(["--once", str(request), str(answer_path)], stdout=output,
-                           stderr=subprocess.STDOUT)
+        proc = self._start(["--once", str(request), str(answer_path)], as_user=True,
+                           stdout=output, stderr=subprocess.STDOUT)
         try:
             proc.wait(timeout)
             timed_out = False
@@ -253,7 +279,7 @@ class StudentProcess:
         if proc is not None:
             proc.wait()
         if self.user is not None:
-            kill_user(self.user.pw_uid, keep=(self.server.pid,) if self.server else ())
+            kill_user(self.user.pw_uid, self.user.pw_gid)
 
     def _server_gone(self) -> str:
         self.server.poll()
@@ -268,7 +294,7 @@ class StudentProcess:
             self.sock.close()
             self._kill(self.server.pid, self.server)
         elif self.user is not None:
-            kill_user(self.user.pw_uid)
+            kill_user(self.user.pw_uid, self.user.pw_gid)
         for folder in (self.private, self.home):
             shutil.rmtree(folder, ignore_errors=True)
 
@@ -313,11 +339,13 @@ def student_process() -> StudentProcess:
     return _process
 
 
-def call(task: str, module: str, timeout: float = CALL_TIMEOUT_S, torch_seed: int = 0,
-         **args) -> dict:
-    """Run `task` of provided.harness on the student's `module` ("dagger"), see
-    StudentProcess.call. The module is imported once first, so that a file that does not
-    import, exits or hangs at import is reported once, in one line, for every test."""
+def prepare(module: str, timeout: float = CALL_TIMEOUT_S) -> None:
+    """Start the student process and import the student's `module` ("dagger") in it once.
+
+    The autograder files call this when pytest loads them, so that neither the start (which
+    imports torch) nor a file that does not import, exits or hangs at import counts against
+    a test's time; such a file is then reported once, in one line, by every test.
+    """
     process = student_process()
     if module not in process.checked:
         process.checked.add(module)
@@ -325,5 +353,10 @@ def call(task: str, module: str, timeout: float = CALL_TIMEOUT_S, torch_seed: in
             process.call("preflight", {"module": module}, timeout)
         except StudentError as err:
             process.broken = f"{module}.py cannot be used: {str(err).split(': ', 1)[1]}"
-            raise StudentError(process.broken)
-    return process.call(task, args, timeout, torch_seed)
+
+
+def call(task: str, module: str, timeout: float = CALL_TIMEOUT_S, torch_seed: int = 0,
+         **args) -> dict:
+    """Run `task` of provided.harness on the student's `module`; see StudentProcess.call."""
+    prepare(module, timeout)
+    return student_process().call(task, args, timeout, torch_seed)
