@@ -377,3 +377,13 @@ def test_build_autograder_refuses_a_handout(handout, tmp_path):
     with pytest.raises(BundleError, match="no solution region"):
         build_autograder(tmp_path / "bundle.zip", root=handout)
     assert not (tmp_path / "bundle.zip").exists()
+
+
+def test_grade_refuses_a_submitted_link_to_the_reference(tmp_path):
+    (tmp_path / "submission").mkdir()
+    (tmp_path / "submission" / "dagger.py").symlink_to(ROOT / "dagger.py")
+    out = run("-m", "tools.grade", "dagger", "--submission", str(tmp_path / "submission"),
+              "--gradescope", str(tmp_path / "results.json"), cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["score"] == 0 and "is a link" in results["output"]

@@ -232,10 +232,13 @@ def find_submitted(submission: Path, file_name: str) -> Path | str:
     """The submitted `file_name`: at the top of `submission`, else its one copy in a
     subfolder. A string saying what is wrong if there is none, or several."""
     top = submission / file_name
+    if top.is_symlink():  # a link could point at the reference, which root can read
+        return f"{file_name} in the submission is a link; upload the file itself"
     if top.is_file():
         return top
     found = sorted(p for p in submission.rglob(file_name)
-                   if p.is_file() and "__MACOSX" not in p.parts) if submission.is_dir() else []
+                   if p.is_file() and not p.is_symlink() and "__MACOSX" not in p.parts
+                   ) if submission.is_dir() else []
     if len(found) == 1:
         return found[0]
     wanted = ", ".join(p.student_file for p in PROBLEMS)
