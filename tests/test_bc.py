@@ -9,14 +9,17 @@ import numpy as np
 import pytest
 import torch
 
-from tools.sandbox import StudentError, call, prepare
+from tools.sandbox import StudentError, call, prepare, shaped
 
 prepare("bc")  # start the student process before any test's clock runs
 
 
 def student(cases):
+    """Each case's loss, its dimension, whether it has a graph, and the policy's gradients."""
+    n, chunk = len(cases), len(cases[0]["bias"])
     try:
-        return call("bc_loss", "bc", cases=cases)
+        return shaped(call("bc_loss", "bc", cases=cases), losses=(n,), dims=(n,), graphs=(n,),
+                      weight_grads=(n, 4, chunk), bias_grads=(n, chunk))
     except StudentError as err:
         pytest.fail(str(err), pytrace=False)
 
@@ -44,7 +47,7 @@ def test_bc_loss_is_the_mean_squared_error():
     answer = student([case])
     assert answer["dims"][0] == 0, "bc_loss must return a scalar tensor (reduce with .mean())"
     want = expected(case)[0]
-    assert answer["losses"][0] == pytest.approx(want, rel=1e-6), (
+    assert float(answer["losses"][0]) == pytest.approx(want, rel=1e-6), (
         f"bc_loss returned {answer['losses'][0]:.6f}, but the mean squared error over all B*T "
         f"entries is {want:.6f}; check the square, the reduction (mean, not sum) and the order")
 
@@ -54,11 +57,11 @@ def test_bc_loss_does_not_depend_on_batch_size_or_chunk_length():
     big = {**small, "states": small["states"] * 3, "targets": small["targets"] * 3}
     short = make_case(2, batch=4, chunk=5)
     answer = student([small, big])
-    assert answer["losses"][0] == pytest.approx(answer["losses"][1], rel=1e-6), (
+    assert float(answer["losses"][0]) == pytest.approx(float(answer["losses"][1]), rel=1e-6), (
         "repeating the batch 3 times changed the loss: use the mean over all entries, not a sum")
     losses = [*answer["losses"], *student([short])["losses"]]
     for loss, case in zip(losses, (small, big, short)):
-        assert loss == pytest.approx(expected(case)[0], rel=1e-6), (
+        assert float(loss) == pytest.approx(expected(case)[0], rel=1e-6), (
             f"bc_loss returned {loss:.6f} where the mean over all B*T entries is "
             f"{expected(case)[0]:.6f} (B={len(case['states'])}, T={len(case['bias'])})")
 
@@ -70,7 +73,7 @@ def test_bc_loss_calls_the_policy_on_the_given_states_and_has_gradients():
         "bc_loss returned a loss with no graph: do not detach, call .item() or use "
         "torch.no_grad, or training cannot call loss.backward()")
     loss, weight_grad, bias_grad = expected(case)
-    assert answer["losses"][0] == pytest.approx(loss, rel=1e-6), (
+    assert float(answer["losses"][0]) == pytest.approx(loss, rel=1e-6), (
         f"bc_loss returned {answer['losses'][0]:.6f}, but the mean squared error of "
         f"policy(states) against action_chunks is {loss:.6f}")
     assert np.abs(answer["weight_grads"][0]).sum() > 0, (

@@ -18,19 +18,23 @@ from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS, window_chunks
 from provided.evaluation import rollout_batch
 from provided.harness import RAMP, ScriptedPolicy
 from provided.seeds import demo_seed
-from tools.sandbox import StudentError, call, prepare
+from tools.sandbox import StudentError, call, prepare, shaped
 
 prepare("dagger")  # start the student process before any test's clock runs
 
 UPPER, LOWER = DOUBLE_GAP_CENTRES
 
 
-def student(task, **args):
-    """Run a task on dagger.py in the student process; a failure there fails the test."""
+def student(task, shapes: dict, **args):
+    """Run a task on dagger.py in the student process and check the shapes of its answer;
+    a failure there fails the test."""
     try:
-        return call(task, "dagger", **args)
+        return shaped(call(task, "dagger", **args), **shapes)
     except StudentError as err:
         pytest.fail(str(err), pytrace=False)
+
+
+LOG = {"seeds": (None,), "lengths": (None,), "executed": (None,)}  # what the spy env saw
 
 
 class GapOneCoin:
@@ -63,7 +67,7 @@ def replay(difficulty, seed, executed, max_steps=None) -> np.ndarray:
         seen.append(obs)
         obs, _, terminated, truncated, _ = env.step(np.array([action]))
         done = terminated or truncated or (max_steps is not None and t + 1 >= max_steps)
-    if executed.size and not done:
+    if not done:
         pytest.fail(f"the episode was stopped after {len(executed)} steps although it had not "
                     f"ended: play until terminated or truncated", pytrace=False)
     return np.array(seen, np.float64).reshape(-1, 4)
@@ -80,11 +84,23 @@ def scripted_actions(observations, gap_index=2, chunk=ACTION_CHUNK) -> np.ndarra
     return np.array(actions)
 
 
-def episodes(answer, difficulty="hard", max_steps=None) -> list[np.ndarray]:
-    """The student's episodes as the spy env logged them, each replayed here."""
+def episodes(answer, difficulty="hard", max_steps=None, policy=None) -> list[np.ndarray]:
+    """The student's episodes as the spy env logged them, each replayed here; with `policy`
+    (observations -> actions), each must have executed exactly that policy's actions."""
     bounds = np.cumsum([0, *answer["lengths"]])
-    return [replay(difficulty, seed, answer["executed"][a:b], max_steps)
-            for seed, a, b in zip(answer["seeds"], bounds[:-1], bounds[1:])]
+    if bounds[-1] != len(answer["executed"]) or len(answer["seeds"]) != len(answer["lengths"]):
+        pytest.fail("the spy env's log does not add up", pytrace=False)
+    replayed = []
+    for seed, a, b in zip(answer["seeds"], bounds[:-1], bounds[1:]):
+        observations = replay(difficulty, seed, answer["executed"][a:b], max_steps)
+        if policy is not None:
+            np.testing.assert_allclose(answer["executed"][a:b], policy(observations), rtol=0,
+                                       atol=1e-6, err_msg=(
+                "the executed actions are not the given policy's chunks, queried every "
+                "EXECUTE_STEPS steps: pass policy on to rollout_episode and execute what it "
+                "returns"))
+        replayed.append(observations)
+    return replayed
 
 
 def expected_windows(replayed, chunk=ACTION_CHUNK, labels=reference_labels):
@@ -99,7 +115,10 @@ def expected_windows(replayed, chunk=ACTION_CHUNK, labels=reference_labels):
 
 def as_windows(answer, chunk=ACTION_CHUNK):
     """The returned (new_states, new_actions) as (N, 4) and (N, chunk) arrays."""
-    states, actions = answer["states"], answer["actions"]
+    states, actions = answer.get("states"), answer.get("actions")
+    if states is None or actions is None or not {states.dtype.kind, actions.dtype.kind} <= set("iuf"):
+        pytest.fail("rollout_and_relabel must return numbers: states and chunks of actions",
+                    pytrace=False)
     if states.size == 0 and actions.size == 0:
         return states.reshape(0, 4), actions.reshape(0, chunk)
     if states.ndim != 2 or states.shape[1] != 4:
@@ -112,13 +131,15 @@ def as_windows(answer, chunk=ACTION_CHUNK):
 
 
 def play(difficulty="hard", seed=0, gap_index=2, **args):
-    """rollout_episode in the student process; (answer, the replayed states)."""
-    answer = student("rollout_episode", difficulty=difficulty, seed=seed, gap_index=gap_index,
-                     **args)
+    """rollout_episode in the student process; (answer, the replayed states). The episode
+    must be a whole one, played with the given policy."""
+    answer = student("rollout_episode", {**LOG, "states": (None, 4), "labels": (None,)},
+                     difficulty=difficulty, seed=seed, gap_index=gap_index, **args)
     assert list(answer["seeds"]) == [seed], (
         f"rollout_episode reset the env with seeds {list(answer['seeds'])}; reset it once, "
         f"with env.reset(seed=seed)")
-    return answer, replay(difficulty, seed, answer["executed"])
+    return answer, episodes(answer, difficulty,
+                            policy=lambda obs: scripted_actions(obs, gap_index))[0]
 
 
 def test_rollout_episode_returns_one_state_and_label_per_step():
@@ -208,14 +229,22 @@ def test_rollout_episode_stores_float32_arrays():
 
 
 def relabel(num_episodes=2, seed=10, **args):
-    """rollout_and_relabel in the student process; (answer, its replayed episodes)."""
-    answer = student("rollout_and_relabel", difficulty="hard", num_episodes=num_episodes,
+    """rollout_and_relabel in the student process; (answer, its replayed episodes). Every
+    episode must be a whole one, played with the given policy."""
+    answer = student("rollout_and_relabel", LOG, difficulty="hard", num_episodes=num_episodes,
                      seed=seed, **args)
     assert len(answer["seeds"]) == num_episodes, (
         f"{num_episodes} episodes were asked for, {len(answer['seeds'])} were played in the env "
         f"that dagger.FlappyBirdEnv(difficulty=..., pipe_speed=...) made: make the env with "
         f"it and play every episode with rollout_episode")
-    return answer, episodes(answer, max_steps=args.get("max_steps"))
+    chunk = args.get("action_chunk", ACTION_CHUNK)
+    if args.get("device", "cpu") == "meta":  # the spy answers 0.5 (+ ramp) to a right query
+        def policy(obs):
+            return np.array([0.5 + (t % EXECUTE_STEPS) * RAMP for t in range(len(obs))])
+    else:
+        def policy(obs):
+            return scripted_actions(obs, args.get("gap_index", 2), chunk)
+    return answer, episodes(answer, max_steps=args.get("max_steps"), policy=policy)
 
 
 def test_rollout_and_relabel_windows_each_episode_separately():
@@ -233,13 +262,9 @@ def test_rollout_and_relabel_windows_each_episode_separately():
 
 
 def test_rollout_and_relabel_plays_the_policy_it_is_given():
-    answer, replayed = relabel(2, seed=30)
-    for observations, a, b in zip(replayed, np.cumsum([0, *answer["lengths"]]),
-                                  np.cumsum(answer["lengths"])):
-        np.testing.assert_allclose(answer["executed"][a:b], scripted_actions(observations),
-                                   rtol=0, atol=1e-6, err_msg=(
-            "the executed actions are not the given policy's chunks: pass policy on to "
-            "rollout_episode and execute what it returns"))
+    answer, replayed = relabel(2, seed=30)  # relabel() checks every executed action
+    states, _ = as_windows(answer)
+    np.testing.assert_array_equal(states, expected_windows(replayed)[0])
 
 
 def test_rollout_and_relabel_uses_seed_plus_episode_index():
@@ -275,13 +300,14 @@ def test_rollout_and_relabel_labels_with_the_deterministic_expert_class():
 def test_rollout_and_relabel_puts_float32_states_on_the_device():
     # The spy policy on "meta" answers 0.5 (+ ramp) to a float32 state on "meta" and 0.05 to
     # anything else; the executed actions, checked by replaying, show which it got.
-    answer, replayed = relabel(1, seed=0, device="meta")
-    executed = answer["executed"]
-    expected = [0.5 + (t % EXECUTE_STEPS) * RAMP for t in range(len(executed))]
-    np.testing.assert_allclose(executed, expected, rtol=0, atol=1e-6, err_msg=(
-        "the policy was not queried with a float32 state tensor on the given device: pass "
-        "device on to rollout_episode and make the state a float32 tensor on it"))
-    assert len(replayed[0]) == len(executed)
+    try:
+        answer, replayed = relabel(1, seed=0, device="meta")
+    except AssertionError:
+        pytest.fail("the policy was not queried with a float32 state tensor on the given "
+                    "device: pass device on to rollout_episode and make the state a float32 "
+                    "tensor on it", pytrace=False)
+    states, _ = as_windows(answer)
+    np.testing.assert_array_equal(states, expected_windows(replayed)[0])
 
 
 def test_rollout_and_relabel_windows_with_the_given_chunk_length():
@@ -309,7 +335,8 @@ def test_rollout_and_relabel_drops_episodes_shorter_than_a_chunk():
 def test_deterministic_expert_commits_to_gap_one_every_time():
     far = [0.5, UPPER, LOWER, 0.223 + 0.05]
     near = [0.5, UPPER, LOWER, 0.223 - 0.05]
-    answer = student("deterministic_expert", states=[far, near] * 25, smoothing=0.0)
+    answer = student("deterministic_expert", {"labels": (50,)}, states=[far, near] * 25,
+                     smoothing=0.0)
     labels = answer["labels"]
     assert labels[0] == pytest.approx(0.5 * (UPPER + LOWER), abs=1e-6), (
         "far from the pipe, hover at the midpoint")
@@ -325,21 +352,23 @@ def test_deterministic_expert_commits_to_gap_one_every_time():
 def test_deterministic_expert_is_expert_always_choosing_gap_one():
     # States from the provided evaluator, so that this grades DeterministicExpert.act alone.
     states = rollout_batch(ScriptedPolicy(2), "hard", [0], record_states=True)[1][0]
-    answer = student("deterministic_expert", states=states.tolist())
+    answer = student("deterministic_expert", {"labels": (len(states),)}, states=states.tolist())
     np.testing.assert_allclose(answer["labels"], reference_labels(states), rtol=0, atol=1e-9,
                                err_msg=(
         "DeterministicExpert must act exactly like expert.Expert with a coin that always says "
         "gap 1: set raw_target and let the given _smooth_target line smooth it"))
     far = [0.5, UPPER, LOWER, 0.223 + 0.05]
     near = [0.5, UPPER, LOWER, 0.223 - 0.05]
-    smoothed = student("deterministic_expert", states=[far, near])["labels"][1]
+    smoothed = student("deterministic_expert", {"labels": (2,)}, states=[far, near])["labels"][1]
     assert smoothed == pytest.approx(0.2 * 0.5 * (UPPER + LOWER) + 0.8 * UPPER, abs=1e-6), (
         "the committed target must still be smoothed (EMA) like Expert's")
 
 
 def test_run_dagger_aggregates_every_round():
     # Problem 1's bc_loss is replaced by a stand-in loss, so this grades Problem 3 alone.
-    answer = student("run_dagger", rounds=3)
+    answer = student("run_dagger", {**LOG, "rounds": (3,), "n_samples": (3,),
+                                    "states": (None, 4), "actions": (None, ACTION_CHUNK)},
+                     rounds=3)
     assert list(answer["rounds"]) == [1, 2, 3], "run_dagger must evaluate every round"
     replayed = episodes(answer)
     assert len(replayed) == 2, "one rollout episode per round after the first"

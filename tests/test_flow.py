@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from provided.chunks import ACTION_CHUNK
-from tools.sandbox import StudentError, call, prepare
+from tools.sandbox import StudentError, call, prepare, shaped
 
 prepare("flow")  # start the student process before any test's clock runs
 
@@ -35,6 +35,12 @@ def check_flow_loss(answer, seed, rows, velocity, call_index=0):
     """Recompute one logged loss: from x_t and t recover x0, then the MSE to x1 - x0."""
     assert int(answer["calls"]) >= call_index + 1 and "x_t" in answer, (
         "flow_matching_loss must call the model exactly once per loss, on the given device")
+    calls = int(answer["calls"])
+    try:
+        shaped(answer, x_t=(calls, rows, ACTION_CHUNK), t=(calls, rows), states=(calls, rows, 4),
+               t_shapes=(calls,), losses=(None,), graphs=(None,), grads=(None,))
+    except StudentError as err:
+        pytest.fail(str(err), pytrace=False)
     states, actions = inputs(seed, rows)
     x_t, t = answer["x_t"][call_index], answer["t"][call_index]
     assert bool(answer["t_shapes"][call_index]), "t must be one time per row, shape (B,)"
@@ -48,7 +54,7 @@ def check_flow_loss(answer, seed, rows, velocity, call_index=0):
         "check the interpolation direction (t = 0 is noise, t = 1 is data) and the action scaling")
     want = ((velocity - (x1 - x0)) ** 2).mean()
     wrong_sign = ((velocity - (x0 - x1)) ** 2).mean()
-    loss = answer["losses"][call_index]
+    loss = float(answer["losses"][call_index])
     assert loss == pytest.approx(want, rel=1e-4), (
         f"loss {loss:.4f} != mean((v - (x1 - x0))^2) = {want:.4f}"
         + (" (it matches the target x0 - x1: the velocity must point from noise to data)"
@@ -63,6 +69,12 @@ def check_euler(answer, num_steps, velocity, rows, chunk=ACTION_CHUNK, call_inde
     assert calls >= num_steps * (call_index + 1) and "x_t" in answer, (
         f"euler_sample must call the model num_steps={num_steps} times, called it {calls} "
         f"times (on the given device)")
+    try:
+        shaped(answer, x_t=(calls, rows, chunk), t=(calls, rows), t_shapes=(calls,))
+        if "out" in answer:
+            shaped(answer, out=(rows, chunk))
+    except StudentError as err:
+        pytest.fail(str(err), pytrace=False)
     steps = slice(call_index * num_steps, (call_index + 1) * num_steps)
     times = answer["t"][steps, 0]
     assert times == pytest.approx([i / num_steps for i in range(num_steps)], abs=1e-6), (
@@ -98,7 +110,7 @@ def test_flow_loss_draws_t_uniformly_on_zero_one():
 
 def test_flow_loss_is_a_mean_not_a_sum():
     answer = student("flow_loss", seed=2, rows=4000, velocity=0.0)
-    loss = answer["losses"][0]
+    loss = float(answer["losses"][0])
     assert 0.5 < loss < 5, (
         f"with a zero velocity the loss should be about E|x1 - x0|^2 per entry (~1.3), got "
         f"{loss:.1f}: average over all entries instead of summing")
@@ -113,7 +125,7 @@ def test_flow_loss_has_gradients():
     x0, _ = check_flow_loss(answer, 4, 64, 0.3)
     x1 = 2 * inputs(4, 64)[1] - 1
     want = 2 * (0.3 - (x1 - x0)).mean()  # d/d offset of mean((0.3 + offset - (x1 - x0))^2)
-    assert answer["grads"][0] == pytest.approx(want, rel=1e-3, abs=1e-6), (
+    assert float(answer["grads"][0]) == pytest.approx(want, rel=1e-3, abs=1e-6), (
         "no gradient, or the wrong one, reached the model's parameters")
 
 

@@ -387,3 +387,10 @@ def test_grade_refuses_a_submitted_link_to_the_reference(tmp_path):
     assert out.returncode == 0, out.stderr
     results = json.loads((tmp_path / "results.json").read_text())
     assert results["score"] == 0 and "is a link" in results["output"]
+
+
+def test_autograder_works_without_the_fork_server():
+    # macOS and Windows have no (safe) fork server: each task gets a fresh interpreter there.
+    env = {**os.environ, "FLAPPY_SANDBOX": "spawn"}
+    out = run("-m", "pytest", "-p", "no:cacheprovider", "tests/test_bc.py", cwd=ROOT, env=env)
+    assert out.returncode == 0, out.stdout

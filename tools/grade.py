@@ -42,7 +42,7 @@ from fractions import Fraction
 from pathlib import Path
 
 from tools.assignment import PROBLEMS, ROOT, Problem, select_problems, write_atomic
-from tools.sandbox import kill_user, pwd
+from tools.sandbox import kill_user, pwd, remove_files_of
 
 TEST_TIMEOUT_S = 15.0     # per test; the slowest reference test takes under 1 s on 2 cores
 PROBLEM_TIMEOUT_S = 150.0  # per autograder file: three of them fit Gradescope's default 10 min
@@ -159,6 +159,7 @@ def run_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEOUT
         if student_user:  # the student process and all it left behind, detached or not
             student = pwd.getpwnam(student_user)
             kill_user(student.pw_uid, student.pw_gid)
+            remove_files_of(student.pw_uid)
         records = _read_log(log)
 
     collect_errors = [r["text"] for r in records if r["when"] == "collect"]
@@ -236,9 +237,10 @@ def find_submitted(submission: Path, file_name: str) -> Path | str:
         return f"{file_name} in the submission is a link; upload the file itself"
     if top.is_file():
         return top
+    inside = submission.resolve()
     found = sorted(p for p in submission.rglob(file_name)
                    if p.is_file() and not p.is_symlink() and "__MACOSX" not in p.parts
-                   ) if submission.is_dir() else []
+                   and p.resolve().is_relative_to(inside)) if submission.is_dir() else []
     if len(found) == 1:
         return found[0]
     wanted = ", ".join(p.student_file for p in PROBLEMS)
@@ -389,14 +391,16 @@ def main(argv=None) -> int:
             print(f"grade: error: --submission grades against the reference solution, and "
                   f"this tree is not one ({err})", file=sys.stderr)
             return 1
-    print(table(results, notes))
-    if args.gradescope is not None:
+    if args.gradescope is not None:  # first: the results must not depend on the terminal
         try:
             write_atomic(args.gradescope,
                          (json.dumps(gradescope_json(results, notes), indent=2) + "\n").encode())
         except OSError as err:
             print(f"grade: error: cannot write {args.gradescope}: {err.strerror}", file=sys.stderr)
             return 1
+    # Test output quotes student code, which may hold text a terminal cannot encode.
+    sys.stdout.reconfigure(errors="backslashreplace")
+    print(table(results, notes))
     return 0
 
 

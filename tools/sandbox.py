@@ -47,7 +47,7 @@ ROOT = Path(__file__).resolve().parent.parent
 CALL_TIMEOUT_S = 10.0          # one task; the slowest reference task takes about 1 s
 START_TIMEOUT_S = 60.0         # the server's imports (torch) on a slow machine
 MEMORY_LIMIT_BYTES = 3 << 30   # address space of the student process
-PROCESS_LIMIT = 256            # processes and threads of the student user (root mode)
+PROCESS_LIMIT = 64             # processes and threads of the student user (root mode)
 RESULT_LIMIT_BYTES = 64 << 20  # the largest answer read back
 OUTPUT_LIMIT_BYTES = 1 << 20   # mirrors provided.harness: what a task may print
 
@@ -111,6 +111,24 @@ def kill_user(uid: int, gid: int) -> None:
                 os._exit(0)
         os.waitpid(pid, 0)
         time.sleep(0.01)
+
+
+SHARED_TEMP = ("/tmp", "/var/tmp", "/dev/shm")  # where any user may leave files
+
+
+def remove_files_of(uid: int) -> None:
+    """Delete what user `uid` left in the shared temporary folders, so that a submission
+    cannot fill the disk the results are written to, one 1 MiB file at a time."""
+    for top in SHARED_TEMP:
+        for folder, subfolders, files in os.walk(top, topdown=False):
+            for name in files + subfolders:
+                path = os.path.join(folder, name)
+                try:
+                    if os.lstat(path).st_uid == uid:
+                        (os.rmdir if name in subfolders and not os.path.islink(path)
+                         else os.unlink)(path)
+                except OSError:
+                    pass
 
 
 class StudentProcess:
@@ -196,8 +214,9 @@ class StudentProcess:
         except Exception:  # anything unreadable is simply not an answer
             raise StudentError(f"{task}: the student process answered with something that "
                                f"is not an answer")
-        if "error" in answer:
-            raise StudentError(f"{task}: the student code raised {str(answer['error'])}")
+        if "error" in answer:  # the student's words: made printable before they go anywhere
+            words = str(answer["error"]).encode("utf-8", "backslashreplace").decode("utf-8")
+            raise StudentError(f"{task}: the student code raised {words}")
         return answer
 
     def _fork(self, request: Path, output, timeout: float):
@@ -318,6 +337,29 @@ def _read_until_closed(fd: int, timeout: float) -> tuple[bytes, bool]:
             chunks.append(chunk)
     finally:
         os.close(fd)
+
+
+def shaped(answer: dict, **shapes) -> dict:
+    """Check that the answer has these arrays, of these shapes, holding numbers.
+
+    A shape is a tuple whose None entries match any length, e.g. states=(None, 4). The
+    tests call this before they compare anything, so that an empty or misshapen array (which
+    numpy and pytest.approx compare as "equal" to anything) is never mistaken for a match.
+
+    Raises:
+        StudentError: an array is missing, of another shape, or not numeric.
+    """
+    for name, shape in shapes.items():
+        value = answer.get(name)
+        if value is None or value.dtype.kind not in "biuf":
+            raise StudentError(f"the student process gave no numeric {name!r} in its answer")
+        if value.ndim != len(shape) or any(s is not None and s != v
+                                           for s, v in zip(shape, value.shape)):
+            want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + (
+                ",)" if len(shape) == 1 else ")")
+            raise StudentError(f"the student process answered {name!r} with shape "
+                               f"{value.shape}, not {want}")
+    return answer
 
 
 _process: StudentProcess | None = None
