@@ -319,7 +319,8 @@ class SpyVelocity(torch.nn.Module):
         self.calls = []
 
     def forward(self, x_t, t, states):
-        self.calls.append((x_t, t, states))
+        # copies: the caller may update x in place (x += dt * v) after this call
+        self.calls.append((x_t.detach().clone(), t.detach().clone(), states.detach().clone()))
         return torch.zeros_like(x_t) + self.velocity + self.offset.to(x_t.device)
 
 

@@ -10,12 +10,13 @@ the provided code (no student file, no solution), then forks a fresh child per t
 task costs milliseconds instead of the seconds of `import torch`. Each child
 - runs in the student tree (the submission plus the handout's other files), with a clean
   environment, in a session of its own;
-- as the user FLAPPY_STUDENT_USER when the grader runs as root (tools/grade and
-  run_autograder set it), so it can read neither the reference nor the tests and cannot
-  write the results; only root can switch users, so a local run keeps the caller's user;
-- is limited in address space, processes, CPU time and output size, and is killed, with
-  everything it started, when it answers or its time is up. Under a dedicated user, every
-  process of that user but the server is killed too, detached ones included.
+- becomes the user FLAPPY_STUDENT_USER before it reads its task, when the grader runs as
+  root (tools/grade and run_autograder set it), so it can read neither the reference nor
+  the tests and cannot write the results; only root can switch users, so a local run
+  keeps the caller's user (the server itself then stays root and runs no student code);
+- is limited in address space, processes, time and output size, and is killed, with
+  everything it started, when it answers or its time is up. Under a dedicated user every
+  process of that user is killed too, detached ones and fork bombs included.
 
 Settings (environment variables of the trusted process):
     FLAPPY_STUDENT_TREE    the folder the student code runs in (default: this project)
