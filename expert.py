@@ -7,6 +7,12 @@ the upper or lower gap *at random*, so the same state is labelled "go up" in som
 demonstrations and "go down" in others: the data is multimodal.
 
 `dagger.DeterministicExpert` shares all of this except the choice (it always takes gap 1).
+
+In drift mode the action is a commanded vertical speed, not a height. There both experts
+still choose the same smoothed target height, and `GapTrackingExpert` turns it into a speed
+command as its last step, by feedback on the bird's height (`command="speed"`). So the
+command is provided code, and `DeterministicExpert.act`'s one student line is the same in
+every mode.
 numpy only: no torch here.
 """
 
@@ -15,7 +21,27 @@ from __future__ import annotations
 import numpy as np
 
 from provided.chunks import ACTION_CHUNK, stack_pairs, window_chunks
-from env.flappy import DEFAULT_PIPE_SPEED, FlappyBirdEnv
+import env.flappy as physics
+from env.flappy import ACTION_MEANING, DEFAULT_PIPE_SPEED, FlappyBirdEnv
+
+# Drift mode's feedback: the expert wants to climb at SPEED_COMMAND_GAIN per unit of height
+# error, softly capped at DRIFT_MAX_SPEED. This is the controller that easy and hard build
+# into the env (env.flappy.bird_dynamics), moved into the expert.
+SPEED_COMMAND_GAIN = 0.2     # desired vertical speed per unit of height error (1/step)
+SPEED_COMMAND_CAP = 0.02     # soft limit on that desired speed (units/step)
+COMMANDS = ("height", "speed")
+
+
+def speed_command(target_y: float, bird_y: float) -> float:
+    """Drift mode's action for steering from `bird_y` towards `target_y`, a float in (0, 1).
+
+    The desired speed is proportional to the height error, softly capped (a softsign) below
+    `DRIFT_MAX_SPEED`, so the command never saturates; 0.5 commands zero speed.
+    """
+    desired_v = SPEED_COMMAND_GAIN * (target_y - bird_y)
+    desired_v = desired_v / (1.0 + abs(desired_v) / SPEED_COMMAND_CAP)
+    desired_v -= physics.DRIFT_INSTABILITY * (bird_y - physics.DRIFT_BALANCE_Y)
+    return min(max(0.5 + 0.5 * desired_v / physics.DRIFT_MAX_SPEED, 0.0), 1.0)
 
 
 class GapTrackingExpert:
@@ -29,9 +55,16 @@ class GapTrackingExpert:
             a policy that hesitates between the gaps for one chunk arrives too late.
         smoothing: EMA factor of the target (0 = no smoothing); keeps the actions smooth.
         seed: seed of the expert's own random generator (used by `Expert` only).
+        command: what `act` returns: "height" (the smoothed target height; easy and hard)
+            or "speed" (drift mode: `speed_command` from the smoothed target and the bird's
+            height obs[0]). `env.flappy.ACTION_MEANING[difficulty]` names the right one.
     """
 
-    def __init__(self, commit_dist: float = 0.223, smoothing: float = 0.2, seed: int | None = 0):
+    def __init__(self, commit_dist: float = 0.223, smoothing: float = 0.2, seed: int | None = 0,
+                 command: str = "height"):
+        if command not in COMMANDS:
+            raise ValueError(f"command must be one of {COMMANDS}, got {command!r}")
+        self.command = command
         self.commit_dist = commit_dist
         self.smoothing = smoothing
         self.rng = np.random.default_rng(seed)
@@ -48,6 +81,7 @@ class GapTrackingExpert:
         self._last_gap_sig = None   # (gap1_y, gap2_y) of the pipe we last saw
         self._committed_gap = None  # target height chosen for that pipe, once committed
         self._ema = None            # smoothed target
+        self._bird_y = None         # height in the last observation read
 
     def _track_pipe(self, obs) -> tuple[float, float, bool]:
         """Read an observation, forget the commitment if a new pipe appeared.
@@ -56,7 +90,8 @@ class GapTrackingExpert:
             (gap1_y, gap2_y, committed): the next pipe's gap centres as floats, and whether
             the pipe is close enough to commit to a gap.
         """
-        _, gap1_y, gap2_y, dist = (float(x) for x in obs)
+        bird_y, gap1_y, gap2_y, dist = (float(x) for x in obs)
+        self._bird_y = bird_y  # for _smooth_target's speed command
         gap_sig = (gap1_y, gap2_y)
         if gap_sig != self._last_gap_sig:
             self._last_gap_sig = gap_sig
@@ -64,19 +99,27 @@ class GapTrackingExpert:
         return gap1_y, gap2_y, dist < self.commit_dist
 
     def _smooth_target(self, raw_target: float) -> float:
-        """EMA-smooth the raw target height and clip it to the action range [0, 1]."""
+        """EMA-smooth the raw target height and clip it to the action range [0, 1].
+
+        With `command="speed"` the result is then turned into drift mode's speed command
+        from the bird's height that the last `_track_pipe(obs)` read.
+        """
         if self._ema is None:
             self._ema = raw_target
         else:
             self._ema = self.smoothing * self._ema + (1.0 - self.smoothing) * raw_target
-        return min(max(self._ema, 0.0), 1.0)
+        target = min(max(self._ema, 0.0), 1.0)
+        if self.command == "speed":
+            return speed_command(target, self._bird_y)
+        return target
 
 
 class Expert(GapTrackingExpert):
     """The multimodal expert: on a double-gap pipe it picks gap 1 or gap 2 at random."""
 
     def act(self, obs) -> float:
-        """Target height for observation `obs` (float32 (4,)), a float in [0, 1]."""
+        """Action for observation `obs` (float32 (4,)), a float in [0, 1]: the target
+        height, or with `command="speed"` the speed command towards it."""
         gap1_y, gap2_y, committed = self._track_pipe(obs)
         if committed:
             if self._committed_gap is None:
@@ -96,17 +139,26 @@ def collect_expert_data(difficulty: str, num_episodes: int, seed: int,
     `seed`, so the same arguments always give the same data.
 
     Args:
-        difficulty: "easy" or "hard".
+        difficulty: "easy", "hard" or "drift".
         num_episodes: number of episodes to roll out.
         seed: first env seed; also seeds the expert.
         action_chunk: chunk length.
         pipe_speed: the env's pipe speed.
-        expert: the expert to roll out (default: a fresh `Expert(seed=seed)`).
+        expert: the expert to roll out (default: a fresh `Expert(seed=seed)` whose command
+            suits `difficulty`).
 
     Returns:
         (states, actions): float32 (N, 4) and float32 (N, action_chunk).
+
+    Raises:
+        ValueError: `expert` outputs the wrong kind of action for `difficulty` (a height
+            expert in drift mode would fly into the floor and teach that).
     """
-    expert = Expert(seed=seed) if expert is None else expert
+    command = ACTION_MEANING[difficulty]
+    expert = Expert(seed=seed, command=command) if expert is None else expert
+    if expert.command != command:
+        raise ValueError(f"{difficulty} mode's action is a {command}, but the expert outputs a "
+                         f"{expert.command}; make it with command={command!r}")
     env = FlappyBirdEnv(difficulty, pipe_speed=pipe_speed)
     states, actions = [], []
     for ep in range(num_episodes):

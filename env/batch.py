@@ -13,8 +13,8 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from env.flappy import (DEFAULT_PIPE_SPEED, DIFFICULTIES, FIRST_PIPE_X, MAX_EPISODE_STEPS,
-                        PIPE_SPACING, bird_dynamics, draw_gaps, draw_start, pipe_collision,
-                        pipe_distance, pipe_passed)
+                        PIPE_SPACING, draw_gaps, draw_start, pipe_collision,
+                        pipe_distance, pipe_passed, plan_heights, step_dynamics)
 
 
 class FlappyBirdBatch:
@@ -36,6 +36,7 @@ class FlappyBirdBatch:
             raise ValueError(f"difficulty must be one of {DIFFICULTIES}, got {difficulty!r}")
         self.difficulty = difficulty
         self.pipe_speed = float(pipe_speed)
+        self._dynamics = step_dynamics(difficulty)
         # seeding.np_random is what gym.Env.reset(seed=...) uses, so the draws match.
         self._rngs = [seeding.np_random(int(seed))[0] for seed in seeds]
         bird_y, gap1_y, gap2_y, gusts = zip(*(draw_start(rng, difficulty) for rng in self._rngs))
@@ -58,19 +59,20 @@ class FlappyBirdBatch:
         columns = (self.bird_y, self.gap1_y, self.gap2_y, pipe_distance(self.pipe_x))
         return np.stack(columns, axis=1).astype(np.float32)
 
-    def step(self, target_y: np.ndarray) -> None:
+    def step(self, actions: np.ndarray) -> None:
         """Advance every unfinished episode by one step.
 
         Args:
-            target_y: float (N,), the target heights; entries of finished episodes are
-                ignored. Clipped to [0, 1] like `FlappyBirdEnv`'s actions.
+            actions: float (N,), the actions (target heights, or drift mode's speed
+                commands); entries of finished episodes are ignored. Clipped to [0, 1]
+                like `FlappyBirdEnv`'s actions.
         """
         live = ~self.done
-        target_y = np.clip(np.asarray(target_y, dtype=np.float64), 0.0, 1.0)
+        actions = np.clip(np.asarray(actions, dtype=np.float64), 0.0, 1.0)
         # Finished episodes read a clamped index; their result is discarded below anyway.
         step_index = np.minimum(self.steps, MAX_EPISODE_STEPS - 1)
         gust = self._gusts[np.arange(len(self.steps)), step_index]
-        new_y, new_v = bird_dynamics(self.bird_y, self.bird_v, target_y, gust)
+        new_y, new_v = self._dynamics(self.bird_y, self.bird_v, actions, gust)
         self.bird_y = np.where(live, new_y, self.bird_y)
         self.bird_v = np.where(live, new_v, self.bird_v)
         self.pipe_x = np.where(live, self.pipe_x - self.pipe_speed, self.pipe_x)
@@ -90,12 +92,14 @@ class FlappyBirdBatch:
         """Episode `i` drawn like `FlappyBirdEnv.render()`, uint8 (H, W, 3).
 
         Args:
-            plan: optional target heights (T,) the policy executes next, drawn ahead of
-                the bird.
+            plan: optional actions (T,) the policy executes next, drawn ahead of the bird
+                as the heights they aim at (drift mode: the path they would fly).
         """
         from env.render import draw_frame  # lazy, like FlappyBirdEnv.render
 
         pipes = [(self.pipe_x[i], (self.gap1_y[i], self.gap2_y[i]))]
         if not np.isnan(self.prev_pipe_x[i]):
             pipes.append((self.prev_pipe_x[i], tuple(self.prev_gaps[i])))
+        if plan is not None:
+            plan = plan_heights(self.difficulty, self.bird_y[i], self.bird_v[i], plan)
         return draw_frame(self.bird_y[i], pipes, plan, self.pipe_speed)

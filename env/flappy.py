@@ -40,7 +40,26 @@ HARD_SINGLE_GAP_RANGE = (0.45, 0.55)
 DOUBLE_GAP_CENTRES = (0.72, 0.28)  # (upper, lower) gap centres of a double-gap pipe
 MAX_EPISODE_STEPS = 1000     # truncation limit; the registered TimeLimit uses it too
 
-DIFFICULTIES = ("easy", "hard")
+# ---------------------------------------------------------------------------------------
+# Drift mode: hard mode's pipes, but the action commands a vertical speed, not a height.
+# Nothing pulls the bird back to where it should be: the policy has to do that feedback
+# itself, so every small error in its commands adds up into a drift in height.
+# Only drift mode reads these; easy and hard never do.
+# ---------------------------------------------------------------------------------------
+DRIFT_MAX_SPEED = 0.05       # speed commanded by action 1 (up) or 0 (down), units/step
+# Unstable air: above BALANCE_Y it lifts the bird, below it pulls the bird down, the more the
+# farther away. Like an inverted pendulum, any height error grows unless the commands
+# correct it faster than INSTABILITY, so an imitator that learned too weak a feedback falls.
+DRIFT_INSTABILITY = 0.1      # extra speed per unit of height above DRIFT_BALANCE_Y (1/step)
+DRIFT_BALANCE_Y = 0.5        # the height where the unstable air is still
+DRIFT_INERTIA = 0.15         # fraction of the speed error the bird corrects each step
+DRIFT_GUST_STD = 0.0006      # standard deviation of one step's random kick to the speed
+DRIFT_START_Y = (0.4, 0.6)   # range of the uniformly drawn starting height
+
+DIFFICULTIES = ("easy", "hard", "drift")
+# What the action means in each mode: a target height the env steers to, or a commanded
+# vertical speed. The experts read this to know which of the two to output.
+ACTION_MEANING = {"easy": "height", "hard": "height", "drift": "speed"}
 
 
 def bird_dynamics(bird_y, bird_v, target_y, gust):
@@ -64,6 +83,51 @@ def bird_dynamics(bird_y, bird_v, target_y, gust):
     desired_v = desired_v / (1.0 + abs(desired_v) / MAX_SPEED)
     bird_v = bird_v + INERTIA * (desired_v - bird_v) + gust
     return bird_y + bird_v, bird_v
+
+
+def drift_dynamics(bird_y, bird_v, command, gust):
+    """Advance the bird one step under drift mode's commanded speed.
+
+    The action sets the desired vertical speed directly, `(2 * command - 1) *
+    DRIFT_MAX_SPEED` (0.5 hovers); inertia closes `DRIFT_INERTIA` of the gap between the
+    actual and the desired speed per step. Unlike `bird_dynamics` nothing here looks at the
+    height, so a biased command or a gust moves the bird for good unless the policy undoes it.
+
+    Args:
+        bird_y: height, float or float64 array of shape (N,).
+        bird_v: vertical speed (units/step), same type and shape as `bird_y`.
+        command: the action in [0, 1], same type and shape.
+        gust: this step's random kick to the speed, same type and shape.
+
+    Returns:
+        (bird_y, bird_v) after one step, same types and shapes.
+    """
+    desired_v = (2.0 * command - 1.0) * DRIFT_MAX_SPEED + DRIFT_INSTABILITY * (bird_y - DRIFT_BALANCE_Y)
+    bird_v = bird_v + DRIFT_INERTIA * (desired_v - bird_v) + gust
+    return bird_y + bird_v, bird_v
+
+
+def step_dynamics(difficulty: str):
+    """The dynamics function of a mode: `drift_dynamics` for drift, else `bird_dynamics`."""
+    return drift_dynamics if ACTION_MEANING[difficulty] == "speed" else bird_dynamics
+
+
+def plan_heights(difficulty: str, bird_y: float, bird_v: float, plan) -> list[float]:
+    """Heights a plan of actions would fly through without gusts, for drawing it.
+
+    Args:
+        plan: the actions (T,) to be executed next.
+
+    Returns:
+        T heights: the plan itself in a height mode, the flown path in drift mode.
+    """
+    if ACTION_MEANING[difficulty] == "height":
+        return [float(a) for a in plan]
+    heights = []
+    for command in plan:
+        bird_y, bird_v = drift_dynamics(bird_y, bird_v, min(max(float(command), 0.0), 1.0), 0.0)
+        heights.append(bird_y)
+    return heights
 
 
 def pipe_collision(bird_y, pipe_x, gap1_y, gap2_y):
@@ -94,9 +158,9 @@ def pipe_passed(pipe_x):
 def draw_gaps(rng: np.random.Generator, difficulty: str, pipe_index: int) -> tuple[float, float]:
     """Draw the (upper, lower) gap centres of pipe number `pipe_index` (0-based).
 
-    Easy: one gap, uniform in `EASY_GAP_RANGE`. Hard: pipes alternate single (even index,
-    uniform in `HARD_SINGLE_GAP_RANGE`) and double (odd index), so the first double-gap pipe
-    is the second pipe.
+    Easy: one gap, uniform in `EASY_GAP_RANGE`. Hard and drift: pipes alternate single
+    (even index, uniform in `HARD_SINGLE_GAP_RANGE`) and double (odd index), so the first
+    double-gap pipe is the second pipe.
     """
     if difficulty == "easy":
         centre = float(rng.uniform(*EASY_GAP_RANGE))
@@ -114,9 +178,10 @@ def draw_start(rng: np.random.Generator, difficulty: str):
         (bird_y, gap1_y, gap2_y, gusts): the bird's height and the first pipe's gap centres
         as floats, and the gust of every step, float64 (MAX_EPISODE_STEPS,).
     """
-    bird_y = float(rng.uniform(*BIRD_START_Y))
+    drift = difficulty == "drift"
+    bird_y = float(rng.uniform(*(DRIFT_START_Y if drift else BIRD_START_Y)))
     gap1_y, gap2_y = draw_gaps(rng, difficulty, 0)
-    gusts = rng.normal(0.0, GUST_STD, size=MAX_EPISODE_STEPS)
+    gusts = rng.normal(0.0, DRIFT_GUST_STD if drift else GUST_STD, size=MAX_EPISODE_STEPS)
     return bird_y, gap1_y, gap2_y, gusts
 
 
@@ -205,6 +270,7 @@ class FlappyBirdEnv(gym.Env):
         self.difficulty = difficulty
         self.pipe_speed = float(pipe_speed)
         self.render_mode = render_mode
+        self._dynamics = step_dynamics(difficulty)
         self.action_space = spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = spaces.Box(
             low=np.array([0.0, 0.0, 0.0, -0.2], dtype=np.float32),
@@ -226,10 +292,10 @@ class FlappyBirdEnv(gym.Env):
             raise RuntimeError("FlappyBirdEnv.step() called before reset(); call env.reset() first")
         if self._state["over"]:
             raise RuntimeError("FlappyBirdEnv.step() called after the episode ended; call env.reset()")
-        target_y = _validate_action(action)
+        action = _validate_action(action)
         s = self._state
-        s["bird_y"], s["bird_v"] = bird_dynamics(s["bird_y"], s["bird_v"], target_y,
-                                                 s["gusts"][s["steps"]])
+        s["bird_y"], s["bird_v"] = self._dynamics(s["bird_y"], s["bird_v"], action,
+                                                  s["gusts"][s["steps"]])
         s["pipe_x"] -= self.pipe_speed
         if s["prev_pipe"] is not None:
             s["prev_pipe"] = (s["prev_pipe"][0] - self.pipe_speed, s["prev_pipe"][1])

@@ -8,16 +8,22 @@ policy, and for DAgger the aggregated data that `--resume` continues from.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import inspect
 import json
 import sys
+from unittest import mock
 
 import torch
+
+import dagger
 
 from bc import BCPolicy, train_bc
 from provided.checkpoints import (checkpoint_path, data_path, load_checkpoint, load_data, save_checkpoint,
                          save_data)
 from dagger import DeterministicExpert, run_dagger
+from env.flappy import ACTION_MEANING
 from provided.evaluation import evaluate_policy
 from expert import collect_expert_data
 from flow import FlowMatchingPolicy, train_flow
@@ -88,7 +94,7 @@ def run_method(method: str, difficulty: str, seed: int, settings: dict, device: 
 
     Args:
         method: one of METHODS.
-        difficulty: "easy" or "hard".
+        difficulty: "easy", "hard" or "drift".
         seed: the run's seed (env seed ranges derive from it, see seeds.py).
         settings: as returned by `settings_for`.
         device: where to train and evaluate.
@@ -109,7 +115,8 @@ def run_method(method: str, difficulty: str, seed: int, settings: dict, device: 
     if method in DAGGER_VARIANTS:
         return _run_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row,
                            progress, checkpoint_dir, resume, config)
-    expert = DeterministicExpert() if method == "bc_det" else None
+    command = ACTION_MEANING[difficulty]
+    expert = DeterministicExpert(command=command) if method == "bc_det" else None
     states, actions = collect_expert_data(difficulty, settings["demo_episodes"], demo_seed(seed),
                                           pipe_speed=pipe_speed, expert=expert)
     train_args = dict(steps=settings["steps"], batch_size=settings["batch_size"],
@@ -131,6 +138,25 @@ def run_method(method: str, difficulty: str, seed: int, settings: dict, device: 
            "n_episodes": result["n_episodes"], "n_samples": len(states)}
     on_row(row)
     return [row]
+
+
+@contextlib.contextmanager
+def experts_for(difficulty: str):
+    """Make `dagger`'s experts output the action `difficulty` needs while the block runs.
+
+    The study guide's `rollout_episode` builds its own `DeterministicExpert()` with no
+    arguments, so the drift command cannot be passed in: instead the module globals
+    `dagger.DeterministicExpert` and `dagger.Expert` (which `run_dagger` also looks up) are
+    replaced by factories with `command` set. Easy and hard change nothing.
+    """
+    command = ACTION_MEANING[difficulty]
+    if command == "height":
+        yield
+        return
+    with mock.patch.object(dagger, "DeterministicExpert",
+                           functools.partial(dagger.DeterministicExpert, command=command)), \
+            mock.patch.object(dagger, "Expert", functools.partial(dagger.Expert, command=command)):
+        yield
 
 
 def _run_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row, progress,
@@ -162,16 +188,17 @@ def _run_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row, 
                              "rows": state["rows"]}, state["policy"], state["optimizer"])
         on_row(row)
 
-    return run_dagger(difficulty, rounds=settings["rounds"],
-                      demo_episodes=settings["demo_episodes"],
-                      episodes_per_round=settings["episodes_per_round"],
-                      eval_episodes=settings["eval_episodes"], pipe_speed=pipe_speed, seed=seed,
-                      device=device, steps=settings["steps"],
-                      steps_per_round=settings["steps_per_round"],
-                      batch_size=settings["batch_size"], lr=settings["lr"],
-                      beta=settings["beta"], beta_schedule=settings["beta_schedule"],
-                      resume=snapshot, on_round=on_round, progress=progress,
-                      **DAGGER_VARIANTS[method])
+    with experts_for(difficulty):
+        return run_dagger(difficulty, rounds=settings["rounds"],
+                          demo_episodes=settings["demo_episodes"],
+                          episodes_per_round=settings["episodes_per_round"],
+                          eval_episodes=settings["eval_episodes"], pipe_speed=pipe_speed, seed=seed,
+                          device=device, steps=settings["steps"],
+                          steps_per_round=settings["steps_per_round"],
+                          batch_size=settings["batch_size"], lr=settings["lr"],
+                          beta=settings["beta"], beta_schedule=settings["beta_schedule"],
+                          resume=snapshot, on_round=on_round, progress=progress,
+                          **DAGGER_VARIANTS[method])
 
 
 def _last_snapshot(checkpoint_dir, name, difficulty, seed, rounds, config) -> dict | None:
