@@ -3,6 +3,7 @@
     python main.py --method dagger --env hard
     python main.py --method dagger --env hard --seeds 0 1 2 3 4
     python main.py --ablations --env hard --seeds 0 1 2 3 4
+    python main.py --ablations --env drift --seeds 0 1 2 3 4
     python main.py --render dagger --env hard
     python main.py --plot
 
@@ -112,7 +113,9 @@ def build_parser() -> argparse.ArgumentParser:
     task.add_argument("--plot", action="store_true",
                       help="plot whatever results (and checkpoints) exist in --results-dir")
     parser.add_argument("--env", choices=DIFFICULTIES, default="hard",
-                        help="easy: single-gap pipes; hard: single- and double-gap pipes alternate")
+                        help="easy: single-gap pipes; hard: single- and double-gap pipes alternate; "
+                             "drift: hard's pipes, but the action commands a vertical speed in "
+                             "unstable air, so the policy must correct its own drift")
     parser.add_argument("--seed", type=seed_int, default=0,
                         help="training seed; demo, rollout and evaluation env seeds derive from it")
     parser.add_argument("--seeds", type=seed_int, nargs="+", metavar="SEED",

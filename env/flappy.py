@@ -1,7 +1,9 @@
-"""FlappyBirdEnv: a Flappy-Bird-style world where the action is a target height.
+"""FlappyBirdEnv: a Flappy-Bird-style world where the action is a target height
+(easy, hard) or a commanded vertical speed in unstable air (drift).
 
-The physics lives in two small functions, `bird_dynamics` and `pipe_collision`, written
-with arithmetic, comparisons and `abs` only. They therefore run unchanged on Python floats
+The physics lives in small functions, `bird_dynamics` (drift mode: `drift_dynamics`) and
+`pipe_collision`, written with arithmetic, comparisons and `abs` only. They therefore run
+unchanged on Python floats
 (the single-episode `FlappyBirdEnv`, where numpy's per-call overhead would dominate) and on
 numpy arrays (`FlappyBirdBatch`, which the evaluator uses to step many episodes at once).
 One physics, two speeds, bit-identical results.
@@ -48,11 +50,15 @@ MAX_EPISODE_STEPS = 1000     # truncation limit; the registered TimeLimit uses i
 # ---------------------------------------------------------------------------------------
 DRIFT_MAX_SPEED = 0.05       # speed commanded by action 1 (up) or 0 (down), units/step
 # Unstable air: above BALANCE_Y it lifts the bird, below it pulls the bird down, the more the
-# farther away. Like an inverted pendulum, any height error grows unless the commands
-# correct it faster than INSTABILITY, so an imitator that learned too weak a feedback falls.
-DRIFT_INSTABILITY = 0.1      # extra speed per unit of height above DRIFT_BALANCE_Y (1/step)
+# farther away. Like an inverted pendulum, a height error grows unless the commands correct
+# it faster than INSTABILITY. The expert's feedback (expert.SPEED_COMMAND_GAIN, 0.2) beats
+# it; plain BC on the expert's demonstrations learns a weaker one and falls (README).
+DRIFT_INSTABILITY = 0.15     # extra upward speed per unit of height above DRIFT_BALANCE_Y (1/step)
 DRIFT_BALANCE_Y = 0.5        # the height where the unstable air is still
-DRIFT_INERTIA = 0.15         # fraction of the speed error the bird corrects each step
+# At 0.15 (hard's value when drift was tuned) DAgger reached only 746 and 604 by round 5
+# (seeds 0, 1): with more inertia the hidden speed matters more, and a policy that sees only
+# the height cannot hold it steady. At 0.3 the bird follows its command within a few steps.
+DRIFT_INERTIA = 0.3          # fraction of the speed error the bird corrects each step
 DRIFT_GUST_STD = 0.0006      # standard deviation of one step's random kick to the speed
 DRIFT_START_Y = (0.4, 0.6)   # range of the uniformly drawn starting height
 
@@ -197,15 +203,30 @@ class FlappyBirdEnv(gym.Env):
     A bird at a fixed horizontal position flies through pipes that scroll to the left.
     Each pipe is a wall with one or two gaps. The bird is steered by choosing a *target
     height*: it accelerates towards it with limited speed and some inertia, so it cannot
-    jump there, and small random gusts (`GUST_STD`) nudge its speed every step. In `"easy"` mode every pipe has one gap at a random height. In `"hard"`
-    mode single-gap and double-gap pipes alternate; a double-gap pipe has an upper gap near
-    y = 0.7 and a lower gap near y = 0.3, with a solid wall around y = 0.5 between them, so
-    a policy that averages "go up" and "go down" flies into the wall.
+    jump there, and small random gusts (`GUST_STD`) nudge its speed every step. In `"easy"`
+    mode every pipe has one gap at a random height. In `"hard"` mode single-gap and
+    double-gap pipes alternate; a double-gap pipe has an upper gap near y = 0.7 and a lower
+    gap near y = 0.3, with a solid wall around y = 0.5 between them, so a policy that
+    averages "go up" and "go down" flies into the wall.
+
+    `"drift"` mode has hard mode's pipes, but the action *commands a vertical speed* and the
+    air is unstable, so the env no longer steers the bird back to where it should be: the
+    policy has to do that feedback itself (see Action Space). A policy that imitated the
+    expert only along the expert's own narrow tube of states learns too weak a correction,
+    and its small errors grow until it leaves the screen or hits a pipe.
 
     ## Action Space
 
-    `Box(0, 1, (1,), float32)`: the target height. Values outside [0, 1] are clipped; a NaN
-    or an action that is not a single number raises `ValueError`.
+    `Box(0, 1, (1,), float32)`. Values outside [0, 1] are clipped; a NaN or an action that
+    is not a single number raises `ValueError`.
+
+    - `"easy"`, `"hard"`: the target height (`bird_dynamics`).
+    - `"drift"`: a speed command (`drift_dynamics`). The bird's desired vertical speed is
+      `(2 * action - 1) * DRIFT_MAX_SPEED + DRIFT_INSTABILITY * (bird_y - DRIFT_BALANCE_Y)`:
+      0.5 commands zero speed, but the unstable air adds a push away from
+      `DRIFT_BALANCE_Y` that grows with the distance. Inertia (`DRIFT_INERTIA`) and gusts
+      (`DRIFT_GUST_STD`) act as in the other modes. `ACTION_MEANING` names each mode's
+      action for the experts.
 
     ## Observation Space
 
@@ -227,7 +248,8 @@ class FlappyBirdEnv(gym.Env):
 
     ## Starting State
 
-    The bird starts at rest at a height drawn uniformly from `BIRD_START_Y`. The first
+    The bird starts at rest at a height drawn uniformly from `BIRD_START_Y`
+    (`DRIFT_START_Y` in drift mode). The first
     pipe's left edge is at x = `FIRST_PIPE_X`, with the bird at x = `BIRD_X`.
 
     ## Episode End
@@ -239,7 +261,7 @@ class FlappyBirdEnv(gym.Env):
 
     ## Arguments
 
-    `difficulty` (`"easy"` or `"hard"`), `pipe_speed` (units per step, default
+    `difficulty` (`"easy"`, `"hard"` or `"drift"`), `pipe_speed` (units per step, default
     `DEFAULT_PIPE_SPEED`), and `render_mode` (`None` or `"rgb_array"`).
 
     >>> import gymnasium as gym
@@ -254,7 +276,7 @@ class FlappyBirdEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version; `"drift"` mode added later without changing easy or hard.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}

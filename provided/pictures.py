@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 from provided.checkpoints import (checkpoint_path, data_path, load_checkpoint, load_data,  # noqa: E402
                          load_policy)
 from provided.chunks import EXECUTE_STEPS  # noqa: E402
-from env.flappy import (DOUBLE_GAP_CENTRES, GAP_HALF_HEIGHT, PIPE_SPACING,  # noqa: E402
+from env.flappy import (ACTION_MEANING, DOUBLE_GAP_CENTRES, GAP_HALF_HEIGHT, PIPE_SPACING,  # noqa: E402
                         PIPE_WIDTH)
 from provided.evaluation import rollout_batch  # noqa: E402
 from expert import Expert, collect_expert_data  # noqa: E402
@@ -151,7 +151,9 @@ def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, de
         return []
     seed, paths, config = found
     seeds = eval_seeds(seed, episodes)
-    expert_episodes = [collect_expert_data(difficulty, 1, s, expert=Expert(seed=s))[0] for s in seeds]
+    command = ACTION_MEANING[difficulty]
+    expert_episodes = [collect_expert_data(difficulty, 1, s, expert=Expert(seed=s, command=command))[0]
+                       for s in seeds]
     visited = []
     for path in paths:
         policy = load_policy(path, {"run": "dagger", "env": difficulty, "seed": seed}, device)

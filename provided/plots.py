@@ -181,7 +181,7 @@ def make_plots(results_dir) -> int:
         print(f"no results in {results_dir}; run e.g. `python main.py --method dagger --env hard` first")
         return 1
     written = []
-    for difficulty in ("hard", "easy"):
+    for difficulty in ("hard", "easy", "drift"):
         for name, plot in (("comparison", plot_comparison), ("dagger_curve", plot_dagger_curve),
                            ("ablations", plot_ablations_figure)):
             path = results_dir / f"{name}_{difficulty}.png"

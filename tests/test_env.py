@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -162,3 +164,38 @@ def test_batch_frames_match_the_env_render():
         action = expert.act(obs)
         obs, *_ = env.step(np.array([action], np.float32))
         batch.step(np.array([action]))
+
+
+def test_drift_action_is_a_speed_command_in_unstable_air():
+    from env.flappy import DRIFT_INERTIA, DRIFT_MAX_SPEED, drift_dynamics
+    assert drift_dynamics(0.5, 0.0, 0.5, 0.0) == (0.5, 0.0), "0.5 hovers where the air is still"
+    y, v = drift_dynamics(0.5, 0.0, 1.0, 0.0)
+    assert v == pytest.approx(DRIFT_INERTIA * DRIFT_MAX_SPEED) and y > 0.5
+    assert drift_dynamics(0.6, 0.0, 0.5, 0.0)[1] > 0 > drift_dynamics(0.4, 0.0, 0.5, 0.0)[1], (
+        "away from the balance height the air pushes the bird further away")
+
+
+def test_drift_holding_the_hover_command_drifts_off_the_screen_before_the_first_pipe():
+    """Hard mode flies a constant 0.5 to the first double pipe; drift mode does not get that far."""
+    for seed in range(5):
+        length, terminated, _, info, obs = run_constant(FlappyBirdEnv("drift"), 0.5, seed=seed)
+        assert terminated and info["pipes_passed"] == 0, f"seed {seed}: lasted {length} steps"
+        assert min(obs[-1, 0], 1 - obs[-1, 0]) < BIRD_RADIUS + 0.02, "it left the screen"
+
+
+def test_docstring_follows_cartpole_and_documents_every_constant():
+    doc = FlappyBirdEnv.__doc__
+    sections = ["## Description", "## Action Space", "## Observation Space", "## Rewards",
+                "## Starting State", "## Episode End", "## Arguments", "## Version History"]
+    positions = [doc.index(section) for section in sections]
+    assert positions == sorted(positions), "sections in cartpole's order"
+    for row in ("| 0 ", "| 1 ", "| 2 ", "| 3 "):
+        assert row in doc, f"observation table row {row!r}"
+    for mode in DIFFICULTIES:
+        assert f'`"{mode}"`' in doc, f"mode {mode} is described"
+    import env.flappy as flappy
+    source = Path(flappy.__file__).read_text().splitlines()
+    for name in (n for n in vars(flappy) if n.startswith("DRIFT_")):
+        assert name in doc, f"{name} is explained in the docstring"
+        line = next(line for line in source if line.startswith(f"{name} = "))
+        assert "#" in line, f"{name} has a unit comment"

@@ -4,7 +4,7 @@ import pytest
 from provided.chunks import ACTION_CHUNK, window_chunks
 from dagger import DeterministicExpert
 from env.flappy import DOUBLE_GAP_CENTRES, MAX_EPISODE_STEPS, FlappyBirdEnv
-from expert import Expert, collect_expert_data
+from expert import Expert, collect_expert_data, speed_command
 
 UPPER, LOWER = DOUBLE_GAP_CENTRES
 
@@ -26,7 +26,7 @@ def committed_gaps(expert, episodes, seed=0):
     return np.array(choices)
 
 
-@pytest.mark.parametrize("difficulty", ["easy", "hard"])
+@pytest.mark.parametrize("difficulty", ["easy", "hard", "drift"])
 def test_expert_survives_whole_episodes(difficulty):
     states, _ = collect_expert_data(difficulty, 5, seed=100)
     windows_per_full_episode = MAX_EPISODE_STEPS - ACTION_CHUNK + 1
@@ -116,3 +116,37 @@ def test_deterministic_expert_always_commits_to_the_upper_gap():
     # Once committed, the smoothed target climbs towards the upper gap and ends there.
     assert min(choices) > 0.5 * (UPPER + LOWER) - 1e-6
     assert max(choices) == pytest.approx(UPPER, abs=0.01)
+
+
+@pytest.mark.parametrize("cls", [Expert, DeterministicExpert])
+def test_drift_command_is_feedback_on_the_birds_height(cls):
+    """The same pipe and target, the bird higher or lower: the speed command must differ."""
+    low, high = cls(command="speed"), cls(command="speed")
+    up = low.act(np.array([0.40, 0.5, 0.5, 0.6], np.float32))
+    down = high.act(np.array([0.60, 0.5, 0.5, 0.6], np.float32))
+    assert up > 0.5 > down, "below the target the bird is sent up, above it down"
+    assert up == pytest.approx(speed_command(0.5, np.float32(0.40)), abs=1e-12)
+    height = cls(command="height")
+    assert height.act(np.array([0.40, 0.5, 0.5, 0.6], np.float32)) == pytest.approx(0.5), (
+        "a height expert ignores the bird's height")
+
+
+def test_speed_command_holds_the_bird_where_the_air_is_still():
+    assert speed_command(0.5, 0.5) == 0.5
+    assert speed_command(0.72, 0.72) < 0.5, (
+        "above the balance height the air lifts the bird, so holding still needs a downward command")
+
+
+def test_drift_deterministic_expert_label_is_the_height_label_turned_into_a_command():
+    """The student's one line stays the same: the command is made after `_smooth_target`."""
+    obs_seq = [np.array([0.45 + 0.01 * k, UPPER, LOWER, 0.3 - 0.01 * k], np.float32) for k in range(12)]
+    height, speed = DeterministicExpert(command="height"), DeterministicExpert(command="speed")
+    for obs in obs_seq:
+        assert speed.act(obs) == speed_command(height.act(obs), float(obs[0]))
+
+
+def test_collect_expert_data_refuses_a_height_expert_in_drift_mode():
+    with pytest.raises(ValueError, match="command='speed'"):
+        collect_expert_data("drift", 1, seed=0, expert=DeterministicExpert())
+    with pytest.raises(ValueError, match="command"):
+        Expert(command="thrust")

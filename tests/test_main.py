@@ -96,3 +96,15 @@ def test_interrupted_dagger_run_keeps_the_finished_rounds(tmp_path):
     assert code == 130 and "keeps the" in err and "Traceback" not in err
     rows = read_results(path).rows
     assert 1 <= len(rows) < 60
+
+
+def test_env_drift_runs_through_main_and_plots_its_figures(tmp_path):
+    for method in ("dagger", "bc_det"):
+        extra = TINY_DAGGER + ["--rounds", "2"] if method == "dagger" else TINY
+        assert main.main(["--method", method, "--env", "drift", "--results-dir", str(tmp_path),
+                          *extra]) == 0
+    res = read_results(tmp_path / "dagger_drift.txt")
+    assert res.meta["env"] == "drift" and list(res.column("round")) == [1, 2]
+    assert main.main(["--plot", "--results-dir", str(tmp_path)]) == 0
+    for name in ("dagger_curve_drift.png", "ablations_drift.png", "distribution_shift_drift.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name

@@ -118,3 +118,53 @@ def test_fresh_run_drops_the_old_runs_rounds(tmp_path):
     saved = sorted(p.name for p in (tmp_path / "checkpoints").glob("dagger_hard_seed0_round*.pt"))
     assert saved == ["dagger_hard_seed0_round1.pt", "dagger_hard_seed0_round2.pt"], (
         "rounds 3 and 4 of the earlier run must not survive to be resumed into")
+
+
+def guide_rollout_and_relabel(policy, difficulty, num_episodes, pipe_speed=0.005, seed=0,
+                              action_chunk=20, device="cpu", **ignored):
+    """The study guide's shape: its own env and a DeterministicExpert() built with no arguments."""
+    env = dagger.FlappyBirdEnv(difficulty=difficulty, pipe_speed=pipe_speed)
+    det_expert = dagger.DeterministicExpert()
+    guide_experts.append(det_expert)
+    return dagger.__dict__["_real_relabel"](policy, difficulty, num_episodes, pipe_speed, seed,
+                                            action_chunk, device, env=env, expert=det_expert)
+
+
+guide_experts = []
+
+
+@pytest.mark.parametrize("method", ["dagger", "dagger_stochastic"])
+def test_drift_dagger_experts_command_speeds_even_when_built_without_arguments(monkeypatch, method):
+    guide_experts.clear()
+    monkeypatch.setitem(dagger.__dict__, "_real_relabel", dagger.rollout_and_relabel)
+    monkeypatch.setattr(dagger, "rollout_and_relabel", guide_rollout_and_relabel)
+    demo_experts = []
+    real_collect = dagger.collect_expert_data
+    monkeypatch.setattr(dagger, "collect_expert_data", lambda *a, **k: demo_experts.append(
+        k.get("expert")) or real_collect(*a, **k))
+    settings = methods.settings_for(method, {**TINY_RUN, "rounds": 2})
+    methods.run_method(method, "drift", 0, settings, "cpu", 0.005)
+    assert guide_experts and all(e.command == "speed" for e in guide_experts), (
+        "a DeterministicExpert() made inside student code must command speeds on drift")
+    assert isinstance(guide_experts[0], DeterministicExpert)
+    assert demo_experts == [None], "the demos use collect_expert_data's drift-aware default"
+    assert dagger.DeterministicExpert is DeterministicExpert and dagger.Expert is Expert, (
+        "the drift patch is undone after the run")
+    assert DeterministicExpert().command == "height", "easy and hard keep height experts"
+
+
+def test_drift_dagger_relabels_with_speed_commands(relabel_calls):
+    with methods.experts_for("drift"):
+        dagger.run_dagger("drift", **TINY_RUN)
+    assert relabel_calls and all(c["expert"].command == "speed" for c in relabel_calls)
+    assert all(type(c["expert"]) is DeterministicExpert for c in relabel_calls)
+
+
+def test_bc_det_on_drift_learns_from_speed_commands(monkeypatch):
+    experts = []
+    real = methods.collect_expert_data
+    monkeypatch.setattr(methods, "collect_expert_data",
+                        lambda *a, expert=None, **k: experts.append(expert) or real(*a, expert=expert, **k))
+    settings = methods.settings_for("bc_det", {"demo_episodes": 1, "steps": 2, "eval_episodes": 1})
+    methods.run_method("bc_det", "drift", 0, settings, "cpu", 0.005)
+    assert type(experts[0]) is DeterministicExpert and experts[0].command == "speed"
