@@ -21,27 +21,32 @@ from __future__ import annotations
 import numpy as np
 
 from provided.chunks import ACTION_CHUNK, stack_pairs, window_chunks
-import env.flappy as physics
-from env.flappy import ACTION_MEANING, DEFAULT_PIPE_SPEED, FlappyBirdEnv
+from env.flappy import (ACTION_MEANING, DEFAULT_PIPE_SPEED, DRIFT_BALANCE_Y, DRIFT_INSTABILITY,
+                        DRIFT_MAX_SPEED, FlappyBirdEnv)
 
 # Drift mode's feedback: the expert wants to climb at SPEED_COMMAND_GAIN per unit of height
-# error, softly capped at DRIFT_MAX_SPEED. This is the controller that easy and hard build
-# into the env (env.flappy.bird_dynamics), moved into the expert.
+# error, softly capped, the controller that easy and hard build into the env
+# (env.flappy.bird_dynamics) moved into the expert, and it also cancels the unstable air's
+# push. Its net pull back to the target (0.2 against the air's 0.15 per step) is what a
+# learner has to copy; one that learns only part of the height dependence falls.
 SPEED_COMMAND_GAIN = 0.2     # desired vertical speed per unit of height error (1/step)
 SPEED_COMMAND_CAP = 0.02     # soft limit on that desired speed (units/step)
 COMMANDS = ("height", "speed")
 
 
 def speed_command(target_y: float, bird_y: float) -> float:
-    """Drift mode's action for steering from `bird_y` towards `target_y`, a float in (0, 1).
+    """Drift mode's action for steering from `bird_y` towards `target_y`, a float in [0, 1].
 
-    The desired speed is proportional to the height error, softly capped (a softsign) below
-    `DRIFT_MAX_SPEED`, so the command never saturates; 0.5 commands zero speed.
+    The desired speed is proportional to the height error, softly capped at
+    `SPEED_COMMAND_CAP` (a softsign: smooth, no `min`), minus the push of the unstable air
+    at `bird_y`; the action that asks for it (see `env.flappy.drift_dynamics`) is clipped
+    to [0, 1]. Holding still needs no clipping between heights 0.17 and 0.83 (both gap pairs
+    lie inside); beyond them the air is stronger than any command and the bird is lost.
     """
     desired_v = SPEED_COMMAND_GAIN * (target_y - bird_y)
     desired_v = desired_v / (1.0 + abs(desired_v) / SPEED_COMMAND_CAP)
-    desired_v -= physics.DRIFT_INSTABILITY * (bird_y - physics.DRIFT_BALANCE_Y)
-    return min(max(0.5 + 0.5 * desired_v / physics.DRIFT_MAX_SPEED, 0.0), 1.0)
+    desired_v -= DRIFT_INSTABILITY * (bird_y - DRIFT_BALANCE_Y)
+    return min(max(0.5 + 0.5 * desired_v / DRIFT_MAX_SPEED, 0.0), 1.0)
 
 
 class GapTrackingExpert:

@@ -2,7 +2,7 @@
 ablation table on training seeds 0-4 with 100 held-out episodes each. Prints them; asserts
 nothing.
 
-    python -m benchmarks.bench_drift                  # everything (~8 minutes on 2 cores)
+    python -m benchmarks.bench_drift                  # everything
     python -m benchmarks.bench_drift experts          # the experts only (~10 s)
     python -m benchmarks.bench_drift bc_det dagger    # some methods
 """

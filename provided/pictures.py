@@ -142,6 +142,8 @@ def _trajectories(ax, episodes, colour, alpha, label) -> None:
 def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, device="cpu") -> list[Path]:
     """distribution_shift_<env>.png and coverage_<env>.png from DAgger's checkpoints.
 
+    The first panel also shows `bc_det`'s policy of the same seed when its checkpoint exists.
+
     Returns:
         The paths written (none if there are no DAgger checkpoints for this env).
     """
@@ -159,12 +161,23 @@ def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, de
         policy = load_policy(path, {"run": "dagger", "env": difficulty, "seed": seed}, device)
         visited.append(rollout_batch(policy, difficulty, seeds, config["pipe_speed"], device,
                                      record_states=True)[1])
+    # BC on the deterministic expert's demos, if it was run with the same seed: in drift mode
+    # it is the run that shows distribution shift alone (its labels have one mode).
+    bc_det_path = checkpoint_path(results_dir / "checkpoints", "bc_det", difficulty, seed)
+    bc_det = None
+    if bc_det_path.exists():
+        bc_det_policy = load_policy(bc_det_path, {"run": "bc_det", "env": difficulty, "seed": seed},
+                                    device)
+        bc_det = rollout_batch(bc_det_policy, difficulty, seeds, config["pipe_speed"], device,
+                               record_states=True)[1]
     # Panel 0: expert and BC (round 1); then one panel per DAgger round over BC's states.
     fig, axes = plt.subplots(1, len(paths), figsize=(3 * len(paths), 3.4), sharey=True)
     axes = np.atleast_1d(axes)
     _draw_double_pipe(axes[0])
     _trajectories(axes[0], expert_episodes, "black", 0.4, "expert (random gap)")
     _trajectories(axes[0], visited[0], "tab:red", 0.5, "BC (round 1)")
+    if bc_det is not None:
+        _trajectories(axes[0], bc_det, "tab:orange", 0.6, "BC, deterministic expert")
     axes[0].set_title("expert vs BC")
     axes[0].set_ylabel("bird height")
     for dagger_round, (ax, episodes_r) in enumerate(zip(axes[1:], visited[1:]), start=2):

@@ -108,3 +108,6 @@ def test_env_drift_runs_through_main_and_plots_its_figures(tmp_path):
     assert main.main(["--plot", "--results-dir", str(tmp_path)]) == 0
     for name in ("dagger_curve_drift.png", "ablations_drift.png", "distribution_shift_drift.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    assert main.main(["--render", "dagger", "--env", "drift", "--results-dir", str(tmp_path),
+                      *TINY_DAGGER, "--rounds", "2"]) == 0
+    assert (tmp_path / "dagger_drift.gif").exists()
