@@ -21,7 +21,7 @@ class FlappyBirdBatch:
     """A batch of independent episodes with no auto-reset: finished episodes stay finished.
 
     Args:
-        difficulty: "easy" or "hard".
+        difficulty: "easy", "hard" or "drift".
         seeds: one int seed per episode, length N.
         pipe_speed: units per step, as in `FlappyBirdEnv`.
 

@@ -3,9 +3,9 @@
 
 The physics lives in small functions, `bird_dynamics` (drift mode: `drift_dynamics`) and
 `pipe_collision`, written with arithmetic, comparisons and `abs` only. They therefore run
-unchanged on Python floats
-(the single-episode `FlappyBirdEnv`, where numpy's per-call overhead would dominate) and on
-numpy arrays (`FlappyBirdBatch`, which the evaluator uses to step many episodes at once).
+unchanged on Python floats (the single-episode `FlappyBirdEnv`, where numpy's per-call
+overhead would dominate) and on numpy arrays (`FlappyBirdBatch`, which the evaluator uses
+to step many episodes at once).
 One physics, two speeds, bit-identical results.
 """
 
@@ -55,9 +55,9 @@ DRIFT_MAX_SPEED = 0.05       # speed commanded by action 1 (up) or 0 (down), uni
 # it; plain BC on the expert's demonstrations learns a weaker one and falls (README).
 DRIFT_INSTABILITY = 0.15     # extra upward speed per unit of height above DRIFT_BALANCE_Y (1/step)
 DRIFT_BALANCE_Y = 0.5        # the height where the unstable air is still
-# At 0.15 (hard's value when drift was tuned) DAgger reached only 746 and 604 by round 5
-# (seeds 0, 1): with more inertia the hidden speed matters more, and a policy that sees only
-# the height cannot hold it steady. At 0.3 the bird follows its command within a few steps.
+# At 0.15 (hard's value when drift was tuned; smaller is more inertia) DAgger reached only
+# 746 and 604 by round 5 (seeds 0, 1), our reading: the unobserved speed lags too long for a
+# policy that sees only the height. At 0.3 the bird follows its command within a few steps.
 DRIFT_INERTIA = 0.3          # fraction of the speed error the bird corrects each step
 DRIFT_GUST_STD = 0.0006      # standard deviation of one step's random kick to the speed
 DRIFT_START_Y = (0.4, 0.6)   # range of the uniformly drawn starting height
@@ -94,10 +94,12 @@ def bird_dynamics(bird_y, bird_v, target_y, gust):
 def drift_dynamics(bird_y, bird_v, command, gust):
     """Advance the bird one step under drift mode's commanded speed.
 
-    The action sets the desired vertical speed directly, `(2 * command - 1) *
-    DRIFT_MAX_SPEED` (0.5 hovers); inertia closes `DRIFT_INERTIA` of the gap between the
-    actual and the desired speed per step. Unlike `bird_dynamics` nothing here looks at the
-    height, so a biased command or a gust moves the bird for good unless the policy undoes it.
+    The action sets the desired vertical speed, `(2 * command - 1) * DRIFT_MAX_SPEED`
+    (0.5 commands zero speed), and the unstable air adds `DRIFT_INSTABILITY` times the
+    height above `DRIFT_BALANCE_Y`; inertia closes `DRIFT_INERTIA` of the gap between the
+    actual and the desired speed per step. Unlike `bird_dynamics` nothing here steers
+    towards a target: the height term pushes *away*, so a biased command or a gust grows
+    into a drift unless the policy undoes it.
 
     Args:
         bird_y: height, float or float64 array of shape (N,).
@@ -108,7 +110,8 @@ def drift_dynamics(bird_y, bird_v, command, gust):
     Returns:
         (bird_y, bird_v) after one step, same types and shapes.
     """
-    desired_v = (2.0 * command - 1.0) * DRIFT_MAX_SPEED + DRIFT_INSTABILITY * (bird_y - DRIFT_BALANCE_Y)
+    desired_v = ((2.0 * command - 1.0) * DRIFT_MAX_SPEED
+                 + DRIFT_INSTABILITY * (bird_y - DRIFT_BALANCE_Y))
     bird_v = bird_v + DRIFT_INERTIA * (desired_v - bird_v) + gust
     return bird_y + bird_v, bird_v
 

@@ -25,7 +25,7 @@ def rollout_batch(policy: ChunkPolicy, difficulty: str, seeds, pipe_speed: float
 
     Args:
         policy: a ChunkPolicy; queried with float32 (n_live, 4) states.
-        difficulty: "easy" or "hard".
+        difficulty: "easy", "hard" or "drift".
         seeds: env seeds, one per episode (length N).
         pipe_speed: the env's pipe speed.
         device: where the policy lives.
