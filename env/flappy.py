@@ -1,9 +1,11 @@
-"""FlappyBirdEnv: a Flappy-Bird-style world where the action is a target height.
+"""FlappyBirdEnv: a Flappy-Bird-style world where the action is a target height
+(easy, hard) or a commanded vertical speed in unstable air (drift).
 
-The physics lives in two small functions, `bird_dynamics` and `pipe_collision`, written
-with arithmetic, comparisons and `abs` only. They therefore run unchanged on Python floats
-(the single-episode `FlappyBirdEnv`, where numpy's per-call overhead would dominate) and on
-numpy arrays (`FlappyBirdBatch`, which the evaluator uses to step many episodes at once).
+The physics lives in small functions, `bird_dynamics` (drift mode: `drift_dynamics`) and
+`pipe_collision`, written with arithmetic, comparisons and `abs` only. They therefore run
+unchanged on Python floats (the single-episode `FlappyBirdEnv`, where numpy's per-call
+overhead would dominate) and on numpy arrays (`FlappyBirdBatch`, which the evaluator uses
+to step many episodes at once).
 One physics, two speeds, bit-identical results.
 """
 
@@ -40,7 +42,30 @@ HARD_SINGLE_GAP_RANGE = (0.45, 0.55)
 DOUBLE_GAP_CENTRES = (0.72, 0.28)  # (upper, lower) gap centres of a double-gap pipe
 MAX_EPISODE_STEPS = 1000     # truncation limit; the registered TimeLimit uses it too
 
-DIFFICULTIES = ("easy", "hard")
+# ---------------------------------------------------------------------------------------
+# Drift mode: hard mode's pipes, but the action commands a vertical speed, not a height.
+# Nothing pulls the bird back to where it should be: the policy has to do that feedback
+# itself, so every small error in its commands adds up into a drift in height.
+# Only drift mode reads these; easy and hard never do.
+# ---------------------------------------------------------------------------------------
+DRIFT_MAX_SPEED = 0.05       # speed commanded by action 1 (up) or 0 (down), units/step
+# Unstable air: above BALANCE_Y it lifts the bird, below it pulls the bird down, the more the
+# farther away. Like an inverted pendulum, a height error grows unless the commands correct
+# it faster than INSTABILITY. The expert's feedback (expert.SPEED_COMMAND_GAIN, 0.2) beats
+# it; plain BC on the expert's demonstrations learns a weaker one and falls (README).
+DRIFT_INSTABILITY = 0.15     # extra upward speed per unit of height above DRIFT_BALANCE_Y (1/step)
+DRIFT_BALANCE_Y = 0.5        # the height where the unstable air is still
+# At 0.15 (hard's value when drift was tuned; smaller is more inertia) DAgger reached only
+# 746 and 604 by round 5 (seeds 0, 1), our reading: the unobserved speed lags too long for a
+# policy that sees only the height. At 0.3 the bird follows its command within a few steps.
+DRIFT_INERTIA = 0.3          # fraction of the speed error the bird corrects each step
+DRIFT_GUST_STD = 0.0006      # standard deviation of one step's random kick to the speed
+DRIFT_START_Y = (0.4, 0.6)   # range of the uniformly drawn starting height
+
+DIFFICULTIES = ("easy", "hard", "drift")
+# What the action means in each mode: a target height the env steers to, or a commanded
+# vertical speed. The experts read this to know which of the two to output.
+ACTION_MEANING = {"easy": "height", "hard": "height", "drift": "speed"}
 
 
 def bird_dynamics(bird_y, bird_v, target_y, gust):
@@ -64,6 +89,54 @@ def bird_dynamics(bird_y, bird_v, target_y, gust):
     desired_v = desired_v / (1.0 + abs(desired_v) / MAX_SPEED)
     bird_v = bird_v + INERTIA * (desired_v - bird_v) + gust
     return bird_y + bird_v, bird_v
+
+
+def drift_dynamics(bird_y, bird_v, command, gust):
+    """Advance the bird one step under drift mode's commanded speed.
+
+    The action sets the desired vertical speed, `(2 * command - 1) * DRIFT_MAX_SPEED`
+    (0.5 commands zero speed), and the unstable air adds `DRIFT_INSTABILITY` times the
+    height above `DRIFT_BALANCE_Y`; inertia closes `DRIFT_INERTIA` of the gap between the
+    actual and the desired speed per step. Unlike `bird_dynamics` nothing here steers
+    towards a target: the height term pushes *away*, so a biased command or a gust grows
+    into a drift unless the policy undoes it.
+
+    Args:
+        bird_y: height, float or float64 array of shape (N,).
+        bird_v: vertical speed (units/step), same type and shape as `bird_y`.
+        command: the action in [0, 1], same type and shape.
+        gust: this step's random kick to the speed, same type and shape.
+
+    Returns:
+        (bird_y, bird_v) after one step, same types and shapes.
+    """
+    desired_v = ((2.0 * command - 1.0) * DRIFT_MAX_SPEED
+                 + DRIFT_INSTABILITY * (bird_y - DRIFT_BALANCE_Y))
+    bird_v = bird_v + DRIFT_INERTIA * (desired_v - bird_v) + gust
+    return bird_y + bird_v, bird_v
+
+
+def step_dynamics(difficulty: str):
+    """The dynamics function of a mode: `drift_dynamics` for drift, else `bird_dynamics`."""
+    return drift_dynamics if ACTION_MEANING[difficulty] == "speed" else bird_dynamics
+
+
+def plan_heights(difficulty: str, bird_y: float, bird_v: float, plan) -> list[float]:
+    """Heights a plan of actions would fly through without gusts, for drawing it.
+
+    Args:
+        plan: the actions (T,) to be executed next.
+
+    Returns:
+        T heights: the plan itself in a height mode, the flown path in drift mode.
+    """
+    if ACTION_MEANING[difficulty] == "height":
+        return [float(a) for a in plan]
+    heights = []
+    for command in plan:
+        bird_y, bird_v = drift_dynamics(bird_y, bird_v, min(max(float(command), 0.0), 1.0), 0.0)
+        heights.append(bird_y)
+    return heights
 
 
 def pipe_collision(bird_y, pipe_x, gap1_y, gap2_y):
@@ -94,9 +167,9 @@ def pipe_passed(pipe_x):
 def draw_gaps(rng: np.random.Generator, difficulty: str, pipe_index: int) -> tuple[float, float]:
     """Draw the (upper, lower) gap centres of pipe number `pipe_index` (0-based).
 
-    Easy: one gap, uniform in `EASY_GAP_RANGE`. Hard: pipes alternate single (even index,
-    uniform in `HARD_SINGLE_GAP_RANGE`) and double (odd index), so the first double-gap pipe
-    is the second pipe.
+    Easy: one gap, uniform in `EASY_GAP_RANGE`. Hard and drift: pipes alternate single
+    (even index, uniform in `HARD_SINGLE_GAP_RANGE`) and double (odd index), so the first
+    double-gap pipe is the second pipe.
     """
     if difficulty == "easy":
         centre = float(rng.uniform(*EASY_GAP_RANGE))
@@ -114,9 +187,10 @@ def draw_start(rng: np.random.Generator, difficulty: str):
         (bird_y, gap1_y, gap2_y, gusts): the bird's height and the first pipe's gap centres
         as floats, and the gust of every step, float64 (MAX_EPISODE_STEPS,).
     """
-    bird_y = float(rng.uniform(*BIRD_START_Y))
+    drift = difficulty == "drift"
+    bird_y = float(rng.uniform(*(DRIFT_START_Y if drift else BIRD_START_Y)))
     gap1_y, gap2_y = draw_gaps(rng, difficulty, 0)
-    gusts = rng.normal(0.0, GUST_STD, size=MAX_EPISODE_STEPS)
+    gusts = rng.normal(0.0, DRIFT_GUST_STD if drift else GUST_STD, size=MAX_EPISODE_STEPS)
     return bird_y, gap1_y, gap2_y, gusts
 
 
@@ -132,15 +206,30 @@ class FlappyBirdEnv(gym.Env):
     A bird at a fixed horizontal position flies through pipes that scroll to the left.
     Each pipe is a wall with one or two gaps. The bird is steered by choosing a *target
     height*: it accelerates towards it with limited speed and some inertia, so it cannot
-    jump there, and small random gusts (`GUST_STD`) nudge its speed every step. In `"easy"` mode every pipe has one gap at a random height. In `"hard"`
-    mode single-gap and double-gap pipes alternate; a double-gap pipe has an upper gap near
-    y = 0.7 and a lower gap near y = 0.3, with a solid wall around y = 0.5 between them, so
-    a policy that averages "go up" and "go down" flies into the wall.
+    jump there, and small random gusts (`GUST_STD`) nudge its speed every step. In `"easy"`
+    mode every pipe has one gap at a random height. In `"hard"` mode single-gap and
+    double-gap pipes alternate; a double-gap pipe has an upper gap near y = 0.7 and a lower
+    gap near y = 0.3, with a solid wall around y = 0.5 between them, so a policy that
+    averages "go up" and "go down" flies into the wall.
+
+    `"drift"` mode has hard mode's pipes, but the action *commands a vertical speed* and the
+    air is unstable, so the env no longer steers the bird back to where it should be: the
+    policy has to do that feedback itself (see Action Space). A policy that imitated the
+    expert only along the expert's own narrow tube of states learns too weak a correction,
+    and its small errors grow until it leaves the screen or hits a pipe.
 
     ## Action Space
 
-    `Box(0, 1, (1,), float32)`: the target height. Values outside [0, 1] are clipped; a NaN
-    or an action that is not a single number raises `ValueError`.
+    `Box(0, 1, (1,), float32)`. Values outside [0, 1] are clipped; a NaN or an action that
+    is not a single number raises `ValueError`.
+
+    - `"easy"`, `"hard"`: the target height (`bird_dynamics`).
+    - `"drift"`: a speed command (`drift_dynamics`). The bird's desired vertical speed is
+      `(2 * action - 1) * DRIFT_MAX_SPEED + DRIFT_INSTABILITY * (bird_y - DRIFT_BALANCE_Y)`:
+      0.5 commands zero speed, but the unstable air adds a push away from
+      `DRIFT_BALANCE_Y` that grows with the distance. Inertia (`DRIFT_INERTIA`) and gusts
+      (`DRIFT_GUST_STD`) act as in the other modes. `ACTION_MEANING` names each mode's
+      action for the experts.
 
     ## Observation Space
 
@@ -162,7 +251,8 @@ class FlappyBirdEnv(gym.Env):
 
     ## Starting State
 
-    The bird starts at rest at a height drawn uniformly from `BIRD_START_Y`. The first
+    The bird starts at rest at a height drawn uniformly from `BIRD_START_Y`
+    (`DRIFT_START_Y` in drift mode). The first
     pipe's left edge is at x = `FIRST_PIPE_X`, with the bird at x = `BIRD_X`.
 
     ## Episode End
@@ -174,7 +264,7 @@ class FlappyBirdEnv(gym.Env):
 
     ## Arguments
 
-    `difficulty` (`"easy"` or `"hard"`), `pipe_speed` (units per step, default
+    `difficulty` (`"easy"`, `"hard"` or `"drift"`), `pipe_speed` (units per step, default
     `DEFAULT_PIPE_SPEED`), and `render_mode` (`None` or `"rgb_array"`).
 
     >>> import gymnasium as gym
@@ -189,7 +279,7 @@ class FlappyBirdEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version; `"drift"` mode added later without changing easy or hard.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -205,6 +295,7 @@ class FlappyBirdEnv(gym.Env):
         self.difficulty = difficulty
         self.pipe_speed = float(pipe_speed)
         self.render_mode = render_mode
+        self._dynamics = step_dynamics(difficulty)
         self.action_space = spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = spaces.Box(
             low=np.array([0.0, 0.0, 0.0, -0.2], dtype=np.float32),
@@ -226,10 +317,10 @@ class FlappyBirdEnv(gym.Env):
             raise RuntimeError("FlappyBirdEnv.step() called before reset(); call env.reset() first")
         if self._state["over"]:
             raise RuntimeError("FlappyBirdEnv.step() called after the episode ended; call env.reset()")
-        target_y = _validate_action(action)
+        action = _validate_action(action)
         s = self._state
-        s["bird_y"], s["bird_v"] = bird_dynamics(s["bird_y"], s["bird_v"], target_y,
-                                                 s["gusts"][s["steps"]])
+        s["bird_y"], s["bird_v"] = self._dynamics(s["bird_y"], s["bird_v"], action,
+                                                  s["gusts"][s["steps"]])
         s["pipe_x"] -= self.pipe_speed
         if s["prev_pipe"] is not None:
             s["prev_pipe"] = (s["prev_pipe"][0] - self.pipe_speed, s["prev_pipe"][1])

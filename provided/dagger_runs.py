@@ -6,7 +6,9 @@ loop leaves out: a callback after every round (checkpoints), resuming after a sa
 progress bars, and the variants. The rollout semantics stay in one place, the student's
 functions: a variant reaches them only through the names their code looks up, exactly
 as the study guide's code does. While `rollout_and_relabel` runs,
-- the stochastic labeller (`dagger_stochastic`) stands in for `dagger.DeterministicExpert`;
+- the stochastic labeller (`dagger_stochastic`) stands in for `dagger.DeterministicExpert`,
+  and on `--env drift`, whose action is a speed, `dagger.DeterministicExpert` makes
+  experts that command speeds (`expert.GapTrackingExpert`'s `command`);
 - with β > 0, `dagger.FlappyBirdEnv` makes envs in which the expert sometimes drives
   (`mixing.ExpertMixing`).
 """
@@ -14,13 +16,14 @@ as the study guide's code does. While `rollout_and_relabel` runs,
 from __future__ import annotations
 
 import contextlib
+import functools
 
 import numpy as np
 import torch
 
 import dagger
 from bc import BCPolicy, make_optimizer, train_bc
-from env.flappy import FlappyBirdEnv
+from env.flappy import ACTION_MEANING, FlappyBirdEnv
 from expert import Expert, collect_expert_data
 from provided.chunks import ACTION_CHUNK, stack_pairs
 from provided.evaluation import evaluate_policy
@@ -38,9 +41,9 @@ class StochasticLabeller(Expert):
     episode, from `seed` and that observation (which the episode's env seed determines).
     """
 
-    def __init__(self, seed: int = 0):
+    def __init__(self, seed: int = 0, **kwargs):
         self.base_seed = seed
-        super().__init__(seed=seed)
+        super().__init__(seed=seed, **kwargs)
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
@@ -80,8 +83,13 @@ def collect(policy, difficulty: str, num_episodes: int, pipe_speed: float, first
         (states, actions): float32 (N, 4) and (N, ACTION_CHUNK); N may be 0 (student code
         may return lists, or arrays of shape (0,) when no episode was long enough).
     """
-    labeller_class = (dagger.DeterministicExpert if labeller == "deterministic"
-                      else lambda: StochasticLabeller(seed=first_seed))
+    command = ACTION_MEANING[difficulty]  # what the env's action means: a height or a speed
+    if labeller == "stochastic":
+        labeller_class = functools.partial(StochasticLabeller, seed=first_seed, command=command)
+    elif command != "height":
+        labeller_class = functools.partial(dagger.DeterministicExpert, command=command)
+    else:
+        labeller_class = dagger.DeterministicExpert
     replacements = {"DeterministicExpert": labeller_class}
     if beta > 0:
         def mixing_env(difficulty=difficulty, pipe_speed=pipe_speed, **kwargs):

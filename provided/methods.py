@@ -14,6 +14,7 @@ import torch
 
 from bc import BCPolicy, train_bc
 from dagger import DeterministicExpert
+from env.flappy import ACTION_MEANING
 from expert import collect_expert_data
 from flow import FlowMatchingPolicy, train_flow
 from provided.checkpoints import (checkpoint_path, data_path, load_checkpoint, load_data,
@@ -51,7 +52,7 @@ def run_method(method: str, difficulty: str, seed: int, settings: dict, device: 
     if method in DAGGER_VARIANTS:
         return _run_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row,
                            progress, checkpoint_dir, resume, config)
-    expert = DeterministicExpert() if method == "bc_det" else None
+    expert = DeterministicExpert(command=ACTION_MEANING[difficulty]) if method == "bc_det" else None
     states, actions = collect_expert_data(difficulty, settings["demo_episodes"], demo_seed(seed),
                                           pipe_speed=pipe_speed, expert=expert)
     train_args = dict(steps=settings["steps"], batch_size=settings["batch_size"],

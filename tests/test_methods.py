@@ -161,3 +161,26 @@ def test_fresh_run_drops_the_old_runs_rounds(tmp_path):
     saved = sorted(p.name for p in (tmp_path / "checkpoints").glob("dagger_hard_seed0_round*.pt"))
     assert saved == ["dagger_hard_seed0_round1.pt", "dagger_hard_seed0_round2.pt"], (
         "rounds 3 and 4 of the earlier run must not survive to be resumed into")
+
+
+@pytest.mark.parametrize("labeller", ["deterministic", "stochastic"])
+def test_drift_labellers_command_speeds_even_when_built_without_arguments(relabel_calls, labeller):
+    # The guide's code makes DeterministicExpert() with no arguments inside rollout_episode.
+    dagger_runs.run_dagger_variant("drift", **{**TINY_RUN, "rounds": 2}, labeller=labeller)
+    experts = [c["expert"] for c in relabel_calls]
+    assert experts and all(e.command == "speed" for e in experts), (
+        "a DeterministicExpert() made inside student code must command speeds on drift")
+    assert all(isinstance(e, DeterministicExpert if labeller == "deterministic" else Expert)
+               for e in experts)
+    assert dagger.DeterministicExpert is DeterministicExpert, "the names are restored afterwards"
+    assert DeterministicExpert().command == "height", "easy and hard keep height experts"
+
+
+def test_bc_det_on_drift_learns_from_speed_commands(monkeypatch):
+    experts = []
+    real = methods.collect_expert_data
+    monkeypatch.setattr(methods, "collect_expert_data",
+                        lambda *a, expert=None, **k: experts.append(expert) or real(*a, expert=expert, **k))
+    settings = settings_for("bc_det", {"demo_episodes": 1, "steps": 2, "eval_episodes": 1})
+    methods.run_method("bc_det", "drift", 0, settings, "cpu", 0.005)
+    assert type(experts[0]) is DeterministicExpert and experts[0].command == "speed"
