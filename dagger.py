@@ -175,9 +175,9 @@ def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 5
     which adds checkpoints, --resume and the ablations (a test checks they agree).
 
     Args:
-        difficulty, pipe_speed: the env, "easy" or "hard" (main.py runs --env drift, whose
-            action is a speed, through provided/dagger_runs.py: it hands the labeller
-            DeterministicExpert() makes the speed command).
+        difficulty, pipe_speed: the env, "easy" or "hard". (main.py runs --env drift, whose
+            action is a speed, through provided/dagger_runs.py, which makes
+            DeterministicExpert() build experts that command speeds.)
         rounds: number of evaluated policies (round 1 = plain BC).
         demo_episodes: expert demonstrations for round 1.
         episodes_per_round: policy rollouts collected per round.
