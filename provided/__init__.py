@@ -13,5 +13,6 @@ you what is wrong). Each module has one job:
     experiments  several training seeds in a process pool
     results      the results-file format
     checkpoints  saved policies and DAgger data
+    files        atomic writes that Ctrl-C cannot tear
     plots, pictures   figures and GIFs
 """

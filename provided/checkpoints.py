@@ -11,8 +11,6 @@ arbitrary objects, so a checkpoint from elsewhere cannot run code. Every write i
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +18,7 @@ import torch
 
 from bc import BCPolicy
 from flow import FlowMatchingPolicy
+from provided.files import write_atomically
 
 POLICIES = {"BCPolicy": BCPolicy, "FlowMatchingPolicy": FlowMatchingPolicy}
 
@@ -38,20 +37,6 @@ def data_path(checkpoint_dir, run: str, difficulty: str, seed: int) -> Path:
     return Path(checkpoint_dir) / f"{run}_{difficulty}_seed{seed}_data.npz"
 
 
-def _atomic(path: Path, write) -> None:
-    """Call write(file object) on a temp file beside `path`, then rename it to `path`."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a checkpoint is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_checkpoint(path, config: dict, policy_state: dict, optimizer_state: dict | None = None) -> None:
     """Save a policy's weights (and its optimiser's state) with `config`.
 
@@ -61,7 +46,7 @@ def save_checkpoint(path, config: dict, policy_state: dict, optimizer_state: dic
         policy_state, optimizer_state: `state_dict()`s.
     """
     payload = {"config": config, "policy": policy_state, "optimizer": optimizer_state or {}}
-    _atomic(Path(path), lambda f: torch.save(payload, f))
+    write_atomically(path, lambda f: torch.save(payload, f), binary=True)
 
 
 def load_checkpoint(path, expected: dict) -> dict:
@@ -108,8 +93,8 @@ def load_policy(path, expected: dict, device) -> torch.nn.Module:
 
 def save_data(path, states: np.ndarray, actions: np.ndarray, dagger_round: int) -> None:
     """Save DAgger's aggregated data after `dagger_round` (atomically)."""
-    _atomic(Path(path), lambda f: np.savez(f, states=states, actions=actions,
-                                           round=np.int64(dagger_round)))
+    write_atomically(path, lambda f: np.savez(f, states=states, actions=actions,
+                                              round=np.int64(dagger_round)), binary=True)
 
 
 def load_data(path, dagger_round: int) -> tuple[np.ndarray, np.ndarray]:

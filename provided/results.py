@@ -23,14 +23,14 @@ the seed from the metadata.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from scipy import stats
+
+from provided.files import write_atomically
 
 COLUMNS = ("seed", "round", "mean", "std", "n_episodes", "n_samples", "ci95_low", "ci95_high")
 REQUIRED = ("round", "mean", "std", "n_episodes")  # what every file, old or new, must have
@@ -149,8 +149,6 @@ def write_results(path, meta: dict, rows: list[dict]) -> None:
         meta: metadata; each value becomes one "# key: value" line (no newlines allowed).
         rows: one dict per evaluation with the keys in COLUMNS (see `with_episode_ci`).
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     lines = [f"# {TITLE}"]
     for key, value in {**meta, "ci95": CI_NOTE}.items():
         text = str(value)
@@ -161,15 +159,8 @@ def write_results(path, meta: dict, rows: list[dict]) -> None:
     lines.append(" ".join(COLUMNS))
     for row in rows:
         lines.append(" ".join(_format(row[c]) for c in COLUMNS))
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write("\n".join(lines) + "\n")
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a results file is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    text = "\n".join(lines) + "\n"
+    write_atomically(path, lambda f: f.write(text))
 
 
 def read_results(path) -> Results:
