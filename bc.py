@@ -71,7 +71,7 @@ def make_optimizer(policy: BCPolicy, lr: float = 3e-3) -> torch.optim.Optimizer:
     return torch.optim.Adam(policy.parameters(), lr=lr, fused=True)
 
 
-def train_bc(policy: BCPolicy, states: np.ndarray, actions: np.ndarray, steps: int = 2000,
+def train_bc(policy: BCPolicy, states: np.ndarray, actions: np.ndarray, steps: int = 1500,
              batch_size: int = 256, lr: float = 3e-3, device: str | torch.device = "cpu",
              seed: int = 0, optimizer: torch.optim.Optimizer | None = None,
              progress: bool = False) -> torch.optim.Optimizer:
@@ -83,7 +83,7 @@ def train_bc(policy: BCPolicy, states: np.ndarray, actions: np.ndarray, steps: i
         policy: the BCPolicy to train (already on `device`).
         states: float32 (N, 4).
         actions: float32 (N, action_chunk).
-        steps: optimiser steps (2000 steps of 256 are about 10 passes over 50 episodes).
+        steps: optimiser steps (1500 steps of 256 are about 8 passes over 50 episodes).
         batch_size: minibatch size.
         lr: initial Adam learning rate.
         device: where to train.

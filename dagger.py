@@ -155,11 +155,11 @@ def rollout_and_relabel(policy, difficulty: str, num_episodes: int,
     # END SOLUTION
 
 
-def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 50,
-               episodes_per_round: int = 40, eval_episodes: int = 100,
+def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 20,
+               episodes_per_round: int = 20, eval_episodes: int = 100,
                pipe_speed: float = DEFAULT_PIPE_SPEED, seed: int = 0,
-               device: str | torch.device = "cpu", steps: int = 2000,
-               steps_per_round: int = 700, batch_size: int = 256, lr: float = 3e-3,
+               device: str | torch.device = "cpu", steps: int = 1000,
+               steps_per_round: int = 300, batch_size: int = 256, lr: float = 3e-3,
                labeller: str = "deterministic", aggregate: bool = True, beta: float = 0.0,
                beta_schedule: str = "none", resume: dict | None = None, on_round=None,
                progress: bool = False) -> list[dict]:
@@ -176,8 +176,8 @@ def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 5
     trainer also continues from the current weights). A fixed number of steps, not of
     epochs, keeps every round equally cheap as the aggregate grows. Each round's learning
     rate decays from `lr` to 0 (a warm restart), so every evaluated policy is a settled one.
-    Many rollouts per round let the relabelled, unimodal data outweigh the multimodal
-    demonstrations quickly.
+    Few demonstrations (20) and as many rollouts per round let the relabelled, unimodal
+    data outweigh the multimodal demonstrations quickly.
 
     Args:
         difficulty, pipe_speed: the env.

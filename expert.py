@@ -23,15 +23,17 @@ class GapTrackingExpert:
 
     Args:
         commit_dist: commit to a gap once the observed pipe distance (obs[3]) is below this.
-            0.223 commits 28 steps before the pipe reaches the bird at the default speed
-            (at step 215 for the first double-gap pipe, mid-way through a 10-step chunk);
-            the expert needs 23 steps to reach either gap. The small margin is the lesson:
-            a policy that hesitates between the gaps for one chunk arrives too late.
+            0.218 commits 27 steps before the pipe reaches the bird at the default speed
+            (at step 211 for the first double-gap pipe, which reaches the bird at step 238:
+            one step after the re-plan at step 210); the expert needs 23 steps to reach
+            either gap, so it must commit by step 215. That is the lesson: a policy that
+            averages the gaps in the chunk it plans at step 210 can commit at step 220 at
+            the earliest, 5 steps too late, however decisive it is then.
         smoothing: EMA factor of the target (0 = no smoothing); keeps the actions smooth.
         seed: seed of the expert's own random generator (used by `Expert` only).
     """
 
-    def __init__(self, commit_dist: float = 0.223, smoothing: float = 0.2, seed: int | None = 0):
+    def __init__(self, commit_dist: float = 0.218, smoothing: float = 0.2, seed: int | None = 0):
         self.commit_dist = commit_dist
         self.smoothing = smoothing
         self.rng = np.random.default_rng(seed)

@@ -22,14 +22,20 @@ BIRD_START_Y = (0.4, 0.6)    # range of the uniformly drawn starting height
 SPEED_GAIN = 0.12            # desired vertical speed per unit of height error (1/step)
 MAX_SPEED = 0.02             # soft limit on the desired vertical speed (units/step)
 INERTIA = 0.15               # fraction of the speed error the bird corrects each step
-# Gusts spread the expert's heights around its hover point (std ~0.009), so "go up" and
-# "go down" are demonstrated from overlapping states at the commit point. Without them
-# every demonstration passes through one exact point and BC's tiniest bias picks a branch.
-GUST_STD = 0.0006            # standard deviation of one step's random kick to the speed
+# Gusts spread the expert's heights around its hover point (std ~0.003 at step 210), so
+# "go up" and "go down" are demonstrated from overlapping states at the commit point.
+# Without them every demonstration passes through one exact point and BC's tiniest bias
+# picks a branch. Stronger gusts (0.0006, three times the spread) make each
+# demonstration's heights a signature that BC memorises together with the gap that
+# demonstration took, so BC "chose" a gap at random and passed about half the double-gap
+# pipes on some seeds.
+GUST_STD = 0.0002            # standard deviation of one step's random kick to the speed
 DEFAULT_PIPE_SPEED = 0.005   # how far the pipes scroll left each step (units/step)
 PIPE_WIDTH = 0.08            # horizontal thickness of a pipe
 PIPE_SPACING = 0.75          # distance between the left edges of consecutive pipes
-FIRST_PIPE_X = 0.74          # left edge of the first pipe at reset (reaches the bird at step 93)
+# The first double-gap pipe reaches the bird at step 238, so the expert must commit by step
+# 215 (it needs 23 steps): before the policies' re-plan at step 220 (see expert.py).
+FIRST_PIPE_X = 0.715         # left edge of the first pipe at reset (reaches the bird at step 88)
 GAP_HALF_HEIGHT = 0.12       # half the height of every gap opening
 EASY_GAP_RANGE = (0.25, 0.75)    # easy mode: a gap's centre is drawn uniformly from here
 # Hard mode's single gaps stay near the middle, so that aiming at y = 0.5 clears them: the

@@ -1,0 +1,82 @@
+"""Speed in machine units: each method's wall time from the command line, divided by a unit
+measured in the same run, so the figures compare across machines (which vary ~2x in speed).
+
+    python -m benchmarks.bench_units                 # bc_reg, dagger, bc_flow (~4 minutes)
+    python -m benchmarks.bench_units dagger          # one method
+    python -m benchmarks.bench_units --threads       # 1 against 2 torch threads per method
+
+The unit is 2000 Adam steps of the BC MLP (4-256-256-20) at batch 256 on 2 torch threads,
+the core of a BC run. The unit is measured before and after the methods and the smaller of the
+two is used, so a neighbour's load during one of them does not inflate it. A method's time
+is `python main.py --method M --env hard` with default settings, imports and evaluation
+included. Targets (issue #11): bc_reg <= 2.5, dagger <= 3.0, bc_flow <= 26 units.
+Prints the figures; asserts nothing.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parent.parent
+METHODS = ("bc_reg", "dagger", "bc_flow")
+TARGETS = {"bc_reg": 2.5, "dagger": 3.0, "bc_flow": 26.0}
+
+
+def unit_seconds() -> float:
+    """Wall time of one unit: 2000 Adam steps of BCPolicy at batch 256 on 2 threads."""
+    from bc import BCPolicy, train_bc
+
+    torch.manual_seed(0)
+    torch.set_num_threads(2)
+    rng = np.random.default_rng(0)
+    states = rng.random((20_000, 4), dtype=np.float32)
+    actions = rng.random((20_000, 20), dtype=np.float32)
+    policy = BCPolicy()
+    start = time.perf_counter()
+    train_bc(policy, states, actions, steps=2000, batch_size=256)
+    return time.perf_counter() - start
+
+
+def cli_seconds(method: str, extra: list[str] = ()) -> float:
+    """Wall time of `python main.py --method M --env hard` with default settings."""
+    with tempfile.TemporaryDirectory() as results_dir:
+        start = time.perf_counter()
+        subprocess.run([sys.executable, str(ROOT / "main.py"), "--method", method, "--env", "hard",
+                        "--no-progress", "--results-dir", results_dir, *extra],
+                       check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+        return time.perf_counter() - start
+
+
+def main(args: list[str]) -> None:
+    compare_threads = "--threads" in args
+    methods = [m for m in args if m in METHODS] or list(METHODS)
+    isa = os.environ.get("MKL_ENABLE_INSTRUCTIONS", "native")
+    before = unit_seconds()
+    print(f"{os.cpu_count()} cores, MKL_ENABLE_INSTRUCTIONS={isa}; unit (first) {before:.2f} s",
+          flush=True)
+    walls = {}
+    for method in methods:
+        variants = ([("--threads 1", ["--threads", "1"]), ("--threads 2", ["--threads", "2"])]
+                    if compare_threads else [("defaults", [])])
+        walls[method] = [(label, cli_seconds(method, extra)) for label, extra in variants]
+    after = unit_seconds()
+    unit = min(before, after)
+    print(f"unit (last) {after:.2f} s; unit used: {unit:.2f} s "
+          f"(2000 Adam steps, 4-256-256-20 MLP, batch 256, 2 threads)")
+    for method in methods:
+        for label, wall in walls[method]:
+            verdict = "ok" if wall / unit <= TARGETS[method] else "OVER"
+            print(f"  {method:8s} hard, {label}: {wall / unit:5.2f} units ({wall:.1f} s; "
+                  f"target <= {TARGETS[method]:g}: {verdict})")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
