@@ -240,7 +240,7 @@ def euler_sample(model: FlowMatchingPolicy, states: torch.Tensor, num_steps: int
 
 
 def train_flow(policy: FlowMatchingPolicy, states: np.ndarray, actions: np.ndarray,
-               steps: int = 1920, batch_size: int = 256, lr: float = 2e-3,
+               steps: int = 1100, batch_size: int = 256, lr: float = 2e-3,
                device: str | torch.device = "cpu", seed: int = 0, progress: bool = False) -> None:
     """Train `policy` in place with `flow_matching_loss`, Adam and a cosine learning rate.
 
@@ -248,7 +248,7 @@ def train_flow(policy: FlowMatchingPolicy, states: np.ndarray, actions: np.ndarr
         policy: the FlowMatchingPolicy to train (already on `device`).
         states: float32 (N, 4).
         actions: float32 (N, action_chunk).
-        steps: optimiser steps (1920 steps of 256 are about 5 passes over 100 episodes).
+        steps: optimiser steps (1100 steps of 256 are about 3 passes over 100 episodes).
         batch_size: minibatch size.
         lr: initial Adam learning rate, decayed to 0 along a cosine (training.fit).
         device: where to train.

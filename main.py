@@ -20,10 +20,10 @@ import torch
 
 from provided.checkpoints import CheckpointError
 from env.flappy import DEFAULT_PIPE_SPEED, DIFFICULTIES
-from provided.experiments import ResultsRecorder, default_workers, run_seeds, threads_per_worker
+from provided.experiments import ResultsRecorder, default_workers, run_seeds
 from provided.methods import ABLATIONS, COMMON, DAGGER_VARIANTS, DEFAULTS, METHODS, settings_for
 from provided.mixing import BETA_SCHEDULES
-from provided.seeds import check_budget
+from provided.seeds import DEFAULT_THREADS, check_budget
 
 DEFAULT_RESULTS_DIR = Path(__file__).resolve().parent / "results"
 
@@ -120,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "t-interval, in one results file (overrides --seed)")
     parser.add_argument("--workers", type=positive_int, default=None,
                         help="processes for --seeds (default: one per seed, at most one per "
-                             "core); each gets cores / workers torch threads")
+                             "core); each runs with --threads torch threads")
     parser.add_argument("--rounds", type=positive_int, default=None,
                         help=f"DAgger rounds; round 1 is BC on demonstrations ({method_defaults('rounds')})")
     parser.add_argument("--episodes-per-round", type=positive_int, default=None,
@@ -147,8 +147,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="cpu",
                         help="where to train and evaluate; auto picks cuda when available")
     parser.add_argument("--threads", type=positive_int, default=None,
-                        help="torch CPU threads per run (default: 1, or cores / workers with "
-                             "--seeds; results are reproducible for a fixed value)")
+                        help=f"torch CPU threads per run, also per worker with --seeds (default: "
+                             f"{DEFAULT_THREADS}; results are reproducible for a fixed value)")
     parser.add_argument("--results-dir", type=Path, default=DEFAULT_RESULTS_DIR,
                         help="folder for results files, plots and checkpoints")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
@@ -174,7 +174,9 @@ def main(argv=None) -> int:
     if args.render:
         seeds = seeds[:1]  # one episode of one policy
     workers = args.workers or default_workers(len(seeds))
-    threads = args.threads or (threads_per_worker(workers) if len(seeds) > 1 else 1)
+    # One thread per run, in the pool too: float results depend on the thread count on some
+    # CPUs, and a seed must give the same row in the pool as alone (benchmarks/bench_units).
+    threads = args.threads or DEFAULT_THREADS
     overrides = {"rounds": args.rounds, "episodes_per_round": args.episodes_per_round,
                  "demo_episodes": args.demo_episodes, "steps": args.steps,
                  "steps_per_round": args.steps_per_round, "beta": args.beta,

@@ -10,7 +10,8 @@ the core of a BC run. The unit is measured before and after the methods and the 
 two is used, so a neighbour's load during one of them does not inflate it. A method's time
 is `python main.py --method M --env hard` with default settings, imports and evaluation
 included. Targets (issue #11): bc_reg <= 2.5, dagger <= 3.0, bc_flow <= 26 units.
-Prints the figures; asserts nothing.
+The load average is printed too: two threads slow down badly when another process holds a
+core, and then the unit is inflated. Prints the figures; asserts nothing.
 """
 
 from __future__ import annotations
@@ -22,7 +23,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -31,17 +31,24 @@ TARGETS = {"bc_reg": 2.5, "dagger": 3.0, "bc_flow": 26.0}
 
 
 def unit_seconds() -> float:
-    """Wall time of one unit: 2000 Adam steps of BCPolicy at batch 256 on 2 threads."""
-    from bc import BCPolicy, train_bc
+    """Wall time of one unit: 2000 Adam steps of a 4-256-256-20 MLP at batch 256, 2 threads.
 
+    A plain torch loop, independent of the project's code, so that making the project
+    faster cannot make the unit faster too.
+    """
     torch.manual_seed(0)
     torch.set_num_threads(2)
-    rng = np.random.default_rng(0)
-    states = rng.random((20_000, 4), dtype=np.float32)
-    actions = rng.random((20_000, 20), dtype=np.float32)
-    policy = BCPolicy()
+    net = torch.nn.Sequential(torch.nn.Linear(4, 256), torch.nn.ReLU(), torch.nn.Linear(256, 256),
+                              torch.nn.ReLU(), torch.nn.Linear(256, 20))
+    optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
+    b_states, b_actions = torch.rand(20_000, 4), torch.rand(20_000, 20)
     start = time.perf_counter()
-    train_bc(policy, states, actions, steps=2000, batch_size=256)
+    for _ in range(2000):
+        mb_idx = torch.randint(0, len(b_states), (256,))
+        loss = ((net(b_states[mb_idx]) - b_actions[mb_idx]) ** 2).mean()
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
     return time.perf_counter() - start
 
 
@@ -60,8 +67,8 @@ def main(args: list[str]) -> None:
     methods = [m for m in args if m in METHODS] or list(METHODS)
     isa = os.environ.get("MKL_ENABLE_INSTRUCTIONS", "native")
     before = unit_seconds()
-    print(f"{os.cpu_count()} cores, MKL_ENABLE_INSTRUCTIONS={isa}; unit (first) {before:.2f} s",
-          flush=True)
+    print(f"{os.cpu_count()} cores, MKL_ENABLE_INSTRUCTIONS={isa}, load average "
+          f"{os.getloadavg()[0]:.1f}; unit (first) {before:.2f} s", flush=True)
     walls = {}
     for method in methods:
         variants = ([("--threads 1", ["--threads", "1"]), ("--threads 2", ["--threads", "2"])]
@@ -69,7 +76,7 @@ def main(args: list[str]) -> None:
         walls[method] = [(label, cli_seconds(method, extra)) for label, extra in variants]
     after = unit_seconds()
     unit = min(before, after)
-    print(f"unit (last) {after:.2f} s; unit used: {unit:.2f} s "
+    print(f"load average {os.getloadavg()[0]:.1f}; unit (last) {after:.2f} s; unit used: {unit:.2f} s "
           f"(2000 Adam steps, 4-256-256-20 MLP, batch 256, 2 threads)")
     for method in methods:
         for label, wall in walls[method]:

@@ -1,8 +1,10 @@
 """Running a method over several training seeds, in a process pool, into one results file.
 
 Each seed is an independent run (its own env seed block, seeds.py), so seeds run in
-parallel worker processes. Each worker gets `threads_per_worker` torch threads, so that
-the workers together use the cores once instead of fighting over them.
+parallel worker processes, at most one per core. Each worker runs with the thread count
+of a single run (`seeds.DEFAULT_THREADS` unless --threads says otherwise), because float
+results depend on the thread count on some CPUs: so a seed gives the same row in the
+pool as alone.
 """
 
 from __future__ import annotations
@@ -28,10 +30,6 @@ from provided.seeds import seed_everything, seed_ranges
 def default_workers(num_seeds: int) -> int:
     """A process per seed, at most one per core."""
     return max(1, min(num_seeds, os.cpu_count() or 1))
-
-
-def threads_per_worker(workers: int) -> int:
-    return max(1, (os.cpu_count() or 1) // workers)
 
 
 class ResultsRecorder:

@@ -19,12 +19,15 @@ ROLLOUT_ROUND_STRIDE = 100_000
 EVAL_OFFSET = 9_000_000    # held-out evaluation: [9M, 10M)
 
 
-def seed_everything(seed: int, num_threads: int = 1) -> None:
-    """Seed Python, numpy and torch, and fix torch's thread count (results depend on it).
+# Torch threads per run, in a single run and per pool worker alike. One, by measurement on
+# a 2-core machine (benchmarks/bench_units.py --threads): two threads train the MLP faster
+# only on an idle machine, and with one busy neighbour process every parallel region waits
+# for the descheduled thread, so bc_reg took 5x as long on two threads as on one.
+DEFAULT_THREADS = 1
 
-    One thread is the default: on small MLPs and a 2-core machine it is as fast as two
-    (see benchmarks/bench_methods.py) and it keeps parallel seeds from fighting for cores.
-    """
+
+def seed_everything(seed: int, num_threads: int = DEFAULT_THREADS) -> None:
+    """Seed Python, numpy and torch, and fix torch's thread count (results depend on it)."""
     random.seed(seed)
     np.random.seed(seed)
     torch.manual_seed(seed)
