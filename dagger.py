@@ -151,11 +151,11 @@ def rollout_and_relabel(policy, difficulty, num_episodes, pipe_speed=DEFAULT_PIP
     return new_states, new_actions
 
 
-def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 50,
-               episodes_per_round: int = 40, eval_episodes: int = 100,
+def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 20,
+               episodes_per_round: int = 20, eval_episodes: int = 100,
                pipe_speed: float = DEFAULT_PIPE_SPEED, seed: int = 0,
-               device: str | torch.device = "cpu", steps: int = 2000,
-               steps_per_round: int = 700, batch_size: int = 256,
+               device: str | torch.device = "cpu", steps: int = 1000,
+               steps_per_round: int = 300, batch_size: int = 256,
                lr: float = 3e-3) -> list[dict]:
     """DAgger (provided, read-only): evaluate, collect, aggregate, retrain.
 
@@ -169,7 +169,9 @@ def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 5
     scratch, which is several times cheaper (the `imitation` library's DAgger trainer also
     continues from the current weights). A fixed number of steps, not of epochs, keeps
     every round equally cheap as the aggregate grows, and each round's learning rate decays
-    from `lr` to 0 again, so every evaluated policy is a settled one.
+    from `lr` to 0 again, so every evaluated policy is a settled one. Few demonstrations
+    (20) and as many rollouts per round let the relabelled, unimodal data outweigh the
+    multimodal demonstrations quickly.
 
     `python main.py --method dagger` runs this same loop through provided/dagger_runs.py,
     which adds checkpoints, --resume and the ablations (a test checks they agree).

@@ -21,7 +21,7 @@ from pathlib import Path
 # must answer at once, and `import torch` alone takes seconds. Training imports it later.
 from env.flappy import DEFAULT_PIPE_SPEED, DIFFICULTIES
 from provided.mixing import BETA_SCHEDULES
-from provided.seeds import check_budget
+from provided.seeds import DEFAULT_THREADS, check_budget
 from provided.settings import (ABLATIONS, COMMON, DAGGER_VARIANTS, METHODS, SettingsError,
                                defaults, settings_for)
 
@@ -122,7 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "t-interval, in one results file (overrides --seed)")
     parser.add_argument("--workers", type=positive_int, default=None,
                         help="processes for --seeds (default: one per seed, at most one per "
-                             "core); each gets cores / workers torch threads")
+                             "core); each runs with --threads torch threads")
     parser.add_argument("--rounds", type=positive_int, default=None,
                         help=f"DAgger rounds; round 1 is BC on demonstrations ({method_defaults('rounds')})")
     parser.add_argument("--episodes-per-round", type=positive_int, default=None,
@@ -149,8 +149,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="cpu",
                         help="where to train and evaluate; auto picks cuda when available")
     parser.add_argument("--threads", type=positive_int, default=None,
-                        help="torch CPU threads per run (default: 1, or cores / workers with "
-                             "--seeds; results are reproducible for a fixed value)")
+                        help=f"torch CPU threads per run, also per worker with --seeds (default: "
+                             f"{DEFAULT_THREADS}; results are reproducible for a fixed value)")
     parser.add_argument("--results-dir", type=Path, default=DEFAULT_RESULTS_DIR,
                         help="folder for results files, plots and checkpoints")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
@@ -200,15 +200,16 @@ def main(argv=None) -> int:
     import torch  # the arguments are fine: now the slow imports
 
     from provided.checkpoints import CheckpointError
-    from provided.experiments import (ResultsRecorder, default_workers, run_seeds,
-                                      threads_per_worker)
+    from provided.experiments import ResultsRecorder, default_workers, run_seeds
 
     if args.device == "cuda" and not torch.cuda.is_available():
         parser.error("--device cuda: no CUDA device is available here; use --device cpu")
     use_cuda = args.device == "cuda" or (args.device == "auto" and torch.cuda.is_available())
     device = torch.device("cuda" if use_cuda else "cpu")
     workers = args.workers or default_workers(len(seeds))
-    threads = args.threads or (threads_per_worker(workers) if len(seeds) > 1 else 1)
+    # One thread per run, in the pool too: float results depend on the thread count on some
+    # CPUs, and a seed must give the same row in the pool as alone (benchmarks/bench_units).
+    threads = args.threads or DEFAULT_THREADS
     checkpoint_dir = args.results_dir / "checkpoints"
     try:
         for method, settings in jobs:
