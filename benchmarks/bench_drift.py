@@ -19,7 +19,8 @@ from benchmarks.bench_env import episode_lengths
 from dagger import DeterministicExpert
 from env.flappy import DEFAULT_PIPE_SPEED
 from expert import Expert
-from provided.methods import METHODS, run_method, settings_for
+from provided.methods import run_method
+from provided.settings import METHODS, settings_for
 from provided.seeds import seed_everything
 
 SEEDS = (0, 1, 2, 3, 4)
@@ -33,8 +34,7 @@ def experts() -> None:
         lengths = episode_lengths("drift", expert.act, 200, 50_000, expert.reset)
         print(f"  {name:20s} {np.mean(lengths >= 1000):.1%} (min length {lengths.min()})")
     const = episode_lengths("drift", lambda obs: 0.5, 200, 50_000)
-    print(f"  constant command 0.5: episode length {const.min()}-{const.max()} "
-          f"(the first pipe reaches the bird at step 93)")
+    print(f"  constant command 0.5: episode length {const.min()}-{const.max()}")
 
 
 def method_rows(method: str) -> None:

@@ -23,6 +23,7 @@ from tools.sandbox import StudentError, call, prepare, shaped
 prepare("dagger")  # start the student process before any test's clock runs
 
 UPPER, LOWER = DOUBLE_GAP_CENTRES
+COMMIT_DIST = Expert().commit_dist  # the experts commit to a gap closer than this
 
 
 def student(task, shapes: dict, **args):
@@ -333,8 +334,8 @@ def test_rollout_and_relabel_drops_episodes_shorter_than_a_chunk():
 
 
 def test_deterministic_expert_commits_to_gap_one_every_time():
-    far = [0.5, UPPER, LOWER, 0.223 + 0.05]
-    near = [0.5, UPPER, LOWER, 0.223 - 0.05]
+    far = [0.5, UPPER, LOWER, COMMIT_DIST + 0.05]
+    near = [0.5, UPPER, LOWER, COMMIT_DIST - 0.05]
     answer = student("deterministic_expert", {"labels": (50,)}, states=[far, near] * 25,
                      smoothing=0.0)
     labels = answer["labels"]
@@ -357,8 +358,8 @@ def test_deterministic_expert_is_expert_always_choosing_gap_one():
                                err_msg=(
         "DeterministicExpert must act exactly like expert.Expert with a coin that always says "
         "gap 1: set raw_target and let the given _smooth_target line smooth it"))
-    far = [0.5, UPPER, LOWER, 0.223 + 0.05]
-    near = [0.5, UPPER, LOWER, 0.223 - 0.05]
+    far = [0.5, UPPER, LOWER, COMMIT_DIST + 0.05]
+    near = [0.5, UPPER, LOWER, COMMIT_DIST - 0.05]
     smoothed = student("deterministic_expert", {"labels": (2,)}, states=[far, near])["labels"][1]
     assert smoothed == pytest.approx(0.2 * 0.5 * (UPPER + LOWER) + 0.8 * UPPER, abs=1e-6), (
         "the committed target must still be smoothed (EMA) like Expert's")
