@@ -138,7 +138,7 @@ def rollout_and_relabel(policy, difficulty, num_episodes, pipe_speed=DEFAULT_PIP
     """
     policy.eval()
     env = FlappyBirdEnv(difficulty=difficulty, pipe_speed=pipe_speed)
-    det_expert = DeterministicExpert()
+    det_expert = DeterministicExpert()  # as the study guide prints it; rollout_episode makes its own
     new_states, new_actions = [], []
     # BEGIN SOLUTION
     for ep in range(num_episodes):

@@ -22,8 +22,8 @@ from pathlib import Path
 from env.flappy import DEFAULT_PIPE_SPEED, DIFFICULTIES
 from provided.mixing import BETA_SCHEDULES
 from provided.seeds import DEFAULT_THREADS, check_budget
-from provided.settings import (ABLATIONS, COMMON, DAGGER_VARIANTS, METHODS, SettingsError,
-                               defaults, settings_for)
+from provided.settings import (ABLATIONS, COMMON, DAGGER_VARIANTS, ENV_DAGGER_DEFAULTS, METHODS,
+                               SettingsError, defaults, settings_for)
 
 DEFAULT_RESULTS_DIR = Path(__file__).resolve().parent / "results"
 
@@ -89,8 +89,12 @@ def method_defaults(setting: str) -> str:
     for method in METHODS:
         if setting in defaults()[method]:
             by_value.setdefault(defaults()[method][setting], []).append(method)
-    return "default: " + "; ".join(f"{value} for {', '.join(methods)}"
+    text = "default: " + "; ".join(f"{value} for {', '.join(methods)}"
                                    for value, methods in by_value.items())
+    for difficulty, changed in ENV_DAGGER_DEFAULTS.items():
+        if setting in changed:
+            text += f"; {changed[setting]} for the DAgger methods on --env {difficulty}"
+    return text
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -190,7 +194,8 @@ def main(argv=None) -> int:
     if args.beta_schedule not in (None, "none") and not args.beta:
         parser.error("--beta-schedule needs --beta > 0")
     runs = ABLATIONS if args.ablations else [(method, {})]
-    jobs = [(method, settings_for(method, {**overrides, **extra})) for method, extra in runs]
+    jobs = [(method, settings_for(method, {**overrides, **extra}, args.env))
+            for method, extra in runs]
     for method, settings in jobs:
         try:
             check_budget(settings["demo_episodes"], settings.get("episodes_per_round", 0),

@@ -41,7 +41,7 @@ def method_rows(method: str) -> None:
     per_seed, start = [], time.perf_counter()
     for seed in SEEDS:
         seed_everything(seed, THREADS)
-        rows = run_method(method, "drift", seed, settings_for(method, {}), torch.device("cpu"),
+        rows = run_method(method, "drift", seed, settings_for(method, {}, "drift"), torch.device("cpu"),
                           DEFAULT_PIPE_SPEED)
         per_seed.append([r["mean"] for r in rows])
     per_seed = np.array(per_seed)  # (seeds, rounds)

@@ -22,7 +22,6 @@ from __future__ import annotations
 import io
 import json
 import os
-import resource
 import signal
 import socket
 import sys
@@ -35,8 +34,9 @@ import torch
 import env  # noqa: F401  (preloaded for every task; registers the env)
 import expert  # noqa: F401
 from env.flappy import FlappyBirdEnv
-from provided import chunks, evaluation, policy, training  # noqa: F401  (preloaded)
-from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS
+import provided.evaluation  # noqa: F401  (preloaded for every task, with what they import)
+import provided.training  # noqa: F401
+from provided.chunks import ACTION_CHUNK
 from provided.policy import ChunkPolicy
 
 OUTPUT_LIMIT_BYTES = 1 << 20  # what one task may print; more gets it killed (SIGXFSZ)
@@ -434,6 +434,8 @@ def _run_child(request_fd: int, result_fd: int, output_fd: int, user: tuple | No
         os.setgid(user[1])
         os.setuid(user[0])
     _die_with_parent()
+    import resource  # POSIX only, as the fork server is
+
     os.dup2(output_fd, 1)
     os.dup2(output_fd, 2)
     resource.setrlimit(resource.RLIMIT_FSIZE, (OUTPUT_LIMIT_BYTES, OUTPUT_LIMIT_BYTES))

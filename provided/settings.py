@@ -84,11 +84,21 @@ def defaults() -> dict:
 
 
 COMMON = {"eval_episodes": 100}
+# Where an env needs other DAgger defaults than run_dagger's. In drift the learner's own
+# errors grow (its action is a speed in unstable air), and DAgger needs more rollouts and
+# more steps per round to teach the pull back from every state it strays to: with hard's
+# schedule it reached 525 at round 5 on seeds 0-4 (benchmarks/bench_drift.py).
+ENV_DAGGER_DEFAULTS = {
+    "drift": {"demo_episodes": 50, "episodes_per_round": 40, "steps": 2000,
+              "steps_per_round": 700},
+}
 
 
-def settings_for(method: str, overrides: dict) -> dict:
-    """The method's defaults, updated with the overrides that are not None."""
+def settings_for(method: str, overrides: dict, difficulty: str = "hard") -> dict:
+    """The method's defaults on `difficulty`, updated with the overrides that are not None."""
     settings = {**COMMON, **defaults()[method]}
+    if method in DAGGER_VARIANTS:
+        settings.update(ENV_DAGGER_DEFAULTS.get(difficulty, {}))
     settings.update({k: v for k, v in overrides.items() if v is not None and k in settings})
     return settings
 

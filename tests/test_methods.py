@@ -184,3 +184,11 @@ def test_bc_det_on_drift_learns_from_speed_commands(monkeypatch):
     settings = settings_for("bc_det", {"demo_episodes": 1, "steps": 2, "eval_episodes": 1})
     methods.run_method("bc_det", "drift", 0, settings, "cpu", 0.005)
     assert type(experts[0]) is DeterministicExpert and experts[0].command == "speed"
+
+
+def test_drift_gives_dagger_its_own_defaults_and_the_command_line_still_wins():
+    hard, drift = settings_for("dagger", {}, "hard"), settings_for("dagger", {}, "drift")
+    assert drift["episodes_per_round"] > hard["episodes_per_round"]
+    assert drift["steps_per_round"] > hard["steps_per_round"]
+    assert settings_for("dagger", {"episodes_per_round": 3}, "drift")["episodes_per_round"] == 3
+    assert settings_for("bc_reg", {}, "drift") == settings_for("bc_reg", {}, "hard")
