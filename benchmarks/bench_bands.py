@@ -56,7 +56,8 @@ def child(isa: str, names: list[str]) -> None:
     """Run the chosen runs here (MKL already started with this process's code path)."""
     import torch
 
-    from provided.methods import run_method, settings_for
+    from provided.methods import run_method
+    from provided.settings import settings_for
     from provided.seeds import seed_everything
 
     for name, method, difficulty, seeds, isas in RUNS:
@@ -65,7 +66,7 @@ def child(isa: str, names: list[str]) -> None:
         means, start = [], time.perf_counter()
         for seed in seeds:
             seed_everything(seed, 1)
-            rows = run_method(method, difficulty, seed, settings_for(method, {}),
+            rows = run_method(method, difficulty, seed, settings_for(method, {}, difficulty),
                               torch.device("cpu"), 0.005)
             means.append([round(r["mean"], 2) for r in rows])
         print(json.dumps({"isa": isa, "run": name, "means": means,

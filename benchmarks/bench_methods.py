@@ -57,7 +57,7 @@ def main(methods) -> None:
         for seed in (0, 1, 2):
             seed_everything(seed, THREADS)
             start = time.perf_counter()
-            rows = run_method(method, difficulty, seed, settings_for(method, {}),
+            rows = run_method(method, difficulty, seed, settings_for(method, {}, difficulty),
                               torch.device("cpu"), DEFAULT_PIPE_SPEED)
             wall = time.perf_counter() - start
             means = " ".join(f"{r['mean']:.0f}" for r in rows)

@@ -107,14 +107,15 @@ def collect(policy, difficulty: str, num_episodes: int, pipe_speed: float, first
 def run_dagger_variant(difficulty: str, rounds: int, demo_episodes: int,
                        episodes_per_round: int, eval_episodes: int, pipe_speed: float,
                        seed: int, device: str | torch.device, steps: int,
-                       steps_per_round: int, batch_size: int, lr: float, *,
+                       steps_per_round: int, batch_size: int, lr: float,
+                       lr_per_round: float, *,
                        labeller: str = "deterministic", aggregate: bool = True,
                        beta: float = 0.0, beta_schedule: str = "none",
                        resume: dict | None = None, on_round=None,
                        progress: bool = False) -> list[dict]:
     """`dagger.run_dagger` with its variants, a callback per round and resuming.
 
-    The first twelve arguments are run_dagger's (its signature holds their defaults); with
+    The first thirteen arguments are run_dagger's (its signature holds their defaults); with
     the defaults of the rest it gives run_dagger's rows exactly.
 
     Args:
@@ -159,7 +160,7 @@ def run_dagger_variant(difficulty: str, rounds: int, demo_episodes: int,
             else:
                 states, actions = new_states, new_actions
             train_bc(policy, states, actions, steps=steps_per_round, seed=seed + dagger_round,
-                     **train)
+                     **{**train, "lr": lr_per_round})
         result = evaluate_policy(policy, difficulty, eval_seeds(seed, eval_episodes), pipe_speed,
                                  device, progress=progress)
         row = {"round": dagger_round, "mean": result["mean"], "std": result["std"],

@@ -109,6 +109,7 @@ def _run_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row, 
         difficulty, settings["rounds"], settings["demo_episodes"],
         settings["episodes_per_round"], settings["eval_episodes"], pipe_speed, seed, device,
         settings["steps"], settings["steps_per_round"], settings["batch_size"], settings["lr"],
+        settings["lr_per_round"],
         beta=settings["beta"], beta_schedule=settings["beta_schedule"], resume=snapshot,
         on_round=on_round, progress=progress, **DAGGER_VARIANTS[method])
 

@@ -71,8 +71,8 @@ def defaults() -> dict:
     training = ("steps", "batch_size", "lr")
     bc = {"demo_episodes": 50, **signature_defaults("bc.py", "train_bc", *training)}
     dagger = {**signature_defaults("dagger.py", "run_dagger", "demo_episodes", "steps",
-                                   "steps_per_round", "batch_size", "lr", "rounds",
-                                   "episodes_per_round"),
+                                   "steps_per_round", "batch_size", "lr", "lr_per_round",
+                                   "rounds", "episodes_per_round"),
               **signature_defaults("provided/dagger_runs.py", "run_dagger_variant",
                                    "beta", "beta_schedule")}
     return {
@@ -85,12 +85,13 @@ def defaults() -> dict:
 
 COMMON = {"eval_episodes": 100}
 # Where an env needs other DAgger defaults than run_dagger's. In drift the learner's own
-# errors grow (its action is a speed in unstable air), and DAgger needs more rollouts and
-# more steps per round to teach the pull back from every state it strays to: with hard's
-# schedule it reached 525 at round 5 on seeds 0-4 (benchmarks/bench_drift.py).
+# errors grow (its action is a speed in unstable air), and DAgger needs more rollouts, more
+# steps and the full learning rate per round to teach the pull back from every state it
+# strays to: with hard's schedule it reached 525 at round 5 on seeds 0-4, with this one at
+# half the rate per round 836 (benchmarks/bench_drift.py).
 ENV_DAGGER_DEFAULTS = {
     "drift": {"demo_episodes": 50, "episodes_per_round": 40, "steps": 2000,
-              "steps_per_round": 700},
+              "steps_per_round": 700, "lr_per_round": 3e-3},
 }
 
 

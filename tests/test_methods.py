@@ -20,7 +20,7 @@ TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--steps", "5", "--no-pr
 TINY_DAGGER = [*TINY, "--steps-per-round", "5", "--episodes-per-round", "2", "--rounds", "4"]
 TINY_RUN = dict(rounds=3, demo_episodes=2, episodes_per_round=2, eval_episodes=2,
                 pipe_speed=0.005, seed=0, device="cpu", steps=5, steps_per_round=5,
-                batch_size=256, lr=3e-3)
+                batch_size=256, lr=3e-3, lr_per_round=1.5e-3)
 
 
 def variant(**kwargs):
