@@ -8,11 +8,14 @@ you what is wrong). Each module has one job:
     training     the minibatch loop shared by BC and flow matching
     evaluation   the vectorised, receding-horizon evaluator
     seeds        seed_everything and the disjoint env seed ranges
-    methods      the methods and ablations, with their defaults
+    settings     the methods, the ablations and their defaults (no torch: --help is fast)
+    methods      the methods and ablations as runnable experiments
+    dagger_runs  DAgger as main.py runs it: checkpoints, --resume and the ablations
     mixing       DAgger's beta-mixture env wrapper
     experiments  several training seeds in a process pool
     results      the results-file format
     checkpoints  saved policies and DAgger data
     files        atomic writes that Ctrl-C cannot tear
     plots, pictures   figures and GIFs
+    harness      the autograder's student side: runs your function, returns its data
 """
