@@ -100,14 +100,16 @@ def test_guide_style_empty_rounds_are_absorbed_where_data_is_aggregated(monkeypa
     assert [r["n_samples"] for r in rows] == [rows[0]["n_samples"]] * 3
 
 
-def test_bc_det_demonstrations_come_from_the_deterministic_expert(monkeypatch):
+@pytest.mark.parametrize("difficulty, command", [("hard", "height"), ("drift", "speed")])
+def test_bc_det_demonstrations_come_from_the_deterministic_expert(monkeypatch, difficulty,
+                                                                   command):
     experts = []
     real = methods.collect_expert_data
     monkeypatch.setattr(methods, "collect_expert_data",
                         lambda *a, expert=None, **k: experts.append(expert) or real(*a, expert=expert, **k))
     settings = settings_for("bc_det", {"demo_episodes": 1, "steps": 2, "eval_episodes": 1})
-    methods.run_method("bc_det", "hard", 0, settings, "cpu", 0.005)
-    assert type(experts[0]) is DeterministicExpert
+    methods.run_method("bc_det", difficulty, 0, settings, "cpu", 0.005)
+    assert type(experts[0]) is DeterministicExpert and experts[0].command == command
 
 
 def run_main(tmp_path, *extra):
@@ -174,16 +176,6 @@ def test_drift_labellers_command_speeds_even_when_built_without_arguments(relabe
                for e in experts)
     assert dagger.DeterministicExpert is DeterministicExpert, "the names are restored afterwards"
     assert DeterministicExpert().command == "height", "easy and hard keep height experts"
-
-
-def test_bc_det_on_drift_learns_from_speed_commands(monkeypatch):
-    experts = []
-    real = methods.collect_expert_data
-    monkeypatch.setattr(methods, "collect_expert_data",
-                        lambda *a, expert=None, **k: experts.append(expert) or real(*a, expert=expert, **k))
-    settings = settings_for("bc_det", {"demo_episodes": 1, "steps": 2, "eval_episodes": 1})
-    methods.run_method("bc_det", "drift", 0, settings, "cpu", 0.005)
-    assert type(experts[0]) is DeterministicExpert and experts[0].command == "speed"
 
 
 def test_drift_gives_dagger_its_own_defaults_and_the_command_line_still_wins():
