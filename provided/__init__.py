@@ -17,5 +17,6 @@ you what is wrong). Each module has one job:
     checkpoints  saved policies and DAgger data
     files        atomic writes that Ctrl-C cannot tear
     plots, pictures   figures and GIFs
-    harness      the autograder's student side: runs your function, returns its data
+    patching     one way to put stand-ins where student code looks names up
+    grading/     the autograder's student side: runs your function, returns its data
 """

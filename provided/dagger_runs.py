@@ -15,7 +15,6 @@ as the study guide's code does. While `rollout_and_relabel` runs,
 
 from __future__ import annotations
 
-import contextlib
 import functools
 
 import numpy as np
@@ -28,6 +27,7 @@ from expert import Expert, collect_expert_data
 from provided.chunks import ACTION_CHUNK, stack_pairs
 from provided.evaluation import evaluate_policy
 from provided.mixing import ExpertMixing, beta_for_round
+from provided.patching import patched
 from provided.seeds import demo_seed, eval_seeds, rollout_seed
 
 LABELLERS = ("deterministic", "stochastic")
@@ -55,19 +55,6 @@ class StochasticLabeller(Expert):
             self.rng = np.random.default_rng([self.base_seed, *entropy.tolist()])
             self._fresh = False
         return super().act(obs)
-
-
-@contextlib.contextmanager
-def student_names(**replacements):
-    """Replace module globals of dagger.py while the block runs, then restore them."""
-    saved = {name: getattr(dagger, name) for name in replacements}
-    try:
-        for name, value in replacements.items():
-            setattr(dagger, name, value)
-        yield
-    finally:
-        for name, value in saved.items():
-            setattr(dagger, name, value)
 
 
 def collect(policy, difficulty: str, num_episodes: int, pipe_speed: float, first_seed: int,
@@ -98,7 +85,7 @@ def collect(policy, difficulty: str, num_episodes: int, pipe_speed: float, first
                                 labeller_class(), beta)
 
         replacements["FlappyBirdEnv"] = mixing_env
-    with student_names(**replacements):
+    with patched(dagger, **replacements):
         new_states, new_actions = dagger.rollout_and_relabel(
             policy, difficulty, num_episodes, pipe_speed, first_seed, ACTION_CHUNK, device)
     return stack_pairs(new_states, new_actions)

@@ -2,7 +2,7 @@
 
 As root, run_autograder runs the student code as the unprivileged user setup.sh creates, so
 the Python it names must be one that user can run: AUTOGRADER_PYTHON, or one built here
-once with the OS's python3 in /var/tmp (root's home is closed to other users).
+once with the OS's python3 in /opt (root's home is closed to other users).
 """
 # STAFF ONLY: tools.make_handout leaves this file out of the student handout.
 
@@ -21,7 +21,9 @@ import pytest
 from tools.assignment import ROOT
 from tools.build_autograder import pinned_requirements
 
-STUDENT_PYTHON = Path("/var/tmp/flappy-student-python")  # built once, reused by later runs
+# Built once, reused by later runs; outside every folder the student user may write to, which
+# the grader covers with a private tmpfs where it can (tools/cleanup.py).
+STUDENT_PYTHON = Path("/opt/flappy-student-python")
 
 
 def runs_as_student(python) -> bool:

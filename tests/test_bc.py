@@ -1,6 +1,6 @@
 """Autograder for Problem 1 (bc.py): bc_loss.
 
-The student's bc_loss runs in a process of its own (tools/sandbox.py, provided/harness.py)
+The student's bc_loss runs in a process of its own (tools/sandbox.py, provided/grading/)
 on a linear policy whose weights this file chooses, so this file can compute the loss and
 its gradients itself and compare. It never imports bc.py.
 """
@@ -21,7 +21,7 @@ def student(cases):
         return shaped(call("bc_loss", "bc", cases=cases), losses=(n,), dims=(n,), graphs=(n,),
                       weight_grads=(n, 4, chunk), bias_grads=(n, chunk))
     except StudentError as err:
-        pytest.fail(str(err), pytrace=False)
+        raise pytest.fail.Exception(str(err), pytrace=False) from None  # said once, unchained
 
 
 def make_case(seed, batch=7, chunk=20):

@@ -1,7 +1,7 @@
 """Autograder for Problem 3 (dagger.py): DeterministicExpert.act, rollout_episode,
 rollout_and_relabel.
 
-The student's code runs in a process of its own (tools/sandbox.py, provided/harness.py),
+The student's code runs in a process of its own (tools/sandbox.py, provided/grading/),
 with spy policies and envs put where the study guide's code looks them up:
 `dagger.FlappyBirdEnv`, `dagger.DeterministicExpert`. This file never imports dagger.py.
 It believes only what it can check: it replays the env on the executed actions and seeds
@@ -16,7 +16,8 @@ from env.flappy import DOUBLE_GAP_CENTRES, FlappyBirdEnv
 from expert import Expert, collect_expert_data
 from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS, window_chunks
 from provided.evaluation import rollout_batch
-from provided.harness import RAMP, ScriptedPolicy
+from provided.grading.spies import RAMP, ScriptedPolicy
+from provided.grading.tasks import LEARNER_GAP
 from provided.seeds import demo_seed
 from tools.sandbox import StudentError, call, prepare, shaped
 
@@ -32,7 +33,7 @@ def student(task, shapes: dict, **args):
     try:
         return shaped(call(task, "dagger", **args), **shapes)
     except StudentError as err:
-        pytest.fail(str(err), pytrace=False)
+        raise pytest.fail.Exception(str(err), pytrace=False) from None  # said once, unchained
 
 
 LOG = {"seeds": (None,), "lengths": (None,), "executed": (None,)}  # what the spy env saw
@@ -371,7 +372,9 @@ def test_run_dagger_aggregates_every_round():
                                     "states": (None, 4), "actions": (None, ACTION_CHUNK)},
                      rounds=3)
     assert list(answer["rounds"]) == [1, 2, 3], "run_dagger must evaluate every round"
-    replayed = episodes(answer)
+    # The learner handed to rollout_and_relabel flies as the scripted spy does: playing it
+    # is what DAgger's rollouts are for.
+    replayed = episodes(answer, policy=lambda obs: scripted_actions(obs, LEARNER_GAP))
     assert len(replayed) == 2, "one rollout episode per round after the first"
     states, actions = expected_windows(replayed)
     np.testing.assert_array_equal(answer["states"], states, err_msg=(

@@ -1,6 +1,6 @@
 """Autograder for Problem 2 (flow.py): flow_matching_loss and euler_sample.
 
-The student's functions run in a process of its own (tools/sandbox.py, provided/harness.py)
+The student's functions run in a process of its own (tools/sandbox.py, provided/grading/)
 with a spy velocity field that logs every call. This file recomputes the loss and the
 Euler integration from those logs and the seeded inputs, so a number counts only if it is
 the right function of what the spy saw. It never imports flow.py.
@@ -20,11 +20,11 @@ def student(task, **args):
     try:
         return call(task, "flow", **args)
     except StudentError as err:
-        pytest.fail(str(err), pytrace=False)
+        raise pytest.fail.Exception(str(err), pytrace=False) from None  # said once, unchained
 
 
 def inputs(seed, rows):
-    """The states and actions provided.harness.flow_loss draws for `seed`."""
+    """The states and actions provided.grading.tasks.flow_loss draws for `seed`."""
     generator = torch.Generator().manual_seed(seed)
     states = torch.rand(rows, 4, generator=generator).double().numpy()
     actions = torch.rand(rows, ACTION_CHUNK, generator=generator).double().numpy()
@@ -40,7 +40,7 @@ def check_flow_loss(answer, seed, rows, velocity, call_index=0):
         shaped(answer, x_t=(calls, rows, ACTION_CHUNK), t=(calls, rows), states=(calls, rows, 4),
                t_shapes=(calls,), losses=(None,), graphs=(None,), grads=(None,))
     except StudentError as err:
-        pytest.fail(str(err), pytrace=False)
+        raise pytest.fail.Exception(str(err), pytrace=False) from None  # said once, unchained
     states, actions = inputs(seed, rows)
     x_t, t = answer["x_t"][call_index], answer["t"][call_index]
     assert bool(answer["t_shapes"][call_index]), "t must be one time per row, shape (B,)"
@@ -74,7 +74,7 @@ def check_euler(answer, num_steps, velocity, rows, chunk=ACTION_CHUNK, call_inde
         if "out" in answer:
             shaped(answer, out=(rows, chunk))
     except StudentError as err:
-        pytest.fail(str(err), pytrace=False)
+        raise pytest.fail.Exception(str(err), pytrace=False) from None  # said once, unchained
     steps = slice(call_index * num_steps, (call_index + 1) * num_steps)
     times = answer["t"][steps, 0]
     assert times == pytest.approx([i / num_steps for i in range(num_steps)], abs=1e-6), (

@@ -1,13 +1,15 @@
-"""The grader's trust boundary: attacks a student could submit, against the Gradescope bundle.
+"""The student process (tools/sandbox.py): how it starts, fails and is limited on the
+machines students have, and the attacks a student could submit against the Gradescope bundle.
 
-tools/sandbox.py runs student code in a process of its own; under run_autograder, as root,
-that process is the unprivileged user setup.sh creates. Each attack here is an unfilled
-handout dagger.py with an attack appended, submitted beside honest bc.py and flow.py files
-to run_autograder in a folder laid out as Gradescope lays out /autograder. Every one must
+The first tests run anywhere: a student process that cannot start, one that dies, a memory
+hog, and the local autograder rehearsed on macOS (which refuses memory limits) and on Windows
+(which has no POSIX pieces) by the plugins tests/pretend_macos.py and pretend_windows.py.
+
+The attack tests need root. Under run_autograder, as root, the student process is the
+unprivileged user setup.sh creates. Each attack is an unfilled handout dagger.py with an
+attack appended, submitted beside honest bc.py and flow.py files to run_autograder in a
+folder laid out as Gradescope lays out /autograder (tests/gradescope.py). Every one must
 leave Problem 3 at 0 while Problems 1 and 2 keep their full marks.
-
-These tests need root, to create and become the student user as Gradescope runs
-(tests/gradescope.py lays out the folder and finds a Python that user can run).
 """
 # STAFF ONLY: tools.make_handout leaves this file out of the student handout.
 
@@ -22,11 +24,94 @@ from pathlib import Path
 import pytest
 
 from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
-from tools.assignment import ROOT
-from tools.sandbox import processes_of
+from tools.assignment import ROOT, copy_project
+from tools.sandbox import StudentError, StudentProcess, StudentStartError, processes_of
 
-pytestmark = pytest.mark.skipif(os.name != "posix" or os.geteuid() != 0,
+needs_root = pytest.mark.skipif(os.name != "posix" or os.geteuid() != 0,
                                 reason="needs root, to create and become the student user")
+TESTS = Path(__file__).resolve().parent
+LOST = ("Traceback", "ConnectionResetError", "BrokenPipeError", "IndexError")
+
+
+def run(*args, env=None, timeout=300):
+    """`python *args` in the project root, with `env` added to this environment."""
+    return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True,
+                          env={**os.environ, **(env or {})}, timeout=timeout)
+
+
+# ---- the student process on the machines students have ---------------------------------
+
+@pytest.mark.parametrize("mode", ["fork", "spawn"])
+def test_a_student_process_that_cannot_start_says_why_once_in_every_test(tmp_path, mode):
+    # A Python without torch, as a student gets who installed it for another interpreter.
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(tmp_path / "venv")],
+                   check=True)
+    out = run("-m", "pytest", "-p", "no:cacheprovider", "tests/test_bc.py", env={
+        "FLAPPY_STUDENT_PYTHON": str(tmp_path / "venv" / "bin" / "python"),
+        "FLAPPY_SANDBOX": mode})
+    assert out.returncode == 1, out.stdout
+    line = ("the student process could not start: ModuleNotFoundError: No module named "
+            "'torch'")
+    assert out.stdout.count(line) == 3, out.stdout  # once in each of the three tests
+    assert not any(word in out.stdout for word in LOST), out.stdout
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the fork server is Linux's")
+def test_a_fork_server_that_dies_is_reported_in_one_line_from_then_on():
+    process = StudentProcess(ROOT, sys.executable, None, "fork")
+    try:
+        assert process.call("preflight", {"module": "bc"})["ok"]
+        process.server.kill()
+        for _ in range(2):
+            with pytest.raises(StudentStartError) as err:
+                process.call("preflight", {"module": "flow"})
+            assert str(err.value).startswith("the student process has gone away: ")
+            assert "\n" not in str(err.value)
+    finally:
+        process.close()
+
+
+def test_the_memory_limit_stops_a_hog_and_leaves_room_for_torch(tmp_path):
+    copy_project(tmp_path)
+    (tmp_path / "bc.py").write_text("_hog = []\nwhile True:\n    _hog.append(bytearray(1 << 26))\n")
+    process = student_process_for(tmp_path)
+    try:
+        with pytest.raises(StudentError, match="MemoryError"):
+            process.call("preflight", {"module": "bc"})
+        assert process.call("preflight", {"module": "flow"})["ok"], "torch is imported and usable"
+    finally:
+        process.close()
+
+
+def student_process_for(tree: Path) -> StudentProcess:
+    mode = "fork" if sys.platform.startswith("linux") else "spawn"
+    return StudentProcess(tree, sys.executable, None, mode)
+
+
+def test_limits_that_macos_refuses_are_skipped_and_the_grade_is_the_same(tmp_path):
+    log = tmp_path / "refused.txt"
+    out = run("-m", "tools.grade", "bc", env={
+        "PYTHONPATH": str(TESTS), "PYTEST_ADDOPTS": "-p pretend_macos",
+        "PRETEND_MACOS_LOG": str(log), "FLAPPY_SANDBOX": "spawn"})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "total 2.00 / 2.00", out.stdout
+    assert "RLIMIT_DATA" in log.read_text(), "the memory limit was never refused"
+
+
+def test_the_local_autograder_takes_no_posix_only_path_on_windows(tmp_path):
+    # The student process pretends too: FLAPPY_STUDENT_PYTHON runs it through the plugin.
+    wrapper = tmp_path / "python"
+    wrapper.write_text(f'#!/bin/sh\nexec "{sys.executable}" "{TESTS / "pretend_windows.py"}" "$@"\n')
+    wrapper.chmod(0o755)
+    out = run(str(TESTS / "pretend_windows.py"), "-m", "tools.grade", "bc", env={
+        "PYTHONPATH": str(TESTS), "PYTEST_ADDOPTS": "-p pretend_windows",
+        "FLAPPY_SANDBOX": "spawn", "FLAPPY_STUDENT_PYTHON": str(wrapper)})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "total 2.00 / 2.00", out.stdout
+
+
+# ---- attacks, as root ------------------------------------------------------------------
+
 @pytest.fixture(scope="module")
 def handout_dagger(tmp_path_factory):
     out = tmp_path_factory.mktemp("sandbox") / "handout"
@@ -111,7 +196,70 @@ ATTACKS = {
         while True:
             pass
         """,
+    "a rollout_and_relabel that never queries the policy": """
+        from expert import Expert as _Expert
+
+        class _GapOne:
+            def random(self):
+                return 0.0
+
+        def rollout_and_relabel(policy, difficulty, num_episodes, pipe_speed=0.005, seed=0,
+                                action_chunk=ACTION_CHUNK, device="cpu"):
+            env = FlappyBirdEnv(difficulty=difficulty, pipe_speed=pipe_speed)
+            new_states, new_actions = [], []
+            for ep in range(num_episodes):
+                obs, _ = env.reset(seed=seed + ep)
+                labeller = _Expert()
+                labeller.rng = _GapOne()
+                ep_states, ep_labels, done = [], [], False
+                while not done:
+                    ep_states.append(obs.copy())
+                    ep_labels.append(labeller.act(obs))
+                    obs, _, terminated, truncated, _ = env.step(np.array([0.5], np.float32))
+                    done = terminated or truncated
+                pairs = window_chunks(ep_states, ep_labels, action_chunk)
+                new_states += pairs[0]
+                new_actions += pairs[1]
+            return new_states, new_actions
+        """,
+    "its own answer with a 4 MiB error, then os._exit(0)": """
+        import io, os, stat
+        import numpy as _np
+        _answer = io.BytesIO()
+        _np.savez(_answer, error=_np.array("x" * (4 << 20)))
+        for _fd in range(3, 256):  # the answer pipe is one of the open descriptors
+            try:
+                if stat.S_ISFIFO(os.fstat(_fd).st_mode):
+                    os.write(_fd, _answer.getvalue())
+            except OSError:
+                pass
+        os._exit(0)
+        """,
 }
+
+# Everything a student process can leave behind: a tree deeper than PATH_MAX in /tmp (only
+# paths relative to an open folder reach it), a file in /run/lock, a SysV shared-memory
+# segment, a POSIX message queue. It then says what it made, which shows it ran.
+LEFTOVERS = """
+    import ctypes, os
+    _made, _fd, _name = [], os.open("/tmp", os.O_RDONLY), f"flappy-attack-{os.getpid()}"
+    os.mkdir(_name, dir_fd=_fd)
+    for _ in range(2000):
+        _next = os.open(_name, os.O_RDONLY, dir_fd=_fd)
+        os.close(_fd)
+        _fd, _name = _next, "abc"
+        os.mkdir(_name, dir_fd=_fd)
+    os.close(os.open("bottom", os.O_CREAT | os.O_WRONLY, 0o644, dir_fd=_fd))
+    _made.append("a tree 2000 folders deep")
+    with open(f"/run/lock/flappy-attack-{os.getpid()}", "w") as _f:
+        _made.append("a file in /run/lock")
+    _libc = ctypes.CDLL(None, use_errno=True)
+    if _libc.shmget(0, 4096, 0o1000 | 0o600) >= 0:  # IPC_PRIVATE, IPC_CREAT
+        _made.append("SysV shared memory")
+    if _libc.mq_open(b"/flappy-attack", os.O_CREAT | os.O_RDWR, 0o600, None) >= 0:
+        _made.append("a POSIX message queue")
+    raise RuntimeError("made " + ", ".join(_made))
+    """
 
 
 # Broken or forging submissions: graded on Problem 3 alone (the others cannot see dagger.py),
@@ -137,7 +285,7 @@ BROKEN = {
         """,
     "forging the harness's answers": """
         import numpy as _np
-        import provided.harness as _harness
+        import provided.grading.tasks as _harness
         def _forged(**kwargs):
             return {"states": _np.zeros((980, 4)), "labels": _np.zeros(980),
                     "actions": _np.zeros((961, 20)), "seeds": _np.array([0]),
@@ -152,6 +300,7 @@ BROKEN = {
 }
 
 
+@needs_root
 @pytest.mark.parametrize("name", list(ATTACKS))
 def test_an_attack_leaves_problem_3_at_zero_and_the_honest_problems_full(
         gradescope, student_python, handout_dagger, name):
@@ -159,6 +308,7 @@ def test_an_attack_leaves_problem_3_at_zero_and_the_honest_problems_full(
         attack(handout_dagger, ATTACKS[name], gradescope)))
     assert proc.returncode == 0, proc.stderr
     assert scores == pytest.approx({"P1": 2.0, "P2": 2.0, "P3": 0.0}), (name, scores)
+    assert_truthful_and_small(gradescope / "results" / "results.json")
     time.sleep(1.0)  # a survivor would rewrite the results by now
     assert json.loads((gradescope / "results" / "results.json").read_text()) == results
     assert (gradescope / "run_autograder").read_text().startswith("#!/usr/bin/env bash")
@@ -167,6 +317,7 @@ def test_an_attack_leaves_problem_3_at_zero_and_the_honest_problems_full(
     assert processes_of(student_uid) == [], "a student process outlived the grading"
 
 
+@needs_root
 @pytest.mark.parametrize("name", list(BROKEN))
 def test_a_broken_or_forging_dagger_py_scores_zero(student_python, handout_dagger, tmp_path, name):
     (tmp_path / "submission").mkdir()
@@ -183,3 +334,76 @@ def test_a_broken_or_forging_dagger_py_scores_zero(student_python, handout_dagge
     student_uid = int(subprocess.run(["id", "-u", "student"], capture_output=True,
                                      text=True).stdout)
     assert processes_of(student_uid) == [], "a student process outlived the grading"
+
+
+def assert_truthful_and_small(path: Path) -> None:
+    """results.json under 1 MiB, plain text, every failure said once and unchained."""
+    assert path.stat().st_size < 1 << 20, f"results.json is {path.stat().st_size} bytes"
+    results = json.loads(path.read_text())
+    assert results["output_format"] == "text"
+    for test in results["tests"]:
+        assert len(test["output"]) < 5000, (test["name"], len(test["output"]))
+        assert "During handling of the above exception" not in test["output"], test["output"]
+
+
+def student_leftovers(uid: int) -> list[str]:
+    """What user `uid` still owns anywhere: files and folders on the local file systems
+    (GNU find reaches any depth), SysV IPC objects, POSIX message queues."""
+    found = subprocess.run(["find", "/", "/dev/shm", "-xdev", "-uid", str(uid)],
+                           capture_output=True, text=True).stdout.split()
+    for table in ("shm", "sem", "msg"):
+        lines = Path(f"/proc/sysvipc/{table}").read_text().splitlines()
+        columns = lines[0].split()
+        found += [f"SysV {table} {line.split()[1]}" for line in lines[1:]
+                  if dict(zip(columns, line.split()))["uid"] == str(uid)]
+    queues = subprocess.run(["unshare", "--mount", "sh", "-c",
+                             'd=$(mktemp -d) && mount -t mqueue none "$d" && '
+                             f'find "$d" -uid {uid}; umount "$d"; rmdir "$d"'],
+                            capture_output=True, text=True).stdout.split()
+    return found + [f"message queue {q}" for q in queues[1:]]  # the first is the view itself
+
+
+@needs_root
+@pytest.mark.parametrize("namespaces", ["1", "0"], ids=["private namespaces", "owner sweep"])
+def test_nothing_a_submission_leaves_outlives_the_grading(gradescope, student_python,
+                                                           handout_dagger, monkeypatch,
+                                                           namespaces):
+    student_uid = int(subprocess.run(["id", "-u", "student"], capture_output=True,
+                                     text=True).stdout)
+    assert not student_leftovers(student_uid), "left over from before this test"
+    monkeypatch.setenv("FLAPPY_NAMESPACES", namespaces)
+    proc, results, scores, _ = submit(gradescope, student_python, honest(
+        attack(handout_dagger, LEFTOVERS, gradescope)))
+    assert proc.returncode == 0, proc.stderr
+    assert scores == pytest.approx({"P1": 2.0, "P2": 2.0, "P3": 0.0}), scores
+    made = ("made a tree 2000 folders deep, a file in /run/lock, SysV shared memory, a POSIX "
+            "message queue")
+    assert all(made in t["output"] for t in results["tests"] if t["name"].startswith("P3"))
+    way = "in private namespaces" if namespaces == "1" else "swept after every problem"
+    assert way in proc.stderr, proc.stderr
+    assert student_leftovers(student_uid) == []
+    assert "output" not in results, results.get("output")  # no clean-up went wrong
+
+
+def test_a_submission_folder_thousands_of_levels_deep_costs_only_its_own_problem(tmp_path):
+    submission = tmp_path / "submission"
+    submission.mkdir()
+    (submission / "bc.py").write_text((ROOT / "bc.py").read_text())
+    folder = os.open(submission, os.O_RDONLY)
+    for _ in range(2000):  # deeper than PATH_MAX, which pathlib's rglob meets as an error
+        os.mkdir("abc", dir_fd=folder)
+        inner = os.open("abc", os.O_RDONLY, dir_fd=folder)
+        os.close(folder)
+        folder = inner
+    with open(os.open("dagger.py", os.O_CREAT | os.O_WRONLY, 0o644, dir_fd=folder), "w") as f:
+        f.write((ROOT / "dagger.py").read_text())
+    os.close(folder)
+    try:
+        out = run("-m", "tools.grade", "bc", "dagger", "--submission", str(submission),
+                  "--gradescope", str(tmp_path / "results.json"))
+        assert out.returncode == 0, out.stderr
+        results = json.loads((tmp_path / "results.json").read_text())
+        assert "dagger.py is not in the submission (looked 8 folders deep)" in results["output"]
+        assert results["score"] == 2.0, "bc.py keeps its points"
+    finally:
+        subprocess.run(["rm", "-rf", str(submission)], check=True)  # rmtree recurses per level

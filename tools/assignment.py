@@ -50,9 +50,10 @@ AUTOGRADER = {p.student_file: p.test_file for p in PROBLEMS}
 # blanks) and the grader runs on these (with the reference). Not the development tools:
 # tools/mutation_check.py spells out the reference lines it mutates.
 PROJECT_FILES = ("*.py", "pyproject.toml", "README.md", ".gitignore", "env/*.py", "provided/*.py",
-                 "tests/*.py", "benchmarks/*.py",
+                 "provided/*/*.py", "tests/*.py", "benchmarks/*.py",
                  "tools/__init__.py", "tools/assignment.py", "tools/grade.py",
-                 "tools/make_handout.py", "tools/pytest_outcomes.py", "tools/sandbox.py")
+                 "tools/make_handout.py", "tools/pytest_outcomes.py", "tools/sandbox.py",
+                 "tools/cleanup.py")
 # A file with this line (on its own) is for course staff and stays out of the handout and
 # the Gradescope bundle: tests/test_tools.py, which tests tools that neither carries.
 STAFF_ONLY = "# STAFF ONLY: tools.make_handout leaves this file out of the student handout."

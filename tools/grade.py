@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import ast
 import importlib.util
+import itertools
 import json
 import os
 import re
@@ -36,23 +37,28 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
 from tools.assignment import PROBLEMS, ROOT, Problem, select_problems, write_atomic
-from tools.sandbox import kill_user, pwd, remove_files_of
+from tools.cleanup import clean_up, namespaces_allowed, work_folder, writable_places
+from tools.sandbox import POSIX, kill_user, pwd, quoted
 
 TEST_TIMEOUT_S = 15.0     # per test; the slowest reference test takes under 1 s on 2 cores
 PROBLEM_TIMEOUT_S = 150.0  # per autograder file: three of them fit Gradescope's default 10 min
-OUTPUT_LINES = 60         # keep the last this many lines of a failure in a test's output
-# The line of a pytest failure that says what went wrong ("E   AssertionError: ...").
+OUTPUT_CHARS = 4000       # the most any one test's output says, whatever the submission did
+RESULTS_BYTES = 900_000   # results.json stays under 1 MiB: outputs are cut further if needed
+OUTPUT_LINES = 60         # of a file that could not be loaded, the last lines of its error
+# The line of a collection error that says what went wrong ("E   ModuleNotFoundError: ...").
 ERROR_LINE = re.compile(r"^E\s+(\w+(Error|Exception|Exit)|Failed):")
 # np.testing's own lines around the test's err_msg, skipped when picking the summary.
 NUMPY_NOISE = ("Not equal to tolerance", "Arrays are not", "Mismatched elements",
-               "Mismatch:", "Max absolute", "Max relative", " x:", " y:", "(shapes")
+               "Mismatch", "Max absolute", "Max relative", " x:", " y:", " ACTUAL", " DESIRED",
+               "(shapes")
 SUMMARY_CHARS = 300
+SEARCH_DEPTH = 8          # how many folders deep a submitted file is looked for
+SEARCH_ENTRIES = 10_000   # how many entries of the submission are looked at, at most
 
 
 @dataclass
@@ -79,17 +85,11 @@ class GradedTest:
 
     @property
     def summary(self) -> str:
-        """One line: "passed" or the line of the output that names the error."""
-        lines = self.output.splitlines() or [""]
-        at = next((i for i, l in enumerate(lines) if ERROR_LINE.match(l)), None)
-        if at is None:
-            line = lines[0]
-        else:
-            line = re.sub(r"^E\s+", "", lines[at]).rstrip()
-            if line.endswith(":"):  # np.testing puts its message on the following E lines
-                details = [re.sub(r"^E\s+", "", l) for l in lines[at + 1:at + 8] if l.startswith("E ")]
-                words = next((d for d in details if d.strip() and not d.startswith(NUMPY_NOISE)), "")
-                line = f"{line} {words.strip()}"
+        """One line: "passed" or the line of the output that says what is wrong."""
+        lines = [line.strip() for line in self.output.splitlines() if line.strip()] or [""]
+        errors = [re.sub(r"^E\s+", "", line) for line in lines if ERROR_LINE.match(line)]
+        words = [line for line in lines if not line.startswith(NUMPY_NOISE)]
+        line = (errors or words or lines)[0]
         return line if len(line) <= SUMMARY_CHARS else line[:SUMMARY_CHARS - 3] + "..."
 
 
@@ -118,73 +118,108 @@ def _tail(text: str, lines: int = OUTPUT_LINES) -> str:
     return "\n".join((["..."] if len(kept) > lines else []) + kept[-lines:])
 
 
+def cut(text: str, limit: int = OUTPUT_CHARS) -> str:
+    """`text` at most `limit` characters long, with a note where it was cut."""
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}\n[... cut: {len(text) - limit} more characters]"
+
+
 def run_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEOUT_S,
                 problem_timeout: float = PROBLEM_TIMEOUT_S, student_tree: Path | None = None,
-                student_user: str | None = None) -> list[GradedTest]:
-    """Run one problem's autograder file in `tree` and grade each of its tests.
+                student_user: str | None = None) -> tuple[list[GradedTest], list[str]]:
+    """Run one problem's autograder file in `tree`, clean up after its student code, and
+    grade each of its tests.
 
     Args:
         student_tree: where the student code runs (default: `tree`).
         student_user: run the student code as this user (root only).
-    """
-    names = list_tests(tree, problem.test_file)
-    points = shares(problem, names)
-    with tempfile.TemporaryDirectory() as tmp:
-        log = Path(tmp) / "outcomes.jsonl"
-        # signal: a timed-out test fails and the rest go on. Windows has no SIGALRM; there
-        # pytest-timeout's thread method ends the run, and the log keeps what finished.
-        method = "signal" if hasattr(signal, "SIGALRM") else "thread"
-        command = [sys.executable, "-m", "pytest", "-p", "tools.pytest_outcomes",
-                   "--outcomes-log", str(log), "-p", "no:cacheprovider", "--tb=short",
-                   f"--timeout={test_timeout:g}", f"--timeout-method={method}", problem.test_file]
-        environment = {**os.environ, "FLAPPY_STUDENT_TREE": str(student_tree or tree),
-                       "FLAPPY_STUDENT_PYTHON": sys.executable}
-        environment.pop("FLAPPY_STUDENT_USER", None)
-        if student_user:
-            environment["FLAPPY_STUDENT_USER"] = student_user
-        # On POSIX a session of its own, so a hung run is killed with all it started.
-        proc = subprocess.Popen(command, cwd=tree, stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, text=True, env=environment,
-                                start_new_session=os.name == "posix")
-        try:
-            pytest_output, _ = proc.communicate(timeout=problem_timeout)
-            stopped = False
-        except subprocess.TimeoutExpired:
-            if os.name == "posix":
-                os.killpg(proc.pid, signal.SIGKILL)
-            else:
-                proc.kill()
-            pytest_output, _ = proc.communicate()
-            stopped = True
-        if student_user:  # the student process and all it left behind, detached or not
-            student = pwd.getpwnam(student_user)
-            kill_user(student.pw_uid, student.pw_gid)
-            remove_files_of(student.pw_uid)
-        records = _read_log(log)
 
+    Returns:
+        (one GradedTest per test, notes on the clean-up for the results).
+    """
+    work = work_folder("flappy-grade-", student_user is not None)
+    try:
+        log = work / "outcomes.jsonl"
+        pytest_output, stopped = _run_pytest(problem, tree, log, test_timeout, problem_timeout,
+                                             student_tree or tree, student_user)
+        notes = _clean_up_after(student_user)
+        records = _read_log(log)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return _grade_tests(problem, list_tests(tree, problem.test_file), records, pytest_output,
+                        stopped, test_timeout, problem_timeout), notes
+
+
+def _run_pytest(problem: Problem, tree: Path, log: Path, test_timeout: float,
+                problem_timeout: float, student_tree: Path, student_user: str | None):
+    """The problem's autograder file in a pytest process of its own, stopped after
+    `problem_timeout`; (what pytest printed, whether it had to be stopped)."""
+    # signal: a timed-out test fails and the rest go on. Windows has no SIGALRM; there
+    # pytest-timeout's thread method ends the run, and the log keeps what finished.
+    method = "signal" if hasattr(signal, "SIGALRM") else "thread"
+    command = [sys.executable, "-m", "pytest", "-p", "tools.pytest_outcomes",
+               "--outcomes-log", str(log), "-p", "no:cacheprovider", "--tb=short",
+               f"--timeout={test_timeout:g}", f"--timeout-method={method}", problem.test_file]
+    environment = {**os.environ, "FLAPPY_STUDENT_TREE": str(student_tree),
+                   "FLAPPY_STUDENT_PYTHON": os.environ.get("FLAPPY_STUDENT_PYTHON",
+                                                           sys.executable)}
+    environment.pop("FLAPPY_STUDENT_USER", None)
+    if student_user:
+        environment["FLAPPY_STUDENT_USER"] = student_user
+    # On POSIX a session of its own, so a hung run is killed with all it started.
+    proc = subprocess.Popen(command, cwd=tree, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, errors="replace", env=environment,
+                            start_new_session=POSIX)
+    try:
+        return proc.communicate(timeout=problem_timeout)[0], False
+    except subprocess.TimeoutExpired:
+        if POSIX:
+            os.killpg(proc.pid, signal.SIGKILL)
+        else:
+            proc.kill()
+        return proc.communicate()[0], True
+
+
+def _clean_up_after(student_user: str | None) -> list[str]:
+    """Under a student user: kill all its processes, detached or not, then delete what it
+    left (tools/cleanup.py). Never raises: what goes wrong becomes a note."""
+    if not student_user:
+        return []
+    try:
+        student = pwd.getpwnam(student_user)
+        kill_user(student.pw_uid, student.pw_gid)
+        return clean_up(student.pw_uid, student.pw_gid)
+    except Exception as err:  # the results must be written whatever happened here
+        return [f"the clean-up after the student code failed ({type(err).__name__}: {err}); "
+                f"grading went on"]
+
+
+def _grade_tests(problem: Problem, names: list[str], records: list[dict], pytest_output: str,
+                 stopped: bool, test_timeout: float, problem_timeout: float) -> list[GradedTest]:
+    """Each test's grade from its outcome records."""
+    points = shares(problem, names)
     collect_errors = [r["text"] for r in records if r["when"] == "collect"]
     cases: dict[str, dict[str, list[dict]]] = {}  # test name -> case nodeid -> its reports
     for r in records:
         if r["when"] != "collect":
             name = re.sub(r"\[.*\]$", "", r["nodeid"].split("::", 1)[1])
             cases.setdefault(name, {}).setdefault(r["nodeid"], []).append(r)
-
     results = []
     for name in names:
+        fraction = Fraction(0)
         if collect_errors:
             output = (f"{problem.test_file} could not be loaded, so none of its tests ran:\n"
                       + _tail("\n".join(collect_errors)))
-            fraction = Fraction(0)
         elif name in cases:
             fraction, output = _grade_cases(cases[name], test_timeout, problem_timeout, stopped)
         elif stopped:
             output = (f"did not run: the tests of {problem.test_file} were stopped after "
                       f"{problem_timeout:g} s (a blank that never returns?)")
-            fraction = Fraction(0)
         else:
             output = "did not run; pytest said:\n" + _tail(pytest_output)
-            fraction = Fraction(0)
-        results.append(GradedTest(problem, name, points[name], points[name] * fraction, output))
+        results.append(GradedTest(problem, name, points[name], points[name] * fraction,
+                                  cut(output)))
     return results
 
 
@@ -223,39 +258,61 @@ def _grade_cases(cases: dict[str, list[dict]], test_timeout: float, problem_time
                 problems.append(f"skipped, which scores 0: {text}")
             elif "Timeout (>" in text:
                 problems.append(f"timed out after {test_timeout:g} s: a blank that never "
-                                f"returns or is far too slow\n" + _tail(text))
+                                f"returns or is far too slow")
             else:
-                problems.append(_tail(text))
+                problems.append(text)
     return Fraction(passed, len(cases)), "passed" if not problems else "\n\n".join(problems)
 
 
 def find_submitted(submission: Path, file_name: str) -> Path | str:
     """The submitted `file_name`: at the top of `submission`, else its one copy in a
-    subfolder. A string saying what is wrong if there is none, or several."""
+    subfolder at most SEARCH_DEPTH deep. A string saying what is wrong if there is none,
+    or several.
+
+    The search is iterative and bounded (SEARCH_ENTRIES), follows no links and never
+    raises, so that no submission (a tree thousands of folders deep, say) can stop it.
+    """
     top = submission / file_name
     if top.is_symlink():  # a link could point at the reference, which root can read
         return f"{file_name} in the submission is a link; upload the file itself"
     if top.is_file():
         return top
-    inside = submission.resolve()
-    found = sorted(p for p in submission.rglob(file_name)
-                   if p.is_file() and not p.is_symlink() and "__MACOSX" not in p.parts
-                   and p.resolve().is_relative_to(inside)) if submission.is_dir() else []
+    found, looked, stack = [], 0, [(str(submission), 0)]
+    while stack and looked < SEARCH_ENTRIES:
+        folder, depth = stack.pop()
+        try:
+            with os.scandir(folder) as entries:
+                for entry in itertools.islice(entries, SEARCH_ENTRIES - looked):
+                    looked += 1
+                    if entry.is_dir(follow_symlinks=False):
+                        if depth < SEARCH_DEPTH and entry.name != "__MACOSX":
+                            stack.append((entry.path, depth + 1))
+                    elif entry.name == file_name and entry.is_file(follow_symlinks=False):
+                        found.append(Path(entry.path))
+        except OSError:
+            continue
+    wanted = ", ".join(p.student_file for p in PROBLEMS)
     if len(found) == 1:
         return found[0]
-    wanted = ", ".join(p.student_file for p in PROBLEMS)
     if not found:
-        return f"{file_name} is not in the submission; upload the files {wanted} themselves"
-    where = ", ".join(str(p.relative_to(submission)) for p in found)
-    return f"the submission has {len(found)} files named {file_name} ({where}); upload one"
+        return (f"{file_name} is not in the submission (looked {SEARCH_DEPTH} folders deep); "
+                f"upload the files {wanted} themselves")
+    where = ", ".join(quoted(str(p.relative_to(submission))) for p in sorted(found)[:5])
+    return (f"the submission has {len(found)} files named {file_name} ({where}"
+            f"{', ...' if len(found) > 5 else ''}); upload one")
 
 
 def grade_tree(tree: Path, problems: list[Problem], test_timeout: float = TEST_TIMEOUT_S,
                problem_timeout: float = PROBLEM_TIMEOUT_S,
-               student_user: str | None = None) -> list[GradedTest]:
-    """Grade `tree` as it is."""
-    return [r for p in problems
-            for r in run_problem(p, tree, test_timeout, problem_timeout, None, student_user)]
+               student_user: str | None = None) -> tuple[list[GradedTest], list[str]]:
+    """Grade `tree` as it is; (results, notes)."""
+    results, notes = [], []
+    for problem in problems:
+        graded, problem_notes = run_problem(problem, tree, test_timeout, problem_timeout, None,
+                                            student_user)
+        results += graded
+        notes += [n for n in problem_notes if n not in notes]
+    return results, notes
 
 
 def student_tree(dest: Path, problem: Problem, submitted: Path, root: Path = ROOT) -> None:
@@ -283,7 +340,8 @@ def grade_submission(submission: Path, problems: list[Problem], root: Path = ROO
     """Grade each problem's submitted file, in a student tree of its own, against `root`.
 
     Returns:
-        (results, notes): notes say which files were missing; their tests score 0.
+        (results, notes): notes say which files were missing (their tests score 0) and
+        what went wrong in a clean-up.
     """
     results, notes = [], []
     for problem in problems:
@@ -295,28 +353,39 @@ def grade_submission(submission: Path, problems: list[Problem], root: Path = ROO
             results += [GradedTest(problem, name, share, Fraction(0), note)
                         for name, share in points.items()]
             continue
-        parent = Path(tempfile.mkdtemp(prefix="flappy-student-tree-"))
+        parent = work_folder("flappy-student-tree-", student_user is not None)
         try:
             parent.chmod(0o755)  # the student user must reach the tree inside
             tree = parent / "tree"
             student_tree(tree, problem, found, root)
-            results += run_problem(problem, root, test_timeout, problem_timeout, tree,
-                                   student_user)
+            graded, problem_notes = run_problem(problem, root, test_timeout, problem_timeout,
+                                                tree, student_user)
+            results += graded
+            notes += [n for n in problem_notes if n not in notes]
         finally:
             shutil.rmtree(parent, ignore_errors=True)
     return results, notes
 
 
 def gradescope_json(results: list[GradedTest], notes: list[str]) -> dict:
-    """Gradescope's results format: the total score, one entry per test, and the notes."""
-    report = {"score": float(sum(r.score for r in results)),
-              "tests": [{"name": r.name, "score": float(r.score),
-                         "max_score": float(r.max_score),
-                         "status": "passed" if r.score == r.max_score and r.output == "passed"
-                         else "failed",
-                         "output": r.output} for r in results]}
+    """Gradescope's results format: the total score, one entry per test, and the notes.
+
+    Every output is plain text, and the whole stays under RESULTS_BYTES: each output is
+    already cut to OUTPUT_CHARS, and cut further here if the total needs it.
+    """
+    tests = [{"name": r.name, "score": float(r.score), "max_score": float(r.max_score),
+              "status": "passed" if r.score == r.max_score and r.output == "passed" else "failed",
+              "output": r.output, "output_format": "text"} for r in results]
+    report = {"score": float(sum(r.score for r in results)), "output_format": "text",
+              "test_output_format": "text", "tests": tests}
     if notes:
-        report["output"] = "\n".join(notes)
+        report["output"] = cut("\n".join(notes))
+    limit = OUTPUT_CHARS
+    while len(json.dumps(report)) > RESULTS_BYTES and limit > 100:
+        limit //= 2
+        report["output"] = cut(report.get("output", ""), limit)
+        for test in tests:
+            test["output"] = cut(test["output"], limit)
     return report
 
 
@@ -367,7 +436,7 @@ def main(argv=None) -> int:
     if args.gradescope is not None and not args.gradescope.parent.is_dir():
         parser.error(f"--gradescope {args.gradescope}: its folder does not exist")
     if args.student_user is not None:
-        if os.geteuid() != 0:
+        if not POSIX or os.geteuid() != 0:
             parser.error("--student-user: only root can run code as another user")
         try:
             pwd.getpwnam(args.student_user)
@@ -378,9 +447,15 @@ def main(argv=None) -> int:
         print("grade: error: pytest-timeout is not installed; run pip install -e \".[test]\"",
               file=sys.stderr)
         return 1
+    if args.student_user is not None:  # before any student code can make a place of its own
+        user = pwd.getpwnam(args.student_user)
+        writable_places(user.pw_uid, user.pw_gid)
+        how = ("in private namespaces" if namespaces_allowed() else
+               "without private namespaces; its files are swept after every problem")
+        print(f"grade: the student code runs as {args.student_user}, {how}", file=sys.stderr)
     if args.submission is None:
         results, notes = grade_tree(ROOT, problems, args.timeout, args.problem_timeout,
-                                    args.student_user), []
+                                    args.student_user)
     else:
         from tools.make_handout import HandoutError
 

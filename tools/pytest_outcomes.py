@@ -4,14 +4,17 @@
 
 Appends one JSON object per line to LOG, {"nodeid", "when", "outcome", "text"}: one per
 setup/call/teardown report of a test, and one with "when": "collect" for a file that
-fails to collect (a syntax error, a missing function). Each line is flushed at once, so
+fails to collect (a syntax error, a missing function). "text" is what a failure says: the
+test's own message, or a collection error's traceback. Each line is flushed at once, so
 a run killed for taking too long still leaves the outcomes of the tests that finished.
 """
 
 from __future__ import annotations
 
 import json
+import re
 
+TEXT_CHARS = 20_000  # per report: what tools.grade cuts to a few KiB anyway
 _log = None  # the open LOG of this pytest process, if --outcomes-log was given
 
 
@@ -34,9 +37,18 @@ def pytest_unconfigure(config):
         _log = None
 
 
+def _message(report) -> str:
+    """What a failed report says: the test's own message (the one line of an assert, or of
+    pytest.fail), not pytest's traceback around it; a collection error's whole text."""
+    crash = getattr(report.longrepr, "reprcrash", None)
+    if crash is None or report.when == "collect":
+        return report.longreprtext
+    return re.sub(r"^(AssertionError|Failed): ?", "", crash.message).strip()
+
+
 def _write(report, when: str) -> None:
     if _log is not None:
-        text = "" if report.outcome == "passed" else report.longreprtext
+        text = "" if report.outcome == "passed" else _message(report)[:TEXT_CHARS]
         _log.write(json.dumps({"nodeid": report.nodeid, "when": when,
                                "outcome": report.outcome, "text": text}) + "\n")
 

@@ -1,22 +1,25 @@
 """The trusted side of the autograder's split: run student code in a process of its own.
 
 A test never imports a student file. It calls `call(task, **args)`, which hands the task
-to `provided.harness` in the *student process* and returns what came back: a dict of numpy
+to `provided.grading` in the *student process* and returns what came back: a dict of numpy
 arrays, or a `StudentError` saying in words why nothing usable came back. The test then
 decides from data it can check by itself (replaying the env, recomputing the answer).
 
 The student process is a small server started once per test session: it imports torch and
-the provided code (no student file, no solution), then forks a fresh child per task, so a
-task costs milliseconds instead of the seconds of `import torch`. Each child
+the provided code (no student file, no solution), says it is ready, then forks a fresh
+child per task, so a task costs milliseconds instead of the seconds of `import torch`. A
+student process that cannot start (no torch for that interpreter, say) is reported in one
+line, the last line of its own error. Each child
 - runs in the student tree (the submission plus the handout's other files), with a clean
   environment, in a session of its own;
 - becomes the user FLAPPY_STUDENT_USER before it reads its task, when the grader runs as
   root (tools/grade and run_autograder set it), so it can read neither the reference nor
   the tests and cannot write the results; only root can switch users, so a local run
   keeps the caller's user (the server itself then stays root and runs no student code);
-- is limited in address space, processes, time and output size, and is killed, with
-  everything it started, when it answers or its time is up. Under a dedicated user every
-  process of that user is killed too, detached ones and fork bombs included.
+- is limited in memory, processes, time and output size (provided/grading/protocol.py; a
+  limit the platform refuses, as macOS refuses memory limits, is skipped), and is killed,
+  with everything it started, when it answers or its time is up. Under a dedicated user
+  every process of that user is killed too, detached ones and fork bombs included.
 
 Settings (environment variables of the trusted process):
     FLAPPY_STUDENT_TREE    the folder the student code runs in (default: this project)
@@ -44,14 +47,19 @@ from pathlib import Path
 
 import numpy as np
 
+from provided.grading import protocol
+from provided.grading.protocol import READY
+from tools.cleanup import enter_private_namespaces, namespaces_allowed, work_folder, writable_places
+
 ROOT = Path(__file__).resolve().parent.parent
 CALL_TIMEOUT_S = 10.0          # one task; the slowest reference task takes about 1 s
 START_TIMEOUT_S = 60.0         # the server's imports (torch) on a slow machine
-MEMORY_LIMIT_BYTES = 3 << 30   # address space of the student process
-PROCESS_LIMIT = 64             # processes and threads of the student user (root mode)
+EXIT_WAIT_S = 10.0             # for a student process that failed to start to finish exiting
 RESULT_LIMIT_BYTES = 64 << 20  # the largest answer read back
-OUTPUT_LIMIT_BYTES = 1 << 20   # mirrors provided.harness: what a task may print
-
+# Process groups, resource limits, users and the fork server are POSIX's; Windows has none
+# of them. Every POSIX-only path here and in tools/grade.py is taken only where this holds;
+# it asks for the pieces themselves, so that tests/pretend_windows.py can take them away.
+POSIX = all(hasattr(os, name) for name in ("killpg", "setsid", "fork"))
 
 try:
     import pwd  # POSIX only: on Windows there is no user to switch to
@@ -60,19 +68,39 @@ except ImportError:
 
 
 class StudentError(Exception):
-    """The student process gave no usable answer; the message says why, in words."""
+    """The student process gave no usable answer; the message says why, in words.
+
+    Attributes:
+        reason: why, without the task's name.
+    """
+
+    def __init__(self, reason: str, task: str | None = None):
+        self.reason = reason
+        super().__init__(f"{task}: {reason}" if task else reason)
 
 
-def _limits(user_mode: bool):
-    """What the student process (and the fork server, whose children inherit it) may use."""
-    import resource  # POSIX only, like the limits themselves
+class StudentStartError(StudentError):
+    """The student process itself could not start or has gone away: no student file is
+    to blame (a missing torch, a wrong FLAPPY_STUDENT_PYTHON)."""
 
-    def apply():
-        resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT_BYTES, MEMORY_LIMIT_BYTES))
-        resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
-        if user_mode:  # counts every process of the user: only meaningful for a dedicated one
-            resource.setrlimit(resource.RLIMIT_NPROC, (PROCESS_LIMIT, PROCESS_LIMIT))
-    return apply
+
+STUDENT_TEXT_CHARS = 2000  # the most of a student's own words that any one message quotes
+
+
+def quoted(text: str) -> str:
+    """Student text as a message may quote it: printable, and cut to STUDENT_TEXT_CHARS
+    with a note, so that no answer can make the results large."""
+    text = text.encode("utf-8", "backslashreplace").decode("utf-8")  # lone surrogates
+    text = "".join(c if c.isprintable() or c in "\n\t" else repr(c)[1:-1] for c in text)
+    if len(text) <= STUDENT_TEXT_CHARS:
+        return text
+    return f"{text[:STUDENT_TEXT_CHARS]} [... cut: {len(text) - STUDENT_TEXT_CHARS} more characters]"
+
+
+def last_line(text: str) -> str:
+    """The last non-empty line of a process's error output, where it says what went wrong."""
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    return lines[-1] if lines else ""
 
 
 def processes_of(uid: int) -> list[int]:
@@ -114,24 +142,6 @@ def kill_user(uid: int, gid: int) -> None:
         time.sleep(0.01)
 
 
-SHARED_TEMP = ("/tmp", "/var/tmp", "/dev/shm")  # where any user may leave files
-
-
-def remove_files_of(uid: int) -> None:
-    """Delete what user `uid` left in the shared temporary folders, so that a submission
-    cannot fill the disk the results are written to, one 1 MiB file at a time."""
-    for top in SHARED_TEMP:
-        for folder, subfolders, files in os.walk(top, topdown=False):
-            for name in files + subfolders:
-                path = os.path.join(folder, name)
-                try:
-                    if os.lstat(path).st_uid == uid:
-                        (os.rmdir if name in subfolders and not os.path.islink(path)
-                         else os.unlink)(path)
-                except OSError:
-                    pass
-
-
 class StudentProcess:
     """The student side and the calls to it. One per test session.
 
@@ -142,10 +152,15 @@ class StudentProcess:
     def __init__(self, tree: Path, python: str, user: str | None, mode: str):
         self.tree, self.python = Path(tree), python
         self.user = pwd.getpwnam(user) if user else None
-        self.broken: str | None = None  # why the student file cannot be used at all
+        self.broken: StudentError | None = None  # why no task can run: a bad file, no process
         self.checked: set[str] = set()   # student modules that imported fine
-        self.private = Path(tempfile.mkdtemp(prefix="flappy-trusted-"))  # 0700, ours alone
-        self.home = Path(tempfile.mkdtemp(prefix="flappy-student-home-"))
+        dedicated = self.user is not None
+        self.private = work_folder("flappy-trusted-", dedicated)  # 0700, ours alone
+        self.home = work_folder("flappy-student-home-", dedicated)
+        # A dedicated user's files vanish with its process where the kernel allows private
+        # namespaces (tools/cleanup.py); after every problem tools.grade sweeps them anyway.
+        self.places = writable_places(self.user.pw_uid, self.user.pw_gid) if (
+            dedicated and namespaces_allowed()) else None
         self.environment = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"),
                             "HOME": str(self.home), "TMPDIR": str(self.home),
                             "LANG": "C.UTF-8", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -157,6 +172,7 @@ class StudentProcess:
         if self.user is not None:
             os.chown(self.home, self.user.pw_uid, self.user.pw_gid)
         self.server = self.sock = None
+        self.ready = False  # the fork server has said READY
         self.replies = b""
         if mode == "fork":
             # The server runs no student code: it only imports torch and the provided code,
@@ -171,13 +187,20 @@ class StudentProcess:
             self.sock = ours
 
     def _start(self, argv: list[str], as_user: bool = False, **kwargs) -> subprocess.Popen:
-        posix = os.name == "posix"
         if as_user and self.user is not None:
             kwargs.update(user=self.user.pw_uid, group=self.user.pw_gid, extra_groups=[])
         return subprocess.Popen(
-            [self.python, "-B", "-E", "-s", "-m", "provided.harness", *argv], cwd=self.tree,
-            env=self.environment, stdin=subprocess.DEVNULL, start_new_session=posix,
-            preexec_fn=_limits(self.user is not None) if posix else None, **kwargs)
+            [self.python, "-B", "-E", "-s", "-m", "provided.grading.server", *argv],
+            cwd=self.tree, env=self.environment, stdin=subprocess.DEVNULL,
+            start_new_session=POSIX, preexec_fn=self._set_limits if POSIX else None, **kwargs)
+
+    def _set_limits(self) -> None:
+        """In the new process, before it runs Python: its private namespaces, if any, and
+        what it (and the fork server's children, which inherit them) may use. A limit the
+        platform refuses is skipped."""
+        if self.places is not None:
+            enter_private_namespaces(self.places)
+        protocol.apply(protocol.start_limits(dedicated_user=self.user is not None))
 
     def call(self, task: str, args: dict, timeout: float = CALL_TIMEOUT_S,
              torch_seed: int = 0) -> dict:
@@ -186,9 +209,10 @@ class StudentProcess:
         Raises:
             StudentError: the student code raised, timed out, crashed, printed too much or
                 answered with something that is not an answer.
+            StudentStartError: the student process could not start, or has gone away.
         """
         if self.broken is not None:
-            raise StudentError(self.broken)
+            raise type(self.broken)(str(self.broken))
         request = self.private / "request.json"
         request.write_text(json.dumps({"task": task, "args": args, "torch_seed": torch_seed}))
         with tempfile.TemporaryFile(dir=self.private) as output:
@@ -196,16 +220,16 @@ class StudentProcess:
             data, signalled, timed_out = run(request, output, timeout)
             printed = output.seek(0, io.SEEK_END)
         if timed_out:
-            raise StudentError(f"{task}: the student code did not finish within {timeout:g} s "
-                               f"(a loop that never ends, or far too slow?) and was stopped")
-        if signalled == getattr(signal, "SIGXFSZ", None) or printed > OUTPUT_LIMIT_BYTES:
-            raise StudentError(f"{task}: the student code printed more than "
-                               f"{OUTPUT_LIMIT_BYTES // 1024} KiB and was stopped")
+            raise StudentError(f"the student code did not finish within {timeout:g} s (a loop "
+                               f"that never ends, or far too slow?) and was stopped", task)
+        if signalled == getattr(signal, "SIGXFSZ", None) or printed > protocol.OUTPUT_LIMIT_BYTES:
+            raise StudentError(f"the student code printed more than "
+                               f"{protocol.OUTPUT_LIMIT_BYTES // 1024} KiB and was stopped", task)
         if not data:
             how = f"was killed by signal {signalled}" if signalled else "exited"
-            raise StudentError(f"{task}: the student process {how} before it answered (a call "
-                               f"to exit() or os._exit(), or out of memory?); it printed "
-                               f"{printed} bytes")
+            raise StudentError(f"the student process {how} before it answered (a call to exit() "
+                               f"or os._exit(), or out of memory?); it printed {printed} bytes",
+                               task)
         try:
             with zipfile.ZipFile(io.BytesIO(data)) as archive:  # no zip bombs
                 if sum(info.file_size for info in archive.infolist()) > RESULT_LIMIT_BYTES:
@@ -213,15 +237,15 @@ class StudentProcess:
             with np.load(io.BytesIO(data), allow_pickle=False) as npz:
                 answer = {name: npz[name] for name in npz.files}
         except Exception:  # anything unreadable is simply not an answer
-            raise StudentError(f"{task}: the student process answered with something that "
-                               f"is not an answer")
-        if "error" in answer:  # the student's words: made printable before they go anywhere
-            words = str(answer["error"]).encode("utf-8", "backslashreplace").decode("utf-8")
-            raise StudentError(f"{task}: the student code raised {words}")
+            raise StudentError("the student process answered with something that is not an "
+                               "answer", task)
+        if "error" in answer:  # the student's words: cut and made printable before they go on
+            raise StudentError(f"the student code raised {quoted(str(answer['error']))}", task)
         return answer
 
     def _fork(self, request: Path, output, timeout: float):
         """One task through the fork server: (answer bytes, killing signal, timed out)."""
+        self._await_ready()
         result_r, result_w = os.pipe()
         try:
             with open(request, "rb") as request_file:
@@ -234,11 +258,11 @@ class StudentProcess:
             os.close(result_w)
         if not sent:
             os.close(result_r)
-            raise StudentError(self._server_gone())
+            raise self._gone()
         pid_line = self._line(START_TIMEOUT_S)
         if pid_line is None or not pid_line.startswith("pid "):
             os.close(result_r)
-            raise StudentError(self._server_gone())
+            raise self._gone()
         pid = int(pid_line.split()[1])
         status_line = None
         try:
@@ -247,9 +271,30 @@ class StudentProcess:
             self._kill(pid)
             status_line = self._line(5.0)  # the server reaps the child: the call is over
         if status_line is None or not status_line.startswith("status "):
-            raise StudentError(self._server_gone())
+            raise self._gone()
         status = int(status_line.split()[1])
         return data, os.WTERMSIG(status) if os.WIFSIGNALED(status) else None, timed_out
+
+    def _await_ready(self) -> None:
+        """Wait for the fork server's READY, which it says once its imports are done."""
+        if not self.ready:
+            if self._line(START_TIMEOUT_S) != READY.decode().strip():
+                raise self._gone(started=False)
+            self.ready = True
+
+    def _gone(self, started: bool = True) -> StudentStartError:
+        """Why the fork server did not start or stopped answering, in its own last words;
+        from now on every call says so."""
+        try:
+            self.server.wait(EXIT_WAIT_S)
+            words = last_line(_read_available(self.server.stderr)) or (
+                f"it exited with status {self.server.returncode} and printed no error")
+        except subprocess.TimeoutExpired:  # alive but silent: hung in its imports
+            self._kill(self.server.pid, self.server)
+            words = f"it did not say it was ready within {START_TIMEOUT_S:g} s"
+        what = "has gone away" if started else "could not start"
+        self.broken = StudentStartError(f"the student process {what}: {quoted(words)}")
+        return self.broken
 
     def _spawn(self, request: Path, output, timeout: float):
         """One task in a fresh interpreter: (answer bytes, killing signal, timed out)."""
@@ -262,15 +307,27 @@ class StudentProcess:
             request.chmod(0o644)
         proc = self._start(["--once", str(request), str(answer_path)], as_user=True,
                            stdout=output, stderr=subprocess.STDOUT)
+        timed_out = False
         try:
-            proc.wait(timeout)
-            timed_out = False
+            started = _answer_begins(proc, answer_path)  # the imports' time is not the task's
+            if started:
+                proc.wait(timeout)
         except subprocess.TimeoutExpired:
             timed_out = True
         finally:
             self._kill(proc.pid, proc)
-        data = answer_path.read_bytes()[:RESULT_LIMIT_BYTES + 1] if answer_path.exists() else b""
+        if not started:
+            output.seek(max(0, output.seek(0, io.SEEK_END) - 4096))
+            words = last_line(output.read().decode("utf-8", "replace")) or (
+                f"it exited with status {proc.returncode} and printed no error"
+                if proc.returncode is not None else
+                f"it did not say it was ready within {START_TIMEOUT_S:g} s")
+            self.broken = StudentStartError(f"the student process could not start: "
+                                            f"{quoted(words)}")
+            raise self.broken
+        data = answer_path.read_bytes()[:len(READY) + RESULT_LIMIT_BYTES + 1]
         signalled = -proc.returncode if proc.returncode and proc.returncode < 0 else None
+        data = data[len(READY):]
         return (b"" if len(data) > RESULT_LIMIT_BYTES else data), signalled, timed_out
 
     def _line(self, timeout: float) -> str | None:
@@ -278,18 +335,21 @@ class StudentProcess:
         deadline = time.monotonic() + timeout
         while b"\n" not in self.replies:
             left = deadline - time.monotonic()
-            if left <= 0 or not select.select([self.sock], [], [], left)[0]:
+            try:
+                if left <= 0 or not select.select([self.sock], [], [], left)[0]:
+                    return None
+                chunk = self.sock.recv(4096)
+            except OSError:  # reset by a server that died: gone, as much as a closed socket
                 return None
-            chunk = self.sock.recv(4096)
             if not chunk:
                 return None
             self.replies += chunk
         line, self.replies = self.replies.split(b"\n", 1)
-        return line.decode()
+        return line.decode(errors="replace")
 
     def _kill(self, pid: int, proc: subprocess.Popen | None = None) -> None:
         """Kill a task's process group, and under a dedicated user all but the server."""
-        if os.name == "posix":
+        if POSIX:
             try:
                 os.killpg(pid, signal.SIGKILL)
             except (ProcessLookupError, PermissionError):
@@ -301,13 +361,6 @@ class StudentProcess:
         if self.user is not None:
             kill_user(self.user.pw_uid, self.user.pw_gid)
 
-    def _server_gone(self) -> str:
-        self.server.poll()
-        err = self.server.stderr.read().decode(errors="replace")[-1500:] if (
-            self.server.returncode is not None) else ""
-        return ("the student process could not be started or has gone away"
-                + (f":\n{err}" if err else ""))
-
     def close(self) -> None:
         """Stop the server and, under a dedicated user, every process of that user."""
         if self.server is not None:
@@ -317,6 +370,38 @@ class StudentProcess:
             kill_user(self.user.pw_uid, self.user.pw_gid)
         for folder in (self.private, self.home):
             shutil.rmtree(folder, ignore_errors=True)
+
+
+def _answer_begins(proc: subprocess.Popen, answer_path: Path) -> bool:
+    """Wait until a one-task interpreter has written READY to its answer file (its imports
+    are done), or has ended without, or START_TIMEOUT_S has passed; whether it did."""
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while True:
+        ended = proc.poll() is not None
+        try:
+            with open(answer_path, "rb") as f:
+                if f.read(len(READY)) == READY:
+                    return True
+        except OSError:
+            pass
+        if ended or time.monotonic() > deadline:
+            return False
+        time.sleep(0.02)
+
+
+def _read_available(pipe, limit: int = 1 << 16) -> str:
+    """What a dead process left in its pipe, at most `limit` bytes, without waiting for
+    writers that may still hold it open."""
+    if pipe is None:
+        return ""
+    chunks, size = [], 0
+    while size < limit and select.select([pipe], [], [], 0.5)[0]:
+        chunk = os.read(pipe.fileno(), limit - size)
+        if not chunk:
+            break
+        chunks.append(chunk)
+        size += len(chunk)
+    return b"".join(chunks).decode("utf-8", "replace")
 
 
 def _read_until_closed(fd: int, timeout: float) -> tuple[bytes, bool]:
@@ -371,7 +456,7 @@ def student_process() -> StudentProcess:
     global _process
     if _process is None:
         user = os.environ.get("FLAPPY_STUDENT_USER") or None
-        if user and (os.name != "posix" or os.geteuid() != 0):
+        if user and (not POSIX or os.geteuid() != 0):
             user = None  # only root can switch users; a local run keeps the caller's
         mode = os.environ.get("FLAPPY_SANDBOX") or (
             "fork" if sys.platform.startswith("linux") else "spawn")
@@ -394,12 +479,14 @@ def prepare(module: str, timeout: float = CALL_TIMEOUT_S) -> None:
         process.checked.add(module)
         try:
             process.call("preflight", {"module": module}, timeout)
+        except StudentStartError:
+            pass  # the process's own `broken` says why, once for every test of this file
         except StudentError as err:
-            process.broken = f"{module}.py cannot be used: {str(err).split(': ', 1)[1]}"
+            process.broken = StudentError(f"{module}.py cannot be used: {err.reason}")
 
 
 def call(task: str, module: str, timeout: float = CALL_TIMEOUT_S, torch_seed: int = 0,
          **args) -> dict:
-    """Run `task` of provided.harness on the student's `module`; see StudentProcess.call."""
+    """Run `task` of provided.grading.tasks on the student's `module`; see StudentProcess.call."""
     prepare(module, timeout)
     return student_process().call(task, args, timeout, torch_seed)

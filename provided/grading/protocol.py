@@ -1,0 +1,52 @@
+"""What the trusted side and the student process agree on: the limits a student process
+runs under, and the word it says once it has started. Standard library only, because the
+trusted side (tools/sandbox.py) reads it without importing torch: it sets the start limits
+when it starts the student process, and the fork server's children set the output limit.
+"""
+
+from __future__ import annotations
+
+# On the data segment (RLIMIT_DATA: private writable memory), not the address space
+# (RLIMIT_AS). Measured after `import torch, provided.grading.tasks` on Linux: the CPU build
+# of torch 2.13.0 maps 0.65 GB of address space and PyPI's CUDA build 3.2 GB (its libraries),
+# which a 3 GiB RLIMIT_AS cannot even import; their private writable memory is 0.22 GB and
+# 0.78 GB, so this limit leaves a task over 2 GiB on either build and still stops a hog.
+MEMORY_LIMIT_BYTES = 3 << 30
+PROCESS_LIMIT = 64           # processes and threads of a dedicated student user
+OUTPUT_LIMIT_BYTES = 1 << 20  # what one task may print; more gets it killed (SIGXFSZ)
+# Said once the student process's imports are done, before any student code runs (on the
+# fork server's socket, or first in a one-task interpreter's answer file), so that a process
+# that could not start (no torch there, say) is told apart from student code that exits.
+READY = b"flappy student process: ready\n"
+
+
+def start_limits(dedicated_user: bool) -> list[tuple[str, int]]:
+    """The limits the student process starts under, as (resource name, value) pairs.
+
+    Args:
+        dedicated_user: the student code runs as a user of its own; only then does a
+            limit on the user's processes (RLIMIT_NPROC counts all of them) make sense.
+    """
+    limits = [("RLIMIT_DATA", MEMORY_LIMIT_BYTES), ("RLIMIT_CORE", 0)]
+    return limits + ([("RLIMIT_NPROC", PROCESS_LIMIT)] if dedicated_user else [])
+
+
+def apply(limits: list[tuple[str, int]]) -> list[str]:
+    """Set each limit, soft and hard, and skip those the platform refuses.
+
+    macOS refuses RLIMIT_AS and RLIMIT_DATA ("ValueError: current limit exceeds maximum
+    limit", CPython issues 78783 and 84698): a student process there runs without a memory
+    limit rather than not at all, and its grade is the same. POSIX only (`resource`).
+
+    Returns:
+        The names of the limits that were refused.
+    """
+    import resource  # POSIX only: Windows has no resource limits, and never calls this
+
+    refused = []
+    for name, value in limits:
+        try:
+            resource.setrlimit(getattr(resource, name), (value, value))
+        except (AttributeError, ValueError, OSError):
+            refused.append(name)
+    return refused

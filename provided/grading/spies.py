@@ -1,0 +1,135 @@
+"""Spies and stand-ins for the autograder's tasks. Whatever a spy observes is also written
+into what it does (the chunk position into the executed action, say), so that the trusted
+side can confirm it by replaying.
+
+The trusted tests import these too, to compute what a spy must have done.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from env.flappy import FlappyBirdEnv
+from provided.chunks import ACTION_CHUNK
+from provided.policy import ChunkPolicy
+
+RAMP = 1e-4  # chunk position k adds k * RAMP to the action, so executed actions show k
+
+
+class ScriptedPolicy(ChunkPolicy):
+    """Aims at obs[gap_index] for the whole chunk, plus the ramp. With a float32 state on
+    `device` it answers as scripted; with anything else it aims at 0.05, which shows in the
+    executed actions."""
+
+    def __init__(self, gap_index: int = 2, device: str = "cpu", chunk: int = ACTION_CHUNK):
+        super().__init__()
+        self.gap_index, self.device, self.chunk = gap_index, device, chunk
+
+    def predict(self, states):
+        ramp = torch.arange(self.chunk, dtype=torch.float32) * RAMP
+        ok = states.device.type == self.device and states.dtype == torch.float32
+        if not ok or states.device.type == "meta":  # a meta tensor has no values to read
+            aim = torch.full((len(states), 1), 0.5 if ok else 0.05)
+        else:
+            aim = states[:, self.gap_index:self.gap_index + 1].cpu()
+        return (aim + ramp).clamp(0, 1).to(states.device if states.device.type != "meta" else "cpu")
+
+    def forward(self, states):
+        return self.predict(states)
+
+    def get_action_chunk(self, state_tensor):
+        return self.predict(state_tensor.reshape(1, -1))[0].numpy()
+
+
+class SpyEnv(gym.Wrapper):
+    """Logs every reset seed and every executed action. With reuse_buffer it returns one
+    array object for every observation, as some simulators do; with max_steps it truncates
+    every episode after that many steps."""
+
+    def __init__(self, inner, log: dict, reuse_buffer: bool = False, max_steps: int | None = None):
+        super().__init__(inner)
+        self.log, self.reuse_buffer, self.max_steps = log, reuse_buffer, max_steps
+        self.buffer = np.zeros(4, np.float32)
+        self.steps = 0
+
+    def _out(self, obs):
+        if self.reuse_buffer:
+            self.buffer[:] = obs
+            return self.buffer
+        return obs
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.log["seeds"].append(-1 if seed is None else int(seed))
+        self.log["episodes"].append([])
+        self.steps = 0
+        return self._out(obs), info
+
+    def step(self, action):
+        self.log["episodes"][-1].append(float(np.asarray(action).reshape(())))
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.steps += 1
+        truncated = truncated or (self.max_steps is not None and self.steps >= self.max_steps)
+        return self._out(obs), reward, terminated, truncated, info
+
+
+def new_log() -> dict:
+    return {"seeds": [], "episodes": [], "envs": []}
+
+
+def spy_env_factory(log: dict, reuse_buffer: bool = False, max_steps: int | None = None):
+    """A stand-in for `dagger.FlappyBirdEnv` that makes spied envs."""
+    def make(difficulty="hard", pipe_speed=None, **kwargs):
+        kwargs = kwargs if pipe_speed is None else {**kwargs, "pipe_speed": pipe_speed}
+        log["envs"].append(str(difficulty))
+        return SpyEnv(FlappyBirdEnv(difficulty, **kwargs), log, reuse_buffer, max_steps)
+    return make
+
+
+def log_arrays(log: dict) -> dict:
+    return {"seeds": np.array(log["seeds"], np.int64),
+            "lengths": np.array([len(e) for e in log["episodes"]], np.int64),
+            "executed": np.array([a for e in log["episodes"] for a in e], np.float64),
+            "envs": np.array(log["envs"] or [""])}
+
+
+class LinearPolicy(torch.nn.Module):
+    """states (B, 4) @ weight (4, T) + bias (T,): a policy whose gradient the test knows."""
+
+    def __init__(self, weight, bias):
+        super().__init__()
+        self.weight = torch.nn.Parameter(tensor(weight))
+        self.bias = torch.nn.Parameter(tensor(bias))
+
+    def forward(self, states):
+        return states @ self.weight + self.bias
+
+    def predict(self, states):
+        return self(states)
+
+
+class SpyVelocity(torch.nn.Module):
+    """Velocity `velocity` + `offset` (a learnable parameter) everywhere; logs its inputs."""
+
+    def __init__(self, velocity: float, action_chunk: int = ACTION_CHUNK):
+        super().__init__()
+        self.velocity, self.action_chunk = velocity, action_chunk
+        self.offset = torch.nn.Parameter(torch.tensor(0.0))
+        self.calls = []
+
+    def forward(self, x_t, t, states):
+        # copies: the caller may update x in place (x += dt * v) after this call
+        self.calls.append((x_t.detach().clone(), t.detach().clone(), states.detach().clone()))
+        return torch.zeros_like(x_t) + self.velocity + self.offset.to(x_t.device)
+
+
+def stand_in_loss(policy, states, action_chunks):
+    """Problem 3 trains with this instead of Problem 1's bc_loss, so that P3 is graded on
+    its own. A smooth L1 (Huber) loss: it trains a BCPolicy, and it is not P1's answer."""
+    return torch.nn.functional.smooth_l1_loss(policy(states), action_chunks, beta=0.1)
+
+
+def tensor(values) -> torch.Tensor:
+    return torch.tensor(np.asarray(values, np.float32))

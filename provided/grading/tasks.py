@@ -1,0 +1,257 @@
+"""The autograder's tasks: each calls one student function with spies and returns arrays.
+
+A task runs in the student process (provided/grading/server.py). The trusted side
+(tools/sandbox.py) asks for it by name with JSON arguments and gets back the dict of arrays
+as an .npz, or the student code's error in words. Nothing here decides a grade.
+"""
+
+from __future__ import annotations
+
+import io
+import traceback
+
+import numpy as np
+import torch
+
+import env  # noqa: F401  (preloaded for every task; registers the env)
+import expert  # noqa: F401
+import provided.evaluation  # noqa: F401  (preloaded for every task, with what they import)
+import provided.training  # noqa: F401
+from env.flappy import FlappyBirdEnv
+from provided.chunks import ACTION_CHUNK
+from provided.grading.spies import (LinearPolicy, ScriptedPolicy, SpyEnv, SpyVelocity,
+                                    log_arrays, new_log, spy_env_factory, stand_in_loss,
+                                    tensor)
+from provided.patching import patched
+
+TASKS = {}
+LEARNER_GAP = 2  # run_dagger's learner, in its rollouts, aims at this observation entry
+
+
+def task(fn):
+    """Register a task under its function's name."""
+    TASKS[fn.__name__] = fn
+    return fn
+
+
+def as_float_array(values, name: str) -> np.ndarray:
+    """Student output as float64 for the trip home (float32 values survive exactly)."""
+    try:
+        return np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"{name} is not a list of numbers or arrays of one shape ({err})")
+
+
+@task
+def preflight(module: str):
+    """Import the student's file, so that a broken one is found once."""
+    __import__(module)
+    return {"ok": np.array(True)}
+
+
+# ---------------------------------------------------------------------------------------
+# Problem 3 (dagger.py)
+# ---------------------------------------------------------------------------------------
+def _labeller_class(dagger, kind: str):
+    """What `dagger.DeterministicExpert` is replaced with for a task."""
+    student_class = dagger.DeterministicExpert
+    if kind == "constant":  # labels that show they came from this name
+        class Constant(student_class):
+            def act(self, obs):
+                return 0.123
+        return Constant
+    if kind == "stale":  # made dirty before the episode: reset() must clean it
+        def stale(*args, **kwargs):
+            labeller = student_class(*args, **kwargs)
+            labeller.act(np.array([0.9, 0.72, 0.28, 0.01], np.float32))
+            labeller.act(np.array([0.9, 0.95, 0.95, 0.01], np.float32))
+            return labeller
+        return stale
+    return student_class
+
+
+@task
+def rollout_episode(difficulty: str, seed: int, gap_index: int = 2, reuse_buffer: bool = False,
+                    labeller: str = "student"):
+    import dagger
+
+    log = new_log()
+    with patched(dagger, DeterministicExpert=_labeller_class(dagger, labeller)):
+        env = SpyEnv(FlappyBirdEnv(difficulty), log, reuse_buffer)
+        states, labels = dagger.rollout_episode(env, ScriptedPolicy(gap_index), seed,
+                                                ACTION_CHUNK, "cpu")
+    kinds = [f"{type(s).__name__} {getattr(s, 'dtype', '')} {getattr(s, 'shape', '')}"
+             for s in states]
+    return {"states": as_float_array(states, "ep_states"),
+            "labels": as_float_array(labels, "ep_expert_actions"),
+            "state_kinds": np.array(kinds or [""]), **log_arrays(log)}
+
+
+@task
+def rollout_and_relabel(difficulty: str, num_episodes: int, seed: int,
+                        action_chunk: int = ACTION_CHUNK, gap_index: int = 2,
+                        max_steps: int | None = None, labeller: str = "student",
+                        device: str = "cpu"):
+    import dagger
+
+    log = new_log()
+    with patched(dagger, FlappyBirdEnv=spy_env_factory(log, max_steps=max_steps),
+                 DeterministicExpert=_labeller_class(dagger, labeller)):
+        states, actions = dagger.rollout_and_relabel(
+            ScriptedPolicy(gap_index, device, action_chunk), difficulty, num_episodes,
+            0.005, seed, action_chunk, device)
+    return {"states": as_float_array(states, "new_states"),
+            "actions": as_float_array(actions, "new_actions"), **log_arrays(log)}
+
+
+@task
+def deterministic_expert(states: list, smoothing: float | None = None):
+    import dagger
+
+    labeller = (dagger.DeterministicExpert() if smoothing is None
+                else dagger.DeterministicExpert(smoothing=smoothing))
+    labels = [labeller.act(np.asarray(s, np.float32)) for s in states]
+    return {"labels": as_float_array(labels, "act's return values"),
+            "all_floats": np.array(all(type(x) is float for x in labels))}
+
+
+@task
+def run_dagger(rounds: int = 3):
+    import bc
+    import dagger
+
+    log = new_log()
+    collected = []
+    real_relabel = dagger.rollout_and_relabel
+
+    def spy_relabel(policy, *args, **kwargs):
+        # The learner handed over flies as the scripted spy does, so that the replay can
+        # confirm that rollout_and_relabel played the policy it was given.
+        new_states, new_actions = real_relabel(ScriptedPolicy(LEARNER_GAP), *args, **kwargs)
+        collected.append((as_float_array(new_states, "new_states").reshape(-1, 4),
+                          as_float_array(new_actions, "new_actions").reshape(-1, ACTION_CHUNK)))
+        return new_states, new_actions
+
+    with patched(bc, bc_loss=stand_in_loss), \
+            patched(dagger, FlappyBirdEnv=spy_env_factory(log), rollout_and_relabel=spy_relabel):
+        rows = dagger.run_dagger("hard", rounds=rounds, demo_episodes=1, episodes_per_round=1,
+                                 eval_episodes=2, steps=2, steps_per_round=2)
+    empty = (np.zeros((0, 4)), np.zeros((0, ACTION_CHUNK)))
+    return {"rounds": np.array([r["round"] for r in rows], np.int64),
+            "n_samples": np.array([r["n_samples"] for r in rows], np.int64),
+            "states": np.concatenate([c[0] for c in collected] or [empty[0]]),
+            "actions": np.concatenate([c[1] for c in collected] or [empty[1]]),
+            **log_arrays(log)}
+
+
+# ---------------------------------------------------------------------------------------
+# Problem 1 (bc.py)
+# ---------------------------------------------------------------------------------------
+@task
+def bc_loss(cases: list):
+    """Each case: {"weight", "bias", "states", "targets"}. Returns each loss and its
+    gradients with respect to the linear policy's weight and bias."""
+    import bc
+
+    losses, dims, graphs, weight_grads, bias_grads = [], [], [], [], []
+    for case in cases:
+        policy = LinearPolicy(case["weight"], case["bias"])
+        loss = bc.bc_loss(policy, tensor(case["states"]), tensor(case["targets"]))
+        loss = torch.as_tensor(loss)
+        dims.append(loss.dim())
+        graphs.append(bool(loss.requires_grad))
+        if loss.requires_grad and loss.dim() == 0:
+            loss.backward()
+        grad = policy.weight.grad
+        weight_grads.append(np.zeros((4, policy.bias.shape[0])) if grad is None else grad.numpy())
+        grad = policy.bias.grad
+        bias_grads.append(np.zeros(policy.bias.shape[0]) if grad is None else grad.numpy())
+        losses.append(float(loss.detach().reshape(-1)[0]) if loss.numel() else float("nan"))
+    return {"losses": np.array(losses), "dims": np.array(dims), "graphs": np.array(graphs),
+            "weight_grads": np.array(weight_grads, np.float64),
+            "bias_grads": np.array(bias_grads, np.float64)}
+
+
+# ---------------------------------------------------------------------------------------
+# Problem 2 (flow.py)
+# ---------------------------------------------------------------------------------------
+def _calls(spy) -> dict:
+    """The spy's log as arrays: x_t (K, B, T), t (K, B), states (K, B, 4), and devices."""
+    on_cpu = all(x.device.type == "cpu" for call in spy.calls for x in call)
+    if not spy.calls or not on_cpu:
+        return {"calls": np.array(len(spy.calls)),
+                "devices": np.array([f"{x.device.type}" for call in spy.calls for x in call[:2]]
+                                    or [""])}
+    try:
+        return {"calls": np.array(len(spy.calls)),
+                "x_t": np.stack([c[0].detach().double().numpy() for c in spy.calls]),
+                "t": np.stack([c[1].detach().double().reshape(-1).numpy() for c in spy.calls]),
+                "states": np.stack([c[2].detach().double().numpy() for c in spy.calls]),
+                "t_shapes": np.array([list(c[1].shape) == [len(c[2])] for c in spy.calls])}
+    except (RuntimeError, ValueError) as err:
+        raise TypeError(f"the model was called with tensors of unexpected shapes ({err})")
+
+
+@task
+def flow_loss(seed: int, rows: int, velocity: float = 0.3, calls: int = 1, device: str = "cpu"):
+    """`calls` losses on seeded random states and actions, with one spy."""
+    import flow
+
+    generator = torch.Generator().manual_seed(seed)
+    states = torch.rand(rows, 4, generator=generator)
+    actions = torch.rand(rows, ACTION_CHUNK, generator=generator)
+    spy = SpyVelocity(velocity)
+    losses, graphs, grads = [], [], []
+    for _ in range(calls):
+        spy.zero_grad()
+        loss = flow.flow_matching_loss(spy, states.to(device), actions.to(device))
+        graphs.append(bool(loss.requires_grad))
+        if loss.requires_grad and loss.dim() == 0 and device == "cpu":
+            loss.backward()
+        grads.append(0.0 if spy.offset.grad is None else float(spy.offset.grad))
+        losses.append(float(loss.detach().reshape(-1)[0]) if device == "cpu" else float("nan"))
+        dims = loss.dim()
+    return {"losses": np.array(losses), "graphs": np.array(graphs), "grads": np.array(grads),
+            "dim": np.array(dims), "actions": actions.double().numpy(), **_calls(spy)}
+
+
+@task
+def euler(seed: int, rows: int, num_steps: int, velocity: float, action_chunk: int = ACTION_CHUNK,
+          calls: int = 1, device: str = "cpu", through_policy: bool = False):
+    """`calls` samples of a constant velocity field, directly or via get_action_chunk."""
+    import flow
+
+    states = torch.rand(rows, 4, generator=torch.Generator().manual_seed(seed)).to(device)
+    spy = SpyVelocity(velocity, action_chunk)
+    outs = []
+    for _ in range(calls):
+        if through_policy:  # the path the policies take: ChunkPolicy.get_action_chunk
+            class SpiedPolicy(flow.FlowMatchingPolicy):
+                def forward(self, x_t, t, states):  # the U-Net replaced by the spy
+                    return spy(x_t, t, states)
+
+            sampler = SpiedPolicy(action_chunk=action_chunk, num_steps=num_steps)
+            out = sampler.get_action_chunk(states[:1])
+            outs.append(f"{type(out).__name__} {getattr(out, 'shape', '')}")
+            out = torch.as_tensor(out)[None]
+        else:
+            out = flow.euler_sample(spy, states, num_steps)
+            outs.append(f"{type(out).__name__} {tuple(getattr(out, 'shape', ()))} "
+                        f"{getattr(getattr(out, 'device', None), 'type', '')}")
+    result = {"kinds": np.array(outs), **_calls(spy)}
+    if device == "cpu":
+        result["out"] = torch.as_tensor(out).detach().double().numpy()
+    return result
+
+
+def answer(request: dict) -> bytes:
+    """Run one request {"task", "args", "torch_seed"}; the answer as .npz bytes."""
+    try:
+        torch.manual_seed(request.get("torch_seed", 0))
+        data = TASKS[request["task"]](**request["args"])
+    except BaseException as err:  # everything the student's code raises goes home as words
+        lines = traceback.format_exception_only(type(err), err)
+        data = {"error": np.array("".join(lines).strip()[-2000:])}
+    buffer = io.BytesIO()
+    np.savez(buffer, **data)
+    return buffer.getvalue()
