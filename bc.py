@@ -16,6 +16,7 @@ from torch import nn
 
 from provided.chunks import ACTION_CHUNK
 from provided.policy import ChunkPolicy
+from provided.settings import BC
 from provided.training import fit
 
 
@@ -49,6 +50,9 @@ class BCPolicy(ChunkPolicy):
 def bc_loss(policy: BCPolicy, states: torch.Tensor, action_chunks: torch.Tensor) -> torch.Tensor:
     """Mean squared error between the policy's chunks and the expert's.
 
+    To do: return the mean squared error between policy(states) and action_chunks,
+    averaged over all B * T entries.
+
     Args:
         policy: maps float32 (B, 4) states to float32 (B, T) chunks, T = action_chunk.
         states: float32 (B, 4).
@@ -65,25 +69,26 @@ def bc_loss(policy: BCPolicy, states: torch.Tensor, action_chunks: torch.Tensor)
     # END SOLUTION
 
 
-def make_optimizer(policy: BCPolicy, lr: float = 3e-3) -> torch.optim.Optimizer:
+def make_optimizer(policy: BCPolicy, lr: float = BC.lr) -> torch.optim.Optimizer:
     """The Adam optimiser `train_bc` uses (and a resumed DAgger run restores)."""
     # fused: one kernel for all parameters, ~10% faster per step for this small MLP on CPU
     return torch.optim.Adam(policy.parameters(), lr=lr, fused=True)
 
 
-def train_bc(policy: BCPolicy, states: np.ndarray, actions: np.ndarray, steps: int = 1500,
-             batch_size: int = 256, lr: float = 3e-3, device: str | torch.device = "cpu",
+def train_bc(policy: BCPolicy, states: np.ndarray, actions: np.ndarray, steps: int = BC.steps,
+             batch_size: int = BC.batch_size, lr: float = BC.lr, device: str | torch.device = "cpu",
              seed: int = 0, optimizer: torch.optim.Optimizer | None = None,
              progress: bool = False) -> torch.optim.Optimizer:
     """Train `policy` in place on (state, chunk) pairs with `bc_loss` and Adam.
 
     The learning rate decays from `lr` to 0 along a cosine over the `steps` (training.fit).
+    The defaults live in provided/settings.py (`BC`), with the other methods'.
 
     Args:
         policy: the BCPolicy to train (already on `device`).
         states: float32 (N, 4).
         actions: float32 (N, action_chunk).
-        steps: optimiser steps (1500 steps of 256 are about 8 passes over 50 episodes).
+        steps: optimiser steps.
         batch_size: minibatch size.
         lr: initial Adam learning rate.
         device: where to train.

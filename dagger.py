@@ -26,8 +26,9 @@ from bc import BCPolicy, train_bc
 from env.flappy import DEFAULT_PIPE_SPEED, FlappyBirdEnv
 from expert import GapTrackingExpert, collect_expert_data
 from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS, stack_pairs, window_chunks
-from provided.evaluation import evaluate_policy
+from provided.evaluation import evaluate_policy, result_row
 from provided.seeds import demo_seed, eval_seeds, rollout_seed
+from provided.settings import DAGGER
 
 __all__ = ["EXECUTE_STEPS", "DeterministicExpert", "rollout_episode", "rollout_and_relabel",
            "run_dagger"]
@@ -43,6 +44,9 @@ class DeterministicExpert(GapTrackingExpert):
 
     def act(self, obs) -> float:
         """Target height for observation `obs` (float32 (4,)), a float in [0, 1].
+
+        To do: once committed, set raw_target to the centre of the upper gap, gap 1, as a
+        float.
 
         Far from the pipe (not committed) the raw target is the midpoint between the gaps,
         exactly as `Expert` does. Once committed, set `raw_target` to the centre of the
@@ -62,6 +66,10 @@ class DeterministicExpert(GapTrackingExpert):
 @torch.no_grad()
 def rollout_episode(env, policy, seed, action_chunk=ACTION_CHUNK, device="cpu"):
     """Play one episode with `policy` and record what a DeterministicExpert would have done.
+
+    To do: reset the expert and the env, then until the episode ends execute the policy's
+    chunk (re-queried every EXECUTE_STEPS steps) and store a copy of each observation with
+    the expert's action for it.
 
     Make a `DeterministicExpert()` and `reset()` it (it remembers the last pipe and its
     smoothed target), then reset the env with `env.reset(seed=seed)`. Receding horizon: at
@@ -114,6 +122,9 @@ def rollout_and_relabel(policy, difficulty, num_episodes, pipe_speed=DEFAULT_PIP
                         seed=0, action_chunk=ACTION_CHUNK, device="cpu"):
     """Collect DAgger data: the policy's visited states, labelled by a DeterministicExpert.
 
+    To do: play num_episodes episodes with rollout_episode on env seeds seed + ep, cut each
+    into pairs with window_chunks, and append them to new_states and new_actions.
+
     The given lines make the env. Play episode ep = 0, ..., num_episodes - 1 with
     `rollout_episode` in that env on env seed `seed + ep`, then window each episode
     exactly like the expert demonstrations (`provided.chunks.window_chunks`): pair i is
@@ -138,7 +149,8 @@ def rollout_and_relabel(policy, difficulty, num_episodes, pipe_speed=DEFAULT_PIP
     """
     policy.eval()
     env = FlappyBirdEnv(difficulty=difficulty, pipe_speed=pipe_speed)
-    det_expert = DeterministicExpert()  # as the study guide prints it; rollout_episode makes its own
+    det_expert = DeterministicExpert()  # unused: the study guide prints this line, but
+    # rollout_episode makes its own expert for every episode; do not pass this one on
     new_states, new_actions = [], []
     # BEGIN SOLUTION
     for ep in range(num_episodes):
@@ -151,12 +163,13 @@ def rollout_and_relabel(policy, difficulty, num_episodes, pipe_speed=DEFAULT_PIP
     return new_states, new_actions
 
 
-def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 20,
-               episodes_per_round: int = 20, eval_episodes: int = 100,
-               pipe_speed: float = DEFAULT_PIPE_SPEED, seed: int = 0,
-               device: str | torch.device = "cpu", steps: int = 1000,
-               steps_per_round: int = 300, batch_size: int = 256, lr: float = 3e-3,
-               lr_per_round: float = 1.5e-3) -> list[dict]:
+def run_dagger(difficulty: str = "hard", rounds: int = DAGGER.rounds,
+               demo_episodes: int = DAGGER.demo_episodes,
+               episodes_per_round: int = DAGGER.episodes_per_round,
+               eval_episodes: int = DAGGER.eval_episodes, pipe_speed: float = DEFAULT_PIPE_SPEED,
+               seed: int = 0, device: str | torch.device = "cpu", steps: int = DAGGER.steps,
+               steps_per_round: int = DAGGER.steps_per_round, batch_size: int = DAGGER.batch_size,
+               lr: float = DAGGER.lr, lr_per_round: float = DAGGER.lr_per_round) -> list[dict]:
     """DAgger (provided, read-only): evaluate, collect, aggregate, retrain.
 
     Round 1 is plain BC on expert demonstrations. Every round evaluates the current policy
@@ -171,16 +184,17 @@ def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 2
     every round equally cheap as the aggregate grows, and each round's learning rate decays
     from `lr_per_round` to 0 again, so every evaluated policy is a settled one. That rate is
     half round 1's: the aggregate changes little from round to round, and a restart at the
-    full rate sometimes undid a round's gain (one seed fell from 1000 to 918).
-    Few demonstrations (20) and as many rollouts per round let the relabelled, unimodal
-    data outweigh the multimodal demonstrations quickly.
+    full rate sometimes undid a round's gain. Few demonstrations and as many rollouts per
+    round let the relabelled, unimodal data outweigh the multimodal demonstrations quickly.
+    The defaults, and why they are what they are, live in provided/settings.py (`DAGGER`).
 
-    `python main.py --method dagger` runs this same loop through provided/dagger_runs.py,
-    which adds checkpoints, --resume and the ablations (a test checks they agree).
+    `python main.py --method dagger` runs this same loop through
+    provided/runs/dagger_variants.py, which adds checkpoints, --resume and the ablations (a
+    test checks they agree).
 
     Args:
         difficulty, pipe_speed: the env, "easy" or "hard". (main.py runs --env drift, whose
-            action is a speed, through provided/dagger_runs.py, which makes
+            action is a speed, through provided/runs/dagger_variants.py, which makes
             DeterministicExpert() build experts that command speeds.)
         rounds: number of evaluated policies (round 1 = plain BC).
         demo_episodes: expert demonstrations for round 1.
@@ -205,8 +219,7 @@ def run_dagger(difficulty: str = "hard", rounds: int = 5, demo_episodes: int = 2
     for dagger_round in range(1, rounds + 1):
         result = evaluate_policy(policy, difficulty, eval_seeds(seed, eval_episodes),
                                  pipe_speed, device)
-        rows.append({"round": dagger_round, "mean": result["mean"], "std": result["std"],
-                     "n_episodes": result["n_episodes"], "n_samples": len(states)})
+        rows.append(result_row(dagger_round, result, len(states)))
         if dagger_round == rounds:
             break
         new_states, new_actions = rollout_and_relabel(

@@ -24,10 +24,12 @@ from torch import nn
 
 from provided.chunks import ACTION_CHUNK
 from provided.policy import ChunkPolicy
+from provided.settings import FLOW
 from provided.training import fit
 
 TIME_EMBED_SCALE = 100.0  # flow time t in [0, 1] is embedded as t * 100, as diffusion steps
 STATE_OCTAVES = 6         # the state enters as Fourier features at frequencies pi * 2^0..2^5
+EULER_STEPS = 20          # Euler steps per sampled chunk (model calls per policy query)
 
 
 def to_flow_space(actions: torch.Tensor) -> torch.Tensor:
@@ -168,7 +170,7 @@ class FlowMatchingPolicy(ChunkPolicy):
     """
 
     def __init__(self, state_dim: int = 4, action_chunk: int = ACTION_CHUNK, down_dims=(32, 64),
-                 num_steps: int = 20):
+                 num_steps: int = EULER_STEPS):
         super().__init__()
         self.state_dim = state_dim
         self.action_chunk = action_chunk
@@ -185,6 +187,10 @@ class FlowMatchingPolicy(ChunkPolicy):
 def flow_matching_loss(model: FlowMatchingPolicy, states: torch.Tensor,
                        action_chunks: torch.Tensor) -> torch.Tensor:
     """Conditional flow-matching loss on a minibatch (rectified-flow / linear path).
+
+    To do: draw x0 ~ N(0, I) and t ~ U[0, 1] per row, form x_t between x0 and
+    x1 = to_flow_space(action_chunks), and return the mean squared error between
+    model(x_t, t, states) and the velocity x1 - x0.
 
     For each row: x1 = to_flow_space(action_chunks) (actions in [-1, 1]),
     x0 ~ N(0, I) with x1's shape, t ~ U[0, 1] (one per row, shape (B,)),
@@ -212,8 +218,12 @@ def flow_matching_loss(model: FlowMatchingPolicy, states: torch.Tensor,
 
 
 @torch.inference_mode()
-def euler_sample(model: FlowMatchingPolicy, states: torch.Tensor, num_steps: int = 20) -> torch.Tensor:
+def euler_sample(model: FlowMatchingPolicy, states: torch.Tensor,
+                 num_steps: int = EULER_STEPS) -> torch.Tensor:
     """Sample action chunks by integrating the velocity field from noise (t=0) to data (t=1).
+
+    To do: start from x ~ N(0, I), take num_steps Euler steps along the model's velocity
+    from t = 0 towards t = 1, and return from_flow_space(x) clamped to [0, 1].
 
     Start from x ~ N(0, I) of shape (B, model.action_chunk); with dt = 1 / num_steps, for
     i = 0, ..., num_steps - 1 set t = i * dt (a (B,) tensor) and x = x + dt * model(x, t,
@@ -240,7 +250,7 @@ def euler_sample(model: FlowMatchingPolicy, states: torch.Tensor, num_steps: int
 
 
 def train_flow(policy: FlowMatchingPolicy, states: np.ndarray, actions: np.ndarray,
-               steps: int = 1100, batch_size: int = 256, lr: float = 2e-3,
+               steps: int = FLOW.steps, batch_size: int = FLOW.batch_size, lr: float = FLOW.lr,
                device: str | torch.device = "cpu", seed: int = 0, progress: bool = False) -> None:
     """Train `policy` in place with `flow_matching_loss`, Adam and a cosine learning rate.
 
@@ -248,7 +258,7 @@ def train_flow(policy: FlowMatchingPolicy, states: np.ndarray, actions: np.ndarr
         policy: the FlowMatchingPolicy to train (already on `device`).
         states: float32 (N, 4).
         actions: float32 (N, action_chunk).
-        steps: optimiser steps (1100 steps of 256 are about 3 passes over 100 episodes).
+        steps: optimiser steps (the defaults live in provided/settings.py, `FLOW`).
         batch_size: minibatch size.
         lr: initial Adam learning rate, decayed to 0 along a cosine (training.fit).
         device: where to train.

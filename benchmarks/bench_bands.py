@@ -56,7 +56,7 @@ def child(isa: str, names: list[str]) -> None:
     """Run the chosen runs here (MKL already started with this process's code path)."""
     import torch
 
-    from provided.methods import run_method
+    from provided.runs.methods import run_method
     from provided.settings import settings_for
     from provided.seeds import seed_everything
 

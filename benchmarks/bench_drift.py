@@ -19,7 +19,7 @@ from benchmarks.bench_env import episode_lengths
 from dagger import DeterministicExpert
 from env.flappy import DEFAULT_PIPE_SPEED
 from expert import Expert
-from provided.methods import run_method
+from provided.runs.methods import run_method
 from provided.settings import METHODS, settings_for
 from provided.seeds import seed_everything
 

@@ -17,7 +17,7 @@ from env.flappy import DEFAULT_PIPE_SPEED, FlappyBirdEnv
 from provided.evaluation import rollout_batch
 from expert import collect_expert_data
 from flow import FlowMatchingPolicy, train_flow
-from provided.methods import run_method
+from provided.runs.methods import run_method
 from provided.settings import settings_for
 from provided.seeds import seed_everything
 

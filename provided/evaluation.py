@@ -74,3 +74,19 @@ def evaluate_policy(policy: ChunkPolicy, difficulty: str, seeds, pipe_speed: flo
     lengths = rollout_batch(policy, difficulty, seeds, pipe_speed, device, progress=progress)
     return {"mean": float(lengths.mean()), "std": float(lengths.std()),
             "n_episodes": int(len(lengths)), "lengths": lengths}
+
+
+def result_row(dagger_round: int, result: dict, n_samples: int) -> dict:
+    """One evaluation as a row of the results file (provided/runs/results.py adds the seed
+    and the interval).
+
+    Args:
+        dagger_round: 1 for BC and flow; the DAgger round otherwise.
+        result: what `evaluate_policy` returned.
+        n_samples: the (state, chunk) pairs the evaluated policy was trained on.
+
+    Returns:
+        {"round", "mean", "std", "n_episodes", "n_samples"}.
+    """
+    return {"round": dagger_round, "mean": result["mean"], "std": result["std"],
+            "n_episodes": result["n_episodes"], "n_samples": n_samples}

@@ -1,21 +1,75 @@
-"""The methods, the ablations and their default settings, without importing torch.
+"""Every default setting of the methods, the ablations and their evaluation: their one home.
 
-`python main.py --help` lists every default, so this module must load in a blink: it reads
-the defaults from the training functions' own signatures (`bc.train_bc`, `flow.train_flow`,
-`dagger.run_dagger`) by parsing their source instead of importing them, so each default
-keeps one home, the signature.
+Torch-free, so that `python main.py --help`, which lists them, answers at once. The student
+files' signatures take their defaults from here (`steps: int = BC.steps`), and main.py's
+options override them per run. Each method's settings are a frozen dataclass; a run's
+settings are `settings_for(method, overrides, difficulty)` as a plain dict, the form the
+results files and checkpoints record.
 """
 
 from __future__ import annotations
 
-import ast
-import functools
+import dataclasses
 import json
-from pathlib import Path
+from dataclasses import dataclass
 
-ROOT = Path(__file__).resolve().parent.parent
+EVAL_EPISODES = 100  # held-out evaluation episodes per evaluated policy, in every method
+BETA_SCHEDULES = ("none", "linear", "exponential")  # how beta changes (provided/runs/mixing.py)
 
-# What each DAgger-style method changes in provided.dagger_runs.run_dagger_variant.
+
+@dataclass(frozen=True)
+class BCSettings:
+    """BC regression (bc_reg) and BC on the deterministic expert (bc_det)."""
+
+    demo_episodes: int = 50   # expert demonstrations
+    steps: int = 1500         # optimiser steps: about 8 passes over 50 episodes
+    batch_size: int = 256
+    lr: float = 3e-3          # Adam's first learning rate, decayed to 0 along a cosine
+    eval_episodes: int = EVAL_EPISODES
+
+
+@dataclass(frozen=True)
+class FlowSettings:
+    """Flow matching (bc_flow)."""
+
+    demo_episodes: int = 100  # the flow needs more data than the MLP to place both modes
+    steps: int = 1100         # about 3 passes over 100 episodes
+    batch_size: int = 256
+    lr: float = 2e-3
+    eval_episodes: int = EVAL_EPISODES
+
+
+@dataclass(frozen=True)
+class DaggerSettings:
+    """DAgger and its ablations (dagger, dagger_stochastic, dagger_noagg, beta mixtures)."""
+
+    rounds: int = 5               # evaluated policies; round 1 is BC on the demonstrations
+    demo_episodes: int = 20       # few, so that the relabelled data outweighs them quickly
+    episodes_per_round: int = 20  # policy rollouts relabelled per round
+    steps: int = 1000             # optimiser steps of round 1
+    steps_per_round: int = 300    # optimiser steps after each aggregation (a warm start)
+    batch_size: int = 256
+    lr: float = 3e-3              # round 1's learning rate
+    # Each retraining restarts its cosine at half round 1's rate: the aggregate changes
+    # little from round to round, and the full rate sometimes undid a round's gain (one
+    # seed fell from 1000 to 918 on SSE4_2; benchmarks/README.md).
+    lr_per_round: float = 1.5e-3
+    beta: float = 0.0             # probability that the expert drives a rollout step
+    beta_schedule: str = "none"   # how beta changes over the rounds (provided/runs/mixing.py)
+    eval_episodes: int = EVAL_EPISODES
+
+
+BC = BCSettings()
+FLOW = FlowSettings()
+DAGGER = DaggerSettings()
+# Drift mode's learner errors grow (its action is a speed in unstable air), and DAgger needs
+# more rollouts, more steps and the full rate per round to teach the pull back from every
+# state it strays to: with hard's settings it reached 525 at round 5 on seeds 0-4, with
+# these at half the rate per round 836 (benchmarks/bench_drift.py).
+DAGGER_DRIFT = dataclasses.replace(DAGGER, demo_episodes=50, episodes_per_round=40,
+                                   steps=2000, steps_per_round=700, lr_per_round=3e-3)
+
+# What each DAgger-style method changes in provided.runs.dagger_variants.run_dagger_variant.
 DAGGER_VARIANTS = {
     "dagger": {},
     "dagger_stochastic": {"labeller": "stochastic"},  # relabel with the multimodal Expert
@@ -27,79 +81,21 @@ METHODS = (*BASELINES, "bc_det", "dagger_stochastic", "dagger_noagg")
 ABLATIONS = [(method, {}) for method in METHODS] + [("dagger", {"beta": 0.5, "beta_schedule": "linear"})]
 
 
-class SettingsError(Exception):
-    """A file that holds defaults cannot be read; the message names it."""
-
-
-def signature_defaults(file: str, function: str, *names: str) -> dict:
-    """The literal defaults of `names` in the signature of top-level `function` of `file`.
-
-    Args:
-        file: path relative to the project root ("bc.py").
-
-    Raises:
-        SettingsError: the file does not parse, or lacks the function or a default.
-    """
-    path = ROOT / file
-    try:
-        tree = ast.parse(path.read_text(encoding="utf-8"), file)
-    except (OSError, SyntaxError) as err:
-        line = f" (line {err.lineno})" if isinstance(err, SyntaxError) else ""
-        raise SettingsError(f"cannot read the defaults of {function} from {file}{line}: "
-                            f"{getattr(err, 'msg', err)}; fix that file first")
-    for node in tree.body:
-        if isinstance(node, ast.FunctionDef) and node.name == function:
-            args = node.args.args + node.args.kwonlyargs
-            values = ([None] * (len(node.args.args) - len(node.args.defaults))
-                      + node.args.defaults + node.args.kw_defaults)
-            found = {a.arg: v for a, v in zip(args, values) if v is not None}
-            try:
-                return {name: ast.literal_eval(found[name]) for name in names}
-            except (KeyError, ValueError) as err:
-                raise SettingsError(f"{file}: {function} has no literal default for {err}")
-    raise SettingsError(f"{file} has no function {function}; restore it from the handout")
-
-
-@functools.cache
-def defaults() -> dict:
-    """Defaults per method, {method: {setting: value}}. Every one can be overridden from the
-    command line.
-
-    Raises:
-        SettingsError: a student file does not parse (main.py reports it in one line).
-    """
-    training = ("steps", "batch_size", "lr")
-    bc = {"demo_episodes": 50, **signature_defaults("bc.py", "train_bc", *training)}
-    dagger = {**signature_defaults("dagger.py", "run_dagger", "demo_episodes", "steps",
-                                   "steps_per_round", "batch_size", "lr", "lr_per_round",
-                                   "rounds", "episodes_per_round"),
-              **signature_defaults("provided/dagger_runs.py", "run_dagger_variant",
-                                   "beta", "beta_schedule")}
-    return {
-        "bc_reg": bc,
-        "bc_flow": {"demo_episodes": 100, **signature_defaults("flow.py", "train_flow", *training)},
-        "bc_det": bc,
-        **{method: dagger for method in DAGGER_VARIANTS},
-    }
-
-
-COMMON = {"eval_episodes": 100}
-# Where an env needs other DAgger defaults than run_dagger's. In drift the learner's own
-# errors grow (its action is a speed in unstable air), and DAgger needs more rollouts, more
-# steps and the full learning rate per round to teach the pull back from every state it
-# strays to: with hard's schedule it reached 525 at round 5 on seeds 0-4, with this one at
-# half the rate per round 836 (benchmarks/bench_drift.py).
-ENV_DAGGER_DEFAULTS = {
-    "drift": {"demo_episodes": 50, "episodes_per_round": 40, "steps": 2000,
-              "steps_per_round": 700, "lr_per_round": 3e-3},
-}
+def defaults(method: str, difficulty: str = "hard"):
+    """The settings dataclass of `method` on `difficulty`."""
+    if method in DAGGER_VARIANTS:
+        return DAGGER_DRIFT if difficulty == "drift" else DAGGER
+    if method == "bc_flow":
+        return FLOW
+    if method in ("bc_reg", "bc_det"):
+        return BC
+    raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
 
 
 def settings_for(method: str, overrides: dict, difficulty: str = "hard") -> dict:
-    """The method's defaults on `difficulty`, updated with the overrides that are not None."""
-    settings = {**COMMON, **defaults()[method]}
-    if method in DAGGER_VARIANTS:
-        settings.update(ENV_DAGGER_DEFAULTS.get(difficulty, {}))
+    """The method's settings on `difficulty`, updated with the overrides that are not None
+    and that the method has."""
+    settings = dataclasses.asdict(defaults(method, difficulty))
     settings.update({k: v for k, v in overrides.items() if v is not None and k in settings})
     return settings
 

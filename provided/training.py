@@ -75,11 +75,13 @@ def fit(policy: torch.nn.Module, loss_fn, states: np.ndarray, actions: np.ndarra
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=steps)
     policy.train()
     batches = iterate_minibatches(states, actions, steps, batch_size, device, seed)
-    for mb_states, mb_actions in tqdm(batches, total=steps, desc=desc, disable=desc is None,
-                                      leave=False):
-        loss = loss_fn(policy, mb_states, mb_actions)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-        scheduler.step()
+    # `with`: an error inside (a blank not filled in yet) clears the bar before it is printed.
+    with tqdm(total=steps, desc=desc, disable=desc is None, leave=False) as bar:
+        for mb_states, mb_actions in batches:
+            loss = loss_fn(policy, mb_states, mb_actions)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            scheduler.step()
+            bar.update(1)
     policy.eval()

@@ -1,6 +1,10 @@
-"""Make the flat top-level modules importable from any working directory."""
+"""Shared by the tests: the flat top-level modules importable from any working directory,
+a seeded torch per test, tiny settings for runs that only need to work, and Ctrl-C."""
 
+import signal
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -10,9 +14,32 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+# Settings small enough that a run takes a second: the numbers mean nothing, the files do.
+TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--steps", "5", "--no-progress",
+        "--threads", "1"]
+TINY_DAGGER = [*TINY, "--steps-per-round", "5", "--episodes-per-round", "2"]
+
 
 @pytest.fixture(autouse=True)
 def _seeded():
     """Every test starts from the same torch state and one thread, so results repeat."""
     torch.manual_seed(0)
     torch.set_num_threads(1)
+
+
+def run_cli(*args, timeout=300) -> subprocess.CompletedProcess:
+    """`python main.py *args` in a process of its own, from the project root."""
+    return subprocess.run([sys.executable, str(ROOT / "main.py"), *args], capture_output=True,
+                          text=True, cwd=ROOT, timeout=timeout)
+
+
+def interrupt_once_written(args: list, path: Path) -> tuple[int, str]:
+    """Run main.py with `args`, press Ctrl-C once `path` exists; (exit status, stderr)."""
+    proc = subprocess.Popen([sys.executable, str(ROOT / "main.py"), *args], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not path.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    return proc.returncode, err

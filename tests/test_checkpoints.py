@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from bc import BCPolicy
-from provided.checkpoints import (CheckpointError, load_checkpoint, load_data, load_policy, save_checkpoint,
+from provided.runs.checkpoints import (CheckpointError, load_checkpoint, load_data, load_policy, save_checkpoint,
                          save_data)
 from flow import FlowMatchingPolicy
 

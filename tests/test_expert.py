@@ -92,12 +92,6 @@ def test_collect_expert_data_windows_like_the_guide():
                                rtol=0, atol=1e-7)
 
 
-def test_window_chunks_drops_the_tail_and_handles_short_episodes():
-    s, a = window_chunks(list(range(25)), list(range(25)), 20)
-    assert len(s) == 6 and a[0] == list(range(20)) and a[-1] == list(range(5, 25))
-    assert window_chunks(list(range(5)), list(range(5)), 20) == ([], [])
-
-
 def test_deterministic_expert_always_commits_to_the_upper_gap():
     choices = []
     expert = DeterministicExpert()

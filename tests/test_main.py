@@ -1,30 +1,40 @@
-"""End-to-end CLI runs with tiny settings."""
+"""The command line (main.py): its options, its checks, and end-to-end runs at tiny settings."""
 
-import subprocess
-import sys
-from pathlib import Path
+import argparse
 
 import pytest
 
 import main
-from provided.results import read_results
-
-ROOT = Path(__file__).resolve().parent.parent
-TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--steps", "2", "--no-progress", "--threads", "1"]
-TINY_DAGGER = [*TINY, "--steps-per-round", "2", "--episodes-per-round", "1"]
+from conftest import TINY, TINY_DAGGER, interrupt_once_written, run_cli
+from provided.runs.results import read_results
 
 
-def run_cli(*args):
-    return subprocess.run([sys.executable, str(ROOT / "main.py"), *args], capture_output=True,
-                          text=True, cwd=ROOT, timeout=300)
-
-
-def test_help_documents_every_option():
+def test_help_documents_every_option_with_its_default():
     out = run_cli("--help")
     assert out.returncode == 0
-    for flag in ("--method", "--env", "--seed", "--rounds", "--episodes-per-round",
-                 "--eval-episodes", "--device", "--results-dir", "--plot"):
-        assert flag in out.stdout
+    options = [o for a in main.build_parser()._actions for o in a.option_strings]
+    assert len(options) > 20
+    for option in options:
+        assert option in out.stdout, f"--help does not mention {option}"
+    text = " ".join(out.stdout.split())  # argparse wraps its lines
+    assert "1500 for bc_reg, bc_det" in text and "1100 for bc_flow" in text
+    assert "2000 for the DAgger methods on --env drift" in text
+
+
+@pytest.mark.parametrize("kind, low, high, low_open, good, bad", [
+    (int, 1, float("inf"), False, ["1", "70"], ["0", "-3", "2.5", "x"]),
+    (int, 0, 2 ** 32 - 1, False, ["0", str(2 ** 32 - 1)], ["-1", str(2 ** 32)]),
+    (float, 0, 1, False, ["0", "0.5", "1"], ["1.5", "-0.1", "nan", "x"]),
+    (float, 0, float("inf"), True, ["0.005", "2"], ["0", "-1", "nan", "inf"]),
+])
+def test_bounded_numbers_take_what_fits_and_refuse_the_rest_in_words(kind, low, high, low_open,
+                                                                      good, bad):
+    parse = main.bounded(kind, low, high, low_open=low_open)
+    for text in good:
+        assert parse(text) == kind(text)
+    for text in bad:
+        with pytest.raises(argparse.ArgumentTypeError, match=r"is not|must be"):
+            parse(text)
 
 
 def test_dagger_run_writes_results_and_plot_makes_pngs(tmp_path):
@@ -55,10 +65,16 @@ def test_same_seed_gives_identical_rows(tmp_path):
                                   ["--method", "dagger", "--eval-episodes", "-3"],
                                   ["--method", "bc_reg", "--eval-episodes", "2000000"],
                                   ["--method", "bc_reg", "--pipe-speed", "nan"],
-                                  ["--method", "bc_reg", "--seed", "-1"], []])
+                                  ["--method", "bc_reg", "--seed", "-1"], [],
+                                  ["--method", "dagger", "--beta", "1.5"],
+                                  ["--method", "bc_reg", "--beta", "0.5"],
+                                  ["--method", "bc_flow", "--resume"],
+                                  ["--method", "dagger", "--beta-schedule", "linear"],
+                                  ["--method", "dagger", "--seeds"],
+                                  ["--method", "dagger", "--plot"]])
 def test_bad_arguments_exit_2_with_a_message(args):
     out = run_cli(*args)
-    assert out.returncode == 2 and "error:" in out.stderr and "Traceback" not in out.stderr
+    assert out.returncode == 2 and "error:" in out.stderr and "Traceback" not in out.stderr, args
 
 
 def test_plot_with_no_results_says_so_and_exits_1(tmp_path):
@@ -72,21 +88,6 @@ def test_device_cuda_without_cuda_is_a_one_line_error():
         pytest.skip("this machine has CUDA")
     out = run_cli("--method", "bc_reg", "--device", "cuda")
     assert out.returncode == 2 and "no CUDA" in out.stderr and "Traceback" not in out.stderr
-
-
-def interrupt_once_written(args: list, path: Path) -> tuple[int, str]:
-    """Run main.py with `args`, press Ctrl-C once `path` exists; (exit status, stderr)."""
-    import signal
-    import time
-
-    proc = subprocess.Popen([sys.executable, str(ROOT / "main.py"), *args], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while not path.exists() and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    return proc.returncode, err
 
 
 def test_interrupted_dagger_run_keeps_the_finished_rounds(tmp_path):
@@ -111,3 +112,10 @@ def test_env_drift_runs_through_main_and_plots_its_figures(tmp_path):
     assert main.main(["--render", "dagger", "--env", "drift", "--results-dir", str(tmp_path),
                       *TINY_DAGGER, "--rounds", "2"]) == 0
     assert (tmp_path / "dagger_drift.gif").exists()
+
+
+def test_progress_bars_stay_out_of_logs_and_pipes(tmp_path):
+    quiet = [a for a in TINY if a != "--no-progress"]
+    out = run_cli("--method", "bc_reg", "--results-dir", str(tmp_path), *quiet)
+    assert out.returncode == 0, out.stderr
+    assert "bc steps" not in out.stderr and "evaluating" not in out.stderr, out.stderr

@@ -4,10 +4,10 @@ import imageio.v3 as iio
 import numpy as np
 
 import main
-from provided.checkpoints import load_policy
+from provided.runs.checkpoints import load_policy
 from env.render import FRAME_SIZE
 from provided.evaluation import rollout_batch
-from provided.pictures import FRAME_STRIDE
+from provided.runs.pictures import FRAME_STRIDE
 from provided.seeds import eval_seeds
 
 TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--steps", "5", "--no-progress",

@@ -16,11 +16,11 @@ from xml.etree import ElementTree
 
 import pytest
 
-from test_main import TINY
+from conftest import TINY
 from tools.assignment import PROBLEMS, ROOT, STAFF_ONLY, project_files
 from tools.build_autograder import BundleError, build_autograder, pinned_requirements
 from tools.grade import list_tests
-from tools.make_handout import (BEGIN, END, HINTS, HandoutError, placeholder, solution_regions,
+from tools.make_handout import (BEGIN, END, HandoutError, placeholder, solution_regions,
                                 strip_staff_sections)
 from tools.mutation_check import MUTANTS
 
@@ -95,7 +95,7 @@ def test_make_handout_refuses_a_folder_that_is_not_empty(tmp_path):
 
 
 @pytest.mark.parametrize("text, complaint", [
-    ("def f():\n    # BEGIN SOLUTION\n    return 1\n", "never closed"),
+    ('def f():\n    """To do: f."""\n    # BEGIN SOLUTION\n    return 1\n', "never closed"),
     ("def f():\n    return 1\n    # END SOLUTION\n", "without a"),
     ("def f():\n    # BEGIN SOLUTIONS\n    return 1\n    # END SOLUTION\n", "is not a marker"),
     ("def f():\n    # BEGIN SOLUTION\n    return 1\n  # END SOLUTION\n", "not indented like"),
@@ -107,11 +107,26 @@ def test_malformed_solution_markers_are_reported_with_their_line(text, complaint
     assert str(err.value).startswith("student.py:")
 
 
-def test_every_student_file_has_a_blank_and_every_blank_a_hint():
-    functions = [r.function for name in STUDENT_FILES
-                 for r in solution_regions(reference(name), name)]
-    assert sorted(set(functions)) == sorted(HINTS)
-    assert len(functions) >= len(STUDENT_FILES)
+def blanks():
+    """Every solution region of the student files."""
+    return [r for name in STUDENT_FILES for r in solution_regions(reference(name), name)]
+
+
+def test_every_student_file_has_a_blank_whose_hint_is_its_docstrings_to_do():
+    for name in STUDENT_FILES:
+        assert solution_regions(reference(name), name), f"{name} has no blank"
+    for region in blanks():
+        words = region.hint.split()
+        assert len(words) > 8 and "To do: " + " ".join(words[:3]) in reference(
+            next(n for n in STUDENT_FILES if region in solution_regions(reference(n), n)))
+        message = " ".join(part.strip().strip('"()') for part in placeholder(region)[1:])
+        assert " ".join(message.split()).endswith(" ".join(words)), (message, region.hint)
+
+
+def test_a_blank_in_a_function_without_a_to_do_paragraph_is_an_error():
+    text = 'def f():\n    """Does f."""\n    # BEGIN SOLUTION\n    return 1\n    # END SOLUTION\n'
+    with pytest.raises(HandoutError, match="To do:"):
+        solution_regions(text, "student.py")
 
 
 def test_handout_has_the_project_files_without_tools_results_or_staff_only_files(handout):
@@ -194,7 +209,7 @@ def test_handout_autograder_fails_with_the_blanks_messages_not_import_errors(han
     expected = {f"{p.test_file}::{name}" for p in PROBLEMS
                 for name in list_tests(handout, p.test_file)}
     assert set(failed) == expected
-    blank_errors = tuple(f"raised NotImplementedError: {function}: " for function in HINTS)
+    blank_errors = tuple(f"raised NotImplementedError: {r.function}: " for r in blanks())
     for test, reason in failed.items():
         assert any(error in reason for error in blank_errors), f"{test} failed with {reason!r}"
     for error in blank_errors:

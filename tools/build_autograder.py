@@ -22,7 +22,8 @@ import sys
 import zipfile
 from pathlib import Path
 
-from tools.assignment import PROBLEMS, ROOT, project_files, write_atomic
+from provided.files import write_atomically
+from tools.assignment import PROBLEMS, ROOT, project_files
 from tools.make_handout import HandoutError, solution_regions
 
 TORCH_INDEX = "https://download.pytorch.org/whl/cpu"  # CPU wheels: PyPI's pull in CUDA
@@ -132,7 +133,7 @@ def build_autograder(out_zip: Path, root: Path = ROOT) -> list[str]:
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = (0o100000 | mode) << 16  # a regular file with these permissions
             bundle.writestr(info, data)
-    write_atomic(out_zip, buffer.getvalue())
+    write_atomically(out_zip, lambda f: f.write(buffer.getvalue()), binary=True)
     return [name for name, _, _ in entries]
 
 

@@ -41,7 +41,8 @@ from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
-from tools.assignment import PROBLEMS, ROOT, Problem, select_problems, write_atomic
+from provided.files import write_atomically
+from tools.assignment import PROBLEMS, ROOT, Problem, select_problems
 from tools.cleanup import clean_up, namespaces_allowed, work_folder, writable_places
 from tools.sandbox import POSIX, kill_user, pwd, quoted
 
@@ -468,8 +469,8 @@ def main(argv=None) -> int:
             return 1
     if args.gradescope is not None:  # first: the results must not depend on the terminal
         try:
-            write_atomic(args.gradescope,
-                         (json.dumps(gradescope_json(results, notes), indent=2) + "\n").encode())
+            text = json.dumps(gradescope_json(results, notes), indent=2) + "\n"
+            write_atomically(args.gradescope, lambda f: f.write(text))
         except OSError as err:
             print(f"grade: error: cannot write {args.gradescope}: {err.strerror}", file=sys.stderr)
             return 1

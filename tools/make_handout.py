@@ -6,7 +6,7 @@ A solution region is the code between a `# BEGIN SOLUTION` line and an `# END SO
 line (the nbgrader/otter convention). In the handout each region becomes
 
     # YOUR CODE HERE
-    raise NotImplementedError("<function>: what to implement")
+    raise NotImplementedError("<function>: <the To do: paragraph of its docstring>")
 
 at the region's indentation; everything else, docstrings included, is copied unchanged.
 The handout holds the project files of `tools.assignment` (the public tests among them),
@@ -34,25 +34,9 @@ MAX_LINE = 100  # the project's line length; longer placeholder messages are wra
 # A comment that looks like a marker but is not one exactly (a typo would leak a solution).
 MARKER_LIKE = re.compile(r"^#+\s*(BEGIN|END)\s+SOLUTION", re.IGNORECASE)
 
-# What each blank's NotImplementedError tells the student to implement, by function.
-HINTS = {
-    "bc_loss": "return the mean squared error between policy(states) and action_chunks, "
-               "averaged over all B * T entries",
-    "flow_matching_loss": "draw x0 ~ N(0, I) and t ~ U[0, 1] per row, form x_t between x0 and "
-                          "x1 = to_flow_space(action_chunks), and return the mean squared error "
-                          "between model(x_t, t, states) and the velocity x1 - x0",
-    "euler_sample": "start from x ~ N(0, I), take num_steps Euler steps along the model's "
-                    "velocity from t = 0 towards t = 1, and return from_flow_space(x) clamped "
-                    "to [0, 1]",
-    "DeterministicExpert.act": "once committed, set raw_target to the centre of the upper gap, "
-                               "gap 1, as a float",
-    "rollout_episode": "reset the expert and the env, then until the episode ends execute the "
-                       "policy's chunk (re-queried every EXECUTE_STEPS steps) and store a copy "
-                       "of each observation with the expert's action for it",
-    "rollout_and_relabel": "play num_episodes episodes with rollout_episode on env seeds "
-                           "seed + ep, cut each into pairs with chunks.window_chunks, and return "
-                           "float32 arrays (N, 4) and (N, action_chunk)",
-}
+# The paragraph of a blank's docstring that its NotImplementedError repeats, so that the
+# two can never disagree.
+HINT = "To do:"
 
 
 class HandoutError(Exception):
@@ -68,16 +52,19 @@ class Region:
         begin: 0-based line index of its BEGIN line.
         end: 0-based line index of its END line.
         indent: the BEGIN line's indentation, which the placeholder takes.
+        hint: the "To do:" paragraph of the function's docstring, on one line.
     """
 
     function: str
     begin: int
     end: int
     indent: str
+    hint: str
 
 
-def _functions(text: str, filename: str) -> list[tuple[str, int, int]]:
-    """(qualified name, first line, last line) of every function, 1-based, outer first."""
+def _functions(text: str, filename: str) -> list[tuple[str, int, int, str]]:
+    """(qualified name, first line, last line, docstring) of every function, 1-based lines,
+    outer first."""
     try:
         tree = ast.parse(text, filename)
     except SyntaxError as err:
@@ -87,13 +74,27 @@ def _functions(text: str, filename: str) -> list[tuple[str, int, int]]:
     def visit(node, prefix):
         for child in ast.iter_child_nodes(node):
             if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                found.append((prefix + child.name, child.lineno, child.end_lineno))
+                found.append((prefix + child.name, child.lineno, child.end_lineno,
+                              ast.get_docstring(child) or ""))
                 visit(child, prefix + child.name + ".")
             elif isinstance(child, ast.ClassDef):
                 visit(child, prefix + child.name + ".")
 
     visit(tree, "")
     return found
+
+
+def hint(docstring: str, function: str, filename: str) -> str:
+    """The docstring's paragraph that starts with HINT, without HINT, on one line.
+
+    Raises:
+        HandoutError: there is none.
+    """
+    for paragraph in docstring.split("\n\n"):
+        if paragraph.strip().startswith(HINT):
+            return " ".join(paragraph.strip()[len(HINT):].split())
+    raise HandoutError(f"{filename}: the docstring of {function}, which holds a blank, has no "
+                       f"paragraph that starts with {HINT!r}; write what to implement there")
 
 
 def solution_regions(text: str, filename: str) -> list[Region]:
@@ -133,7 +134,8 @@ def solution_regions(text: str, filename: str) -> list[Region]:
         if not enclosing:
             raise HandoutError(f"{filename}:{opened + 1}: a solution region must sit inside "
                                f"a function")
-        regions.append(Region(enclosing[-1][0], opened, i, indent))
+        function, _, _, docstring = enclosing[-1]
+        regions.append(Region(function, opened, i, indent, hint(docstring, function, filename)))
         opened = None
     if opened is not None:
         raise HandoutError(f"{filename}:{opened + 1}: {BEGIN} is never closed with {END}")
@@ -142,10 +144,7 @@ def solution_regions(text: str, filename: str) -> list[Region]:
 
 def placeholder(region: Region) -> list[str]:
     """The lines that replace `region` in the handout."""
-    if region.function not in HINTS:
-        raise HandoutError(f"no hint for the blank in {region.function}; add one to "
-                           f"tools/make_handout.py HINTS")
-    message = f"{region.function}: {HINTS[region.function]}"
+    message = f"{region.function}: {region.hint}"
     lines = [region.indent + PLACEHOLDER]
     one_line = f'{region.indent}raise NotImplementedError("{message}")'
     if len(one_line) <= MAX_LINE:
@@ -229,10 +228,6 @@ def make_handout(out_dir: Path, root: Path = ROOT) -> list[str]:
         if problem.student_file not in blanked:
             raise HandoutError(f"{problem.student_file} has no {BEGIN} region; make the "
                                f"handout from the reference solution, not from a handout")
-    unused = set(HINTS) - {f for functions in blanked.values() for f in functions}
-    if unused:
-        raise HandoutError(f"HINTS has a hint for {sorted(unused)[0]}, which has no solution "
-                           f"region; remove it from tools/make_handout.py")
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(dir=out_dir.parent, prefix=f".{out_dir.name}."))
     try:

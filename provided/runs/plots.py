@@ -15,11 +15,11 @@ matplotlib.use("Agg")  # files only, no window
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from provided.checkpoints import CheckpointError  # noqa: E402
+from provided.runs.checkpoints import CheckpointError  # noqa: E402
 from env.flappy import DIFFICULTIES, MAX_EPISODE_STEPS  # noqa: E402
 from provided.settings import ABLATIONS, BASELINES, run_name, settings_for  # noqa: E402
-from provided.pictures import plot_distribution_shift, save_figure  # noqa: E402
-from provided.results import ResultsError, read_results, results_path  # noqa: E402
+from provided.runs.pictures import plot_distribution_shift, save_figure  # noqa: E402
+from provided.runs.results import ResultsError, read_results, results_path  # noqa: E402
 
 LABELS = {"bc_reg": "BC regression", "bc_flow": "flow matching", "dagger": "DAgger",
           "bc_det": "BC, deterministic expert", "dagger_stochastic": "DAgger, random expert",

@@ -11,6 +11,7 @@ arbitrary objects, so a checkpoint from elsewhere cannot run code. Every write i
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,33 @@ def checkpoint_path(checkpoint_dir, run: str, difficulty: str, seed: int,
 
 def data_path(checkpoint_dir, run: str, difficulty: str, seed: int) -> Path:
     return Path(checkpoint_dir) / f"{run}_{difficulty}_seed{seed}_data.npz"
+
+
+def _round_name(run: str, difficulty: str, seed: str = r"(\d+)") -> re.Pattern:
+    return re.compile(rf"{re.escape(run)}_{re.escape(difficulty)}_seed{seed}_round(\d+)\.pt")
+
+
+def saved_rounds(checkpoint_dir, run: str, difficulty: str, seed: int) -> list[Path]:
+    """A DAgger run's round checkpoints, rounds 1, 2, ... up to the first one missing."""
+    paths = []
+    while (path := checkpoint_path(checkpoint_dir, run, difficulty, seed, len(paths) + 1)).exists():
+        paths.append(path)
+    return paths
+
+
+def saved_seeds(checkpoint_dir, run: str, difficulty: str) -> list[int]:
+    """The seeds of the DAgger runs whose round 1 is saved, in order."""
+    names = _round_name(run, difficulty)
+    found = (names.fullmatch(p.name) for p in Path(checkpoint_dir).glob("*_round1.pt"))
+    return sorted(int(m.group(1)) for m in found if m)
+
+
+def remove_rounds(checkpoint_dir, run: str, difficulty: str, seed: int) -> None:
+    """Delete every round checkpoint of a DAgger run, so that none can be resumed into."""
+    names = _round_name(run, difficulty, str(seed))
+    for path in Path(checkpoint_dir).glob("*.pt"):
+        if names.fullmatch(path.name):
+            path.unlink()
 
 
 def save_checkpoint(path, config: dict, policy_state: dict, optimizer_state: dict | None = None) -> None:

@@ -1,17 +1,10 @@
-"""Several training seeds in a process pool, into one results file (experiments.py)."""
-
-import subprocess
-import sys
-from pathlib import Path
+"""Several training seeds in a process pool, into one results file (provided/runs/pool.py)."""
 
 import numpy as np
 
 import main
-from test_main import interrupt_once_written
-from provided.results import SUMMARY_SEED, read_results
-
-ROOT = Path(__file__).resolve().parent.parent
-TINY = ["--eval-episodes", "3", "--demo-episodes", "2", "--steps", "5", "--no-progress"]
+from conftest import TINY, interrupt_once_written
+from provided.runs.results import SUMMARY_SEED, read_results
 
 
 def test_seeds_in_a_pool_give_per_seed_rows_a_summary_and_the_single_seed_numbers(tmp_path):
@@ -20,8 +13,8 @@ def test_seeds_in_a_pool_give_per_seed_rows_a_summary_and_the_single_seed_number
     res = read_results(tmp_path / "pool" / "bc_reg_hard.txt")
     assert res.seeds() == [0, 1] and SUMMARY_SEED in res.column("seed")
     assert "t" in res.meta["ci95"] and res.meta["seed"] == "0 1"
-    assert main.main(["--method", "bc_reg", "--seed", "1", "--threads", "1",
-                      "--results-dir", str(tmp_path / "one"), *TINY]) == 0
+    assert main.main(["--method", "bc_reg", "--seed", "1", "--results-dir",
+                      str(tmp_path / "one"), *TINY]) == 0
     one = read_results(tmp_path / "one" / "bc_reg_hard.txt")
     pooled = res.rows[res.column("seed") == 1]
     np.testing.assert_array_equal(pooled, one.rows), "a seed gives the same row in the pool as alone"
@@ -37,19 +30,6 @@ def test_ablations_write_every_run_and_one_figure(tmp_path):
                      "dagger_stochastic_hard.txt", "dagger_noagg_hard.txt",
                      "dagger_beta0.5_linear_hard.txt"}
     assert (tmp_path / "ablations_hard.png").read_bytes()[:4] == b"\x89PNG"
-
-
-def run_cli(*args):
-    return subprocess.run([sys.executable, str(ROOT / "main.py"), *args], capture_output=True,
-                          text=True, cwd=ROOT, timeout=300)
-
-
-def test_dagger_only_flags_and_bad_beta_are_argparse_errors():
-    for args in (["--method", "dagger", "--beta", "1.5"], ["--method", "bc_reg", "--beta", "0.5"],
-                 ["--method", "bc_flow", "--resume"], ["--method", "dagger", "--beta-schedule", "linear"],
-                 ["--method", "dagger", "--seeds"], ["--method", "dagger", "--plot"]):
-        out = run_cli(*args)
-        assert out.returncode == 2 and "error:" in out.stderr and "Traceback" not in out.stderr, args
 
 
 def test_ctrl_c_stops_the_pool_and_keeps_the_finished_seeds(tmp_path):

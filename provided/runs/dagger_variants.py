@@ -1,4 +1,4 @@
-"""DAgger as `main.py` runs it: the loop of `dagger.run_dagger`, plus the ablations and --resume.
+"""DAgger as main.py runs it: the loop of `dagger.run_dagger`, plus the ablations and --resume.
 
 It composes the same pieces as `dagger.run_dagger` (expert demonstrations, `bc.train_bc`,
 the evaluator, the student's `dagger.rollout_and_relabel`) and adds what the homework's
@@ -22,13 +22,14 @@ import torch
 
 import dagger
 from bc import BCPolicy, make_optimizer, train_bc
-from env.flappy import ACTION_MEANING, FlappyBirdEnv
+from env.flappy import ACTION_MEANING, DEFAULT_PIPE_SPEED, FlappyBirdEnv
 from expert import Expert, collect_expert_data
 from provided.chunks import ACTION_CHUNK, stack_pairs
-from provided.evaluation import evaluate_policy
-from provided.mixing import ExpertMixing, beta_for_round
+from provided.evaluation import evaluate_policy, result_row
 from provided.patching import patched
+from provided.runs.mixing import ExpertMixing, beta_for_round
 from provided.seeds import demo_seed, eval_seeds, rollout_seed
+from provided.settings import DaggerSettings
 
 LABELLERS = ("deterministic", "stochastic")
 
@@ -91,26 +92,24 @@ def collect(policy, difficulty: str, num_episodes: int, pipe_speed: float, first
     return stack_pairs(new_states, new_actions)
 
 
-def run_dagger_variant(difficulty: str, rounds: int, demo_episodes: int,
-                       episodes_per_round: int, eval_episodes: int, pipe_speed: float,
-                       seed: int, device: str | torch.device, steps: int,
-                       steps_per_round: int, batch_size: int, lr: float,
-                       lr_per_round: float, *,
+def run_dagger_variant(difficulty: str, settings: DaggerSettings, seed: int,
+                       device: str | torch.device = "cpu",
+                       pipe_speed: float = DEFAULT_PIPE_SPEED, *,
                        labeller: str = "deterministic", aggregate: bool = True,
-                       beta: float = 0.0, beta_schedule: str = "none",
                        resume: dict | None = None, on_round=None,
                        progress: bool = False) -> list[dict]:
     """`dagger.run_dagger` with its variants, a callback per round and resuming.
 
-    The first thirteen arguments are run_dagger's (its signature holds their defaults); with
-    the defaults of the rest it gives run_dagger's rows exactly.
+    With the defaults of the keywords and settings.beta = 0 it gives run_dagger's rows
+    exactly (a test checks it).
 
     Args:
+        settings: the run's settings (provided/settings.py); settings.beta and
+            settings.beta_schedule let the expert drive the rollouts with probability
+            beta per step (mixing.py); beta 0 is pure DAgger.
         labeller: see `collect`.
         aggregate: False replaces the data set with each round's rollouts instead of
             adding them (the dagger_noagg ablation).
-        beta, beta_schedule: the expert drives the rollouts with probability β per step
-            (mixing.py); 0 is pure DAgger.
         resume: continue after a finished round: {"round", "rows", "policy", "optimizer",
             "states", "actions"}, as handed to `on_round`.
         on_round: called as on_round(row, snapshot) after every evaluated round, where
@@ -123,22 +122,24 @@ def run_dagger_variant(difficulty: str, rounds: int, demo_episodes: int,
     if labeller not in LABELLERS:
         raise ValueError(f"labeller must be one of {LABELLERS}, got {labeller!r}")
     policy = BCPolicy().to(device)
-    optimizer = make_optimizer(policy, lr)
-    train = dict(batch_size=batch_size, lr=lr, device=device, optimizer=optimizer,
+    optimizer = make_optimizer(policy, settings.lr)
+    train = dict(batch_size=settings.batch_size, device=device, optimizer=optimizer,
                  progress=progress)
     if resume is None:
-        states, actions = collect_expert_data(difficulty, demo_episodes, demo_seed(seed),
-                                              pipe_speed=pipe_speed)
-        train_bc(policy, states, actions, steps=steps, seed=seed, **train)
+        states, actions = collect_expert_data(difficulty, settings.demo_episodes,
+                                              demo_seed(seed), pipe_speed=pipe_speed)
+        train_bc(policy, states, actions, steps=settings.steps, lr=settings.lr, seed=seed,
+                 **train)
         rows = []
     else:
         policy.load_state_dict(resume["policy"])
         optimizer.load_state_dict(resume["optimizer"])
         states, actions, rows = resume["states"], resume["actions"], list(resume["rows"])
-    for dagger_round in range(len(rows) + 1, rounds + 1):
+    for dagger_round in range(len(rows) + 1, settings.rounds + 1):
         if dagger_round > 1:
-            round_beta = beta_for_round(beta, beta_schedule, dagger_round - 2, rounds - 1)
-            new_states, new_actions = collect(policy, difficulty, episodes_per_round,
+            round_beta = beta_for_round(settings.beta, settings.beta_schedule,
+                                        dagger_round - 2, settings.rounds - 1)
+            new_states, new_actions = collect(policy, difficulty, settings.episodes_per_round,
                                               pipe_speed, rollout_seed(seed, dagger_round),
                                               device, labeller, round_beta)
             if aggregate:  # keep everything
@@ -146,15 +147,13 @@ def run_dagger_variant(difficulty: str, rounds: int, demo_episodes: int,
                 actions = np.concatenate([actions, new_actions])
             else:
                 states, actions = new_states, new_actions
-            train_bc(policy, states, actions, steps=steps_per_round, seed=seed + dagger_round,
-                     **{**train, "lr": lr_per_round})
-        result = evaluate_policy(policy, difficulty, eval_seeds(seed, eval_episodes), pipe_speed,
-                                 device, progress=progress)
-        row = {"round": dagger_round, "mean": result["mean"], "std": result["std"],
-               "n_episodes": result["n_episodes"], "n_samples": len(states)}
-        rows.append(row)
+            train_bc(policy, states, actions, steps=settings.steps_per_round,
+                     lr=settings.lr_per_round, seed=seed + dagger_round, **train)
+        result = evaluate_policy(policy, difficulty, eval_seeds(seed, settings.eval_episodes),
+                                 pipe_speed, device, progress=progress)
+        rows.append(result_row(dagger_round, result, len(states)))
         if on_round is not None:
-            on_round(row, {"round": dagger_round, "rows": list(rows),
-                           "policy": policy.state_dict(), "optimizer": optimizer.state_dict(),
-                           "states": states, "actions": actions})
+            on_round(rows[-1], {"round": dagger_round, "rows": list(rows),
+                                "policy": policy.state_dict(), "optimizer": optimizer.state_dict(),
+                                "states": states, "actions": actions})
     return rows

@@ -19,8 +19,9 @@ import imageio.v3 as iio  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from provided.checkpoints import (checkpoint_path, data_path, load_checkpoint, load_data,  # noqa: E402
-                         load_policy)
+from provided.files import write_atomically  # noqa: E402
+from provided.runs.checkpoints import (checkpoint_path, data_path, load_checkpoint,  # noqa: E402
+                                       load_data, load_policy, saved_rounds, saved_seeds)
 from provided.chunks import EXECUTE_STEPS  # noqa: E402
 from env.flappy import (ACTION_MEANING, DOUBLE_GAP_CENTRES, GAP_HALF_HEIGHT, PIPE_SPACING,  # noqa: E402
                         PIPE_WIDTH)
@@ -34,12 +35,10 @@ FRAME_STRIDE = 2  # keep every 2nd step: half the file, still smooth at GIF_FPS
 
 
 def save_figure(fig, path: Path) -> None:
-    """Save atomically: render to a temp file beside `path`, then rename."""
-    tmp = path.with_name(f".{path.name}.tmp.png")
+    """Save a figure as a PNG, atomically, and close it."""
     fig.tight_layout()
-    fig.savefig(tmp, dpi=100)
+    write_atomically(path, lambda f: fig.savefig(f, format="png", dpi=100), binary=True)
     plt.close(fig)
-    tmp.replace(path)
 
 
 def final_checkpoint(checkpoint_dir, method: str, difficulty: str, seed: int, settings: dict) -> Path:
@@ -80,9 +79,8 @@ def render_episode(method: str, difficulty: str, seed: int, settings: dict, devi
     lengths = rollout_batch(policy, difficulty, [episode_seed], pipe_speed, device,
                             progress=progress, on_step=on_step)
     gif = results_dir / f"{run_name(method, settings)}_{difficulty}.gif"
-    tmp = gif.with_name(f".{gif.name}.tmp.gif")
-    iio.imwrite(tmp, np.stack(frames), duration=1000 / GIF_FPS, loop=0)
-    tmp.replace(gif)
+    write_atomically(gif, lambda f: iio.imwrite(f, np.stack(frames), extension=".gif",
+                                                duration=1000 / GIF_FPS, loop=0), binary=True)
     print(f"{method} {difficulty}: held-out episode {episode_seed} lasted {lengths[0]} steps "
           f"({len(frames)} frames)")
     return gif
@@ -90,17 +88,12 @@ def render_episode(method: str, difficulty: str, seed: int, settings: dict, devi
 
 def _dagger_rounds(checkpoint_dir, difficulty: str):
     """The lowest seed with DAgger checkpoints, its rounds' paths and its saved config."""
-    checkpoint_dir = Path(checkpoint_dir)
-    seeds = sorted(int(p.name.split("_seed")[1].split("_")[0])
-                   for p in checkpoint_dir.glob(f"dagger_{difficulty}_seed*_round1.pt"))
+    seeds = saved_seeds(checkpoint_dir, "dagger", difficulty)
     if not seeds:
         return None
-    seed = seeds[0]
-    paths = []
-    while checkpoint_path(checkpoint_dir, "dagger", difficulty, seed, len(paths) + 1).exists():
-        paths.append(checkpoint_path(checkpoint_dir, "dagger", difficulty, seed, len(paths) + 1))
+    paths = saved_rounds(checkpoint_dir, "dagger", difficulty, seeds[0])
     config = load_checkpoint(paths[-1], {"run": "dagger", "env": difficulty})["config"]
-    return seed, paths, config
+    return seeds[0], paths, config
 
 
 def _near_double_pipe(states: np.ndarray) -> np.ndarray:

@@ -22,9 +22,9 @@ import numpy
 import torch
 from tqdm.auto import tqdm
 
-from provided.methods import run_method
+from provided.runs.methods import run_method
 from provided.settings import run_name
-from provided.results import results_path, summarise, with_episode_ci, write_results
+from provided.runs.results import results_path, summarise, with_episode_ci, write_results
 from provided.seeds import seed_everything, seed_ranges
 
 

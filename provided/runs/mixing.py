@@ -12,7 +12,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-BETA_SCHEDULES = ("none", "linear", "exponential")
+from provided.settings import BETA_SCHEDULES
 
 
 def beta_for_round(beta: float, schedule: str, collection: int, collections: int) -> float:

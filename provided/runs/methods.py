@@ -1,6 +1,7 @@
-"""The homework methods and the ablations as runnable experiments (settings.py names them).
+"""The homework methods and the ablations as runnable experiments (provided/settings.py
+names them and holds their defaults).
 
-`run_method` is what `main.py` calls (and what the benchmarks call): it trains, evaluates
+`run_method` is what main.py calls (and what the benchmarks call): it trains, evaluates
 on held-out seeds and hands every evaluated row to a callback, so the caller can write the
 results file after each DAgger round. With a checkpoint folder it also saves every trained
 policy, and for DAgger the aggregated data that `--resume` continues from.
@@ -17,12 +18,13 @@ from dagger import DeterministicExpert
 from env.flappy import ACTION_MEANING
 from expert import collect_expert_data
 from flow import FlowMatchingPolicy, train_flow
-from provided.checkpoints import (checkpoint_path, data_path, load_checkpoint, load_data,
-                                  save_checkpoint, save_data)
-from provided.dagger_runs import run_dagger_variant
-from provided.evaluation import evaluate_policy
+from provided.evaluation import evaluate_policy, result_row
+from provided.runs.checkpoints import (checkpoint_path, data_path, load_checkpoint, load_data,
+                                       remove_rounds, save_checkpoint, save_data, saved_rounds)
+from provided.runs.dagger_variants import run_dagger_variant
 from provided.seeds import demo_seed, eval_seeds
-from provided.settings import DAGGER_VARIANTS, METHODS, run_config
+from provided.settings import DAGGER_VARIANTS, METHODS, DaggerSettings, run_config
+
 
 def run_method(method: str, difficulty: str, seed: int, settings: dict, device: torch.device,
                pipe_speed: float, on_row=None, progress: bool = False, checkpoint_dir=None,
@@ -31,7 +33,7 @@ def run_method(method: str, difficulty: str, seed: int, settings: dict, device: 
 
     Args:
         method: one of METHODS.
-        difficulty: "easy" or "hard".
+        difficulty: "easy", "hard" or "drift".
         seed: the run's seed (env seed ranges derive from it, see seeds.py).
         settings: as returned by `settings_for`.
         device: where to train and evaluate.
@@ -48,7 +50,6 @@ def run_method(method: str, difficulty: str, seed: int, settings: dict, device: 
     """
     on_row = on_row or (lambda row: None)
     config = run_config(method, difficulty, seed, settings, pipe_speed)
-    name = config["run"]
     if method in DAGGER_VARIANTS:
         return _run_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row,
                            progress, checkpoint_dir, resume, config)
@@ -66,12 +67,11 @@ def run_method(method: str, difficulty: str, seed: int, settings: dict, device: 
     else:
         raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
     if checkpoint_dir is not None:
-        save_checkpoint(checkpoint_path(checkpoint_dir, name, difficulty, seed),
+        save_checkpoint(checkpoint_path(checkpoint_dir, config["run"], difficulty, seed),
                         {**config, "policy_class": type(policy).__name__}, policy.state_dict())
     result = evaluate_policy(policy, difficulty, eval_seeds(seed, settings["eval_episodes"]),
                              pipe_speed, device, progress=progress)
-    row = {"round": 1, "mean": result["mean"], "std": result["std"],
-           "n_episodes": result["n_episodes"], "n_samples": len(states)}
+    row = result_row(1, result, len(states))
     on_row(row)
     return [row]
 
@@ -94,9 +94,7 @@ def _run_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row, 
             if state["round"] == 1:
                 # A fresh run replaces an earlier one once it has a round of its own: drop
                 # the earlier rounds, so that none of them can be resumed into.
-                first = checkpoint_path(checkpoint_dir, name, difficulty, seed, 1)
-                for stale in first.parent.glob(first.name.replace("_round1.pt", "_round*.pt")):
-                    stale.unlink()
+                remove_rounds(checkpoint_dir, name, difficulty, seed)
             # The data first: a round whose checkpoint exists always has its data too.
             save_data(data_path(checkpoint_dir, name, difficulty, seed), state["states"],
                       state["actions"], state["round"])
@@ -105,26 +103,20 @@ def _run_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row, 
                              "rows": state["rows"]}, state["policy"], state["optimizer"])
         on_row(row)
 
-    return run_dagger_variant(
-        difficulty, settings["rounds"], settings["demo_episodes"],
-        settings["episodes_per_round"], settings["eval_episodes"], pipe_speed, seed, device,
-        settings["steps"], settings["steps_per_round"], settings["batch_size"], settings["lr"],
-        settings["lr_per_round"],
-        beta=settings["beta"], beta_schedule=settings["beta_schedule"], resume=snapshot,
-        on_round=on_round, progress=progress, **DAGGER_VARIANTS[method])
+    return run_dagger_variant(difficulty, DaggerSettings(**settings), seed, device, pipe_speed,
+                              resume=snapshot, on_round=on_round, progress=progress,
+                              **DAGGER_VARIANTS[method])
 
 
 def _last_snapshot(checkpoint_dir, name, difficulty, seed, rounds, config) -> dict | None:
     """The run_dagger_variant `resume` dict of the last saved round, or None if nothing was saved."""
     if checkpoint_dir is None:
         raise ValueError("resume needs a checkpoint folder")
-    for dagger_round in range(rounds, 0, -1):
-        path = checkpoint_path(checkpoint_dir, name, difficulty, seed, dagger_round)
-        if path.exists():
-            break
-    else:
+    paths = saved_rounds(checkpoint_dir, name, difficulty, seed)[:rounds]
+    if not paths:
         return None
-    payload = load_checkpoint(path, {**config, "round": dagger_round})
+    dagger_round = len(paths)
+    payload = load_checkpoint(paths[-1], {**config, "round": dagger_round})
     states, actions = load_data(data_path(checkpoint_dir, name, difficulty, seed), dagger_round)
     return {"round": dagger_round, "rows": payload["config"]["rows"], "policy": payload["policy"],
             "optimizer": payload["optimizer"], "states": states, "actions": actions}

@@ -1,0 +1,178 @@
+"""Health checks of a finished run: do its figures look like a working method, and if not,
+which blank is the likely cause. main.py prints them after the result lines (--no-health
+turns them off), from what the run just wrote: its results file and, for DAgger, the data
+it aggregated (results/checkpoints/<run>_<env>_seed<k>_data.npz).
+
+Two kinds of check:
+- figures against what a method reaches with its default settings (EXPECTED, measured in
+  benchmarks/README.md). With other settings those figures do not apply, and the checks
+  say so rather than calling a weak run broken.
+- facts that hold with any settings: every DAgger round adds pairs, and the
+  DeterministicExpert's labels at a double-gap pipe, once it has committed, head for the
+  upper gap.
+
+A line that starts with "likely bug:" names the blank to look at. A healthy run never
+gets one (tests/test_health.py checks the measured runs of benchmarks/README.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+
+from env.flappy import ACTION_MEANING, DOUBLE_GAP_CENTRES
+from expert import GapTrackingExpert
+from provided.runs.checkpoints import CheckpointError, data_path, load_data
+from provided.runs.results import ResultsError, read_results
+from provided.settings import DAGGER_VARIANTS, defaults
+
+# (method, env): (lowest, highest) mean episode length with the default settings; None is
+# no bound. DAgger's band is its final round's, and round 1 is BC on its demonstrations.
+EXPECTED = {("bc_reg", "easy"): (950, None), ("bc_reg", "hard"): (150, 450),
+            ("bc_flow", "hard"): (700, None), ("dagger", "hard"): (980, None)}
+DAGGER_ROUND_1 = (150, 450)  # hard mode: BC on 20 demonstrations, averaging into the wall
+STUCK_BELOW = 500            # a final DAgger round under this: the data is still multimodal
+COMMIT_DIST = GapTrackingExpert().commit_dist
+UPPER, LOWER = DOUBLE_GAP_CENTRES
+# Once committed at a double-gap pipe, the deterministic label moves from wherever its
+# smoothed target was (the midpoint, 0.5) most of the way to the upper gap in one step.
+HEADING_UP = 0.55
+
+
+def check_results(results_path, checkpoint_dir) -> list[str]:
+    """The health lines of the run that wrote `results_path`, one seed after another."""
+    try:
+        results = read_results(results_path)
+        settings = json.loads(results.meta["settings"])
+    except (ResultsError, KeyError, ValueError) as err:
+        return [f"health: cannot read the results ({err})"]
+    run, difficulty = results.meta.get("method", ""), results.meta.get("env", "")
+    method = run.split("_beta")[0]  # a beta run is DAgger's
+    lines = []
+    for seed in results.seeds():
+        mine = results.column("seed") == seed
+        means = list(results.column("mean")[mine])
+        sizes = [int(n) for n in results.column("n_samples")[mine]]
+        prefix = "health" if len(results.seeds()) == 1 else f"health, seed {seed}"
+        if method in DAGGER_VARIANTS:
+            data = _rollout_labels(checkpoint_dir, run, difficulty, seed, sizes, method)
+            found = dagger_health(method, difficulty, settings, means, sizes, data)
+        else:
+            found = bc_health(method, difficulty, settings, means[-1])
+        lines += [f"{prefix}: {line}" for line in found]
+    return lines
+
+
+def is_default(method: str, difficulty: str, settings: dict) -> bool:
+    """Whether `settings` are the method's defaults on `difficulty`, for which the
+    expected figures were measured."""
+    return settings == dataclasses.asdict(defaults(method, difficulty))
+
+
+def bc_health(method: str, difficulty: str, settings: dict, mean: float) -> list[str]:
+    """Lines for a BC or flow run that reached `mean`."""
+    band = EXPECTED.get((method, difficulty))
+    if band is None:
+        return []
+    if not is_default(method, difficulty, settings):
+        return [f"{mean:.0f}; the settings are not the defaults, so the expected "
+                f"{_band(band)} does not apply"]
+    low, high = band
+    if low <= mean and (high is None or mean <= high):
+        verdict = "BC fails here by design" if high is not None else "as expected"
+        return [f"{mean:.0f} is in the expected {_band(band)}: {verdict}"]
+    if method == "bc_flow":
+        cause = ("flow matching should keep both gaps and survive; check flow_matching_loss "
+                 "(the interpolation, the target x1 - x0) and euler_sample (t from 0 "
+                 "forwards, dt = 1 / num_steps)")
+    elif difficulty == "easy" or mean < low:
+        cause = ("BC should match the expert here; check bc_loss (the mean squared error of "
+                 "policy(states) against action_chunks)")
+    else:
+        return [f"{mean:.0f} is above the expected {_band(band)}: BC survived more double-gap "
+                f"pipes than it should (averaging the gaps flies into the wall)"]
+    return [f"likely bug: {mean:.0f} is outside the expected {_band(band)}; {cause}"]
+
+
+def dagger_health(method: str, difficulty: str, settings: dict, means: list[float],
+                  sizes: list[int], rollout_labels: tuple | None) -> list[str]:
+    """Lines for a DAgger run: its rounds' means, data-set sizes, and the labels it added.
+
+    Args:
+        sizes: n_samples of each round: the size of the data the round's policy was trained on.
+        rollout_labels: (states (N, 4), label chunks (N, T)) the rollouts added, or None
+            where they were not saved.
+    """
+    lines = []
+    aggregated = method != "dagger_noagg"
+    new = [b - a for a, b in zip(sizes, sizes[1:])] if aggregated else sizes[1:]
+    if new:
+        lines.append("new pairs per round " + " / ".join(f"{n}" for n in new)
+                     + (f"; data set {sizes[0]} -> {sizes[-1]}" if aggregated else ""))
+    for dagger_round, count in enumerate(new, start=2):
+        if count == 0:
+            lines.append(f"likely bug: no new pairs in round {dagger_round}: "
+                         f"rollout_and_relabel returned nothing; check rollout_episode's loop "
+                         f"(play until terminated or truncated) and the windowing")
+            break
+    if rollout_labels is not None and ACTION_MEANING[difficulty] == "height" \
+            and DAGGER_VARIANTS[method].get("labeller") != "stochastic":
+        lines += _label_health(*rollout_labels)
+    lines.append("rounds " + " -> ".join(f"{m:.0f}" for m in means))
+    for dagger_round, (before, after) in enumerate(zip(means, means[1:]), start=2):
+        if after < before - 100:
+            lines.append(f"round {dagger_round} fell from {before:.0f} to {after:.0f}: a round "
+                         f"can dip, but the rounds should mostly climb")
+    band = EXPECTED.get((method, difficulty))
+    if band is None:
+        return lines  # expected figures exist for the homework's DAgger on hard only
+    if not is_default(method, difficulty, settings):
+        return lines + ["the settings are not the defaults, so the expected figures (round 1 "
+                        f"{DAGGER_ROUND_1[0]}-{DAGGER_ROUND_1[1]}, round 5 {_band(band)}) do "
+                        "not apply"]
+    low, high = DAGGER_ROUND_1
+    if not low <= means[0] <= high:
+        lines.append(f"likely bug: round 1 ({means[0]:.0f}) is plain BC on the demonstrations "
+                     f"and should lie in {low}-{high}; check bc_loss (Problem 1)")
+    if means[-1] < STUCK_BELOW:
+        lines.append(f"likely bug: round {len(means)} below {STUCK_BELOW}: the relabelled data "
+                     f"may still be multimodal; check DeterministicExpert.act")
+    elif means[-1] < band[0]:
+        lines.append(f"round {len(means)} reached {means[-1]:.0f}, short of the expected "
+                     f"{_band(band)}; with the deterministic labels every seed should get there")
+    else:
+        lines.append(f"round {len(means)} {means[-1]:.0f}: in the expected {_band(band)}")
+    return lines
+
+
+def _label_health(states: np.ndarray, labels: np.ndarray) -> list[str]:
+    """Whether the labels at committed double-gap states head for the upper gap."""
+    committed = (states[:, 1] != states[:, 2]) & (states[:, 3] < COMMIT_DIST)
+    if not committed.any():
+        return []
+    wrong = labels[committed, 0] < HEADING_UP
+    if not wrong.any():
+        return [f"the {committed.sum()} relabelled states committed at double-gap pipes all "
+                f"head for the upper gap, as the DeterministicExpert's labels must"]
+    return [f"likely bug: {wrong.sum()} of {committed.sum()} relabelled states committed at a "
+            f"double-gap pipe are labelled away from the upper gap ({UPPER}): check "
+            f"DeterministicExpert.act (once committed, gap 1 every time), and that "
+            f"rollout_episode stores the expert's labels, not the policy's actions"]
+
+
+def _rollout_labels(checkpoint_dir, run: str, difficulty: str, seed: int, sizes: list[int],
+                    method: str) -> tuple | None:
+    """The (states, label chunks) that the rollouts added, from the saved data."""
+    try:
+        states, actions = load_data(data_path(checkpoint_dir, run, difficulty, seed), len(sizes))
+    except CheckpointError:
+        return None
+    first = 0 if method == "dagger_noagg" else sizes[0]  # the demonstrations come first
+    return states[first:], actions[first:]
+
+
+def _band(band: tuple) -> str:
+    low, high = band
+    return f"{low}-{high}" if high is not None else f"{low} or more"

@@ -1,0 +1,121 @@
+"""Health checks after a run (provided/runs/health.py): never a bug for a healthy run, and
+the right blank named for the known mistakes."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from conftest import TINY_DAGGER
+from provided.runs.health import check_results
+from provided.runs.results import with_episode_ci, write_results
+from provided.settings import settings_for
+from tools.assignment import copy_project
+from tools.mutation_check import MUTANTS
+
+# Mean episode lengths measured with the default settings on three instruction sets
+# (benchmarks/README.md, bench_bands): seeds 0-9, DAgger's rounds 1-5 per seed.
+MEASURED = {
+    ("bc_reg", "hard"): [[239, 338, 261, 238, 257, 240, 238, 245, 245, 238],
+                         [239, 340, 264, 238, 258, 240, 238, 245, 245, 238],
+                         [239, 322, 264, 238, 258, 240, 238, 246, 244, 238]],
+    ("bc_reg", "easy"): [[1000] * 5],
+    ("bc_flow", "hard"): [[1000, 988, 1000]],
+    ("dagger", "hard"): [
+        [[248, 284, 1000, 982, 1000], [358, 381, 931, 1000, 1000], [252, 300, 972, 925, 991],
+         [238, 719, 1000, 1000, 1000], [256, 371, 906, 1000, 1000], [261, 834, 1000, 1000, 1000],
+         [241, 613, 1000, 1000, 1000], [400, 930, 1000, 1000, 1000], [389, 501, 1000, 1000, 1000],
+         [266, 575, 960, 1000, 1000]],
+        [[248, 277, 838, 1000, 1000], [369, 321, 1000, 1000, 1000], [252, 644, 862, 972, 1000],
+         [238, 773, 1000, 1000, 1000], [256, 462, 988, 1000, 1000], [270, 620, 994, 1000, 1000],
+         [241, 611, 1000, 1000, 1000], [399, 961, 977, 1000, 1000], [389, 635, 1000, 1000, 1000],
+         [266, 582, 994, 998, 1000]],
+        [[248, 285, 864, 1000, 1000], [354, 436, 1000, 1000, 1000], [248, 332, 732, 995, 991],
+         [238, 751, 1000, 1000, 1000], [256, 396, 988, 1000, 1000], [261, 881, 995, 995, 1000],
+         [241, 775, 1000, 1000, 1000], [405, 969, 968, 1000, 1000], [389, 544, 999, 1000, 1000],
+         [266, 569, 987, 998, 1000]]],
+}
+
+
+def results_file(tmp_path, method, difficulty, means_by_seed, sizes=None, settings=None):
+    """A results file as a run with these per-seed means (rounds) would write it."""
+    rows = []
+    for seed, means in enumerate(means_by_seed):
+        means = means if isinstance(means, list) else [means]
+        counts = sizes or [19620 + 6000 * r for r in range(len(means))]
+        rows += [with_episode_ci({"round": r + 1, "mean": m, "std": 10.0, "n_episodes": 100,
+                                  "n_samples": n}, seed)
+                 for r, (m, n) in enumerate(zip(means, counts))]
+    path = tmp_path / f"{method}_{difficulty}.txt"
+    write_results(path, {"method": method, "env": difficulty, "seed": "0",
+                         "settings": json.dumps(settings or settings_for(method, {}, difficulty),
+                                                sort_keys=True)}, rows)
+    return path
+
+
+def health(tmp_path, *args, **kwargs) -> list[str]:
+    return check_results(results_file(tmp_path, *args, **kwargs), tmp_path / "checkpoints")
+
+
+@pytest.mark.parametrize("method, difficulty", list(MEASURED))
+def test_no_measured_healthy_run_is_called_a_bug(tmp_path, method, difficulty):
+    for isa in MEASURED[(method, difficulty)]:
+        lines = health(tmp_path, method, difficulty, isa)
+        assert lines and not [line for line in lines if "likely bug" in line], lines
+
+
+def test_a_broken_bc_loss_is_named_on_easy_and_a_broken_flow_on_hard(tmp_path):
+    assert any("likely bug" in line and "bc_loss" in line
+               for line in health(tmp_path, "bc_reg", "easy", [310]))
+    flow = health(tmp_path, "bc_flow", "hard", [240])
+    assert any("likely bug" in line and "flow_matching_loss" in line and "euler_sample" in line
+               for line in flow)
+
+
+def test_a_dagger_round_without_new_pairs_names_rollout_and_relabel(tmp_path):
+    lines = health(tmp_path, "dagger", "hard", [[240, 240, 240, 240, 240]],
+                   sizes=[19620, 19620, 19620, 19620, 19620])
+    assert any(line.startswith("health: likely bug: no new pairs in round 2: "
+                               "rollout_and_relabel returned nothing") for line in lines)
+
+
+def test_dagger_stuck_below_500_names_the_deterministic_expert(tmp_path):
+    lines = health(tmp_path, "dagger", "hard", [[240, 250, 238, 260, 245]])
+    assert any("likely bug" in line and "DeterministicExpert.act" in line for line in lines)
+
+
+def test_other_settings_get_no_verdict_from_the_expected_figures(tmp_path):
+    settings = settings_for("bc_reg", {"steps": 5}, "easy")
+    lines = health(tmp_path, "bc_reg", "easy", [310], settings=settings)
+    assert lines and not any("likely bug" in line for line in lines)
+    assert "not apply" in lines[0]
+
+
+def run_tiny_dagger(tree, results) -> list[str]:
+    out = subprocess.run([sys.executable, "main.py", "--method", "dagger", "--rounds", "2",
+                          "--results-dir", str(results), *TINY_DAGGER], cwd=tree,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    return [line for line in out.stdout.splitlines() if line.startswith("health")]
+
+
+@pytest.mark.parametrize("mutant, blank", [
+    (None, None),
+    ("det expert lower gap", "DeterministicExpert.act"),
+    ("det expert never commits", "DeterministicExpert.act"),
+    ("policy actions stored", "rollout_episode"),
+])
+def test_tiny_runs_of_known_mistakes_name_their_blank_and_the_reference_none(tmp_path, mutant,
+                                                                            blank):
+    copy_project(tmp_path / "tree")
+    if mutant is not None:
+        file_name, old, new, _ = next(m for m in MUTANTS if m[3] == mutant)
+        path = tmp_path / "tree" / file_name
+        path.write_text(path.read_text().replace(old, new))
+    lines = run_tiny_dagger(tmp_path / "tree", tmp_path / "results")
+    bugs = [line for line in lines if "likely bug" in line]
+    if mutant is None:
+        assert lines and not bugs, lines
+    else:
+        assert bugs and blank in bugs[0], lines

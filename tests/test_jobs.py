@@ -1,0 +1,64 @@
+"""What one command runs and how it stops (provided/runs/jobs.py)."""
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+import torch
+
+import bc
+from provided.runs import jobs
+from provided.runs.checkpoints import CheckpointError
+from provided.settings import settings_for
+
+TINY = {"demo_episodes": 2, "steps": 5, "eval_episodes": 2}
+
+
+def command(tmp_path: Path, method="bc_reg", **changes) -> jobs.Command:
+    base = jobs.Command(jobs=[(method, settings_for(method, TINY))], difficulty="hard",
+                        seeds=[0], device=torch.device("cpu"), pipe_speed=0.005,
+                        results_dir=tmp_path, workers=1, threads=1, resume=False, render=False,
+                        ablations=False, progress=False, health=True)
+    return dataclasses.replace(base, **changes)
+
+
+def test_a_run_writes_its_file_then_its_health_lines(tmp_path, capsys):
+    assert jobs.run_command(command(tmp_path)) == 0
+    out = capsys.readouterr().out.splitlines()
+    wrote = next(i for i, line in enumerate(out) if line.startswith("wrote "))
+    assert out[wrote + 1].startswith("health: ") and (tmp_path / "bc_reg_hard.txt").exists()
+    assert jobs.run_command(command(tmp_path, health=False)) == 0
+    assert "health" not in capsys.readouterr().out
+
+
+def test_an_unfilled_blank_is_one_line_after_the_progress_bar_is_cleared(tmp_path, capsys,
+                                                                         monkeypatch):
+    def blank(policy, states, action_chunks):
+        raise NotImplementedError("bc_loss: return the mean squared error")
+
+    monkeypatch.setattr(bc, "bc_loss", blank)
+    assert jobs.run_command(command(tmp_path, progress=True)) == 1
+    err = capsys.readouterr().err
+    before, _, after = err.partition("error: not implemented yet: bc_loss: ")
+    assert after and "\n" not in after.strip(), err
+    assert before == "" or before.endswith("\r"), f"the bar was not cleared: {before!r}"
+
+
+def test_ctrl_c_says_what_the_results_file_keeps(tmp_path, capsys, monkeypatch):
+    def one_row_then_ctrl_c(method, difficulty, seeds, settings, device, pipe_speed, recorder,
+                            *args, **kwargs):
+        recorder.add(0, {"round": 1, "mean": 5.0, "std": 0.0, "n_episodes": 2, "n_samples": 3})
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(jobs, "run_seeds", one_row_then_ctrl_c)
+    assert jobs.run_command(command(tmp_path)) == 130
+    assert "keeps the 1 finished evaluation(s)" in capsys.readouterr().err
+
+
+def test_a_bad_checkpoint_is_one_line_and_exit_1(tmp_path, capsys, monkeypatch):
+    def corrupt(*args, **kwargs):
+        raise CheckpointError("x.pt: not a readable checkpoint; delete it")
+
+    monkeypatch.setattr(jobs, "run_seeds", corrupt)
+    assert jobs.run_command(command(tmp_path)) == 1
+    assert capsys.readouterr().err == "error: x.pt: not a readable checkpoint; delete it\n"

@@ -1,0 +1,76 @@
+"""The house in its layers (../shared/DESIGN.md): no import runs from a lower layer to a
+higher one, env/ and expert.py need no torch, and every provided module has a test file."""
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+# From the bottom up; a module may import its own layer and the ones below.
+LAYERS = (
+    ("env",),                                   # the physics: numpy and gymnasium
+    ("provided",),                              # the base the student files build on
+    ("expert",),                                # the experts: numpy, the base's chunks
+    ("bc", "flow", "dagger"),                   # the student files
+    ("provided.runs", "provided.grading"),      # what runs them, and the grader's student side
+    ("main", "benchmarks", "tools", "tests"),   # the command line, figures, staff tools, tests
+)
+
+
+def layer(module: str) -> int | None:
+    """The layer of a project module ("provided.runs.plots"), None for anything else."""
+    for index in range(len(LAYERS) - 1, -1, -1):
+        if any(module == top or module.startswith(top + ".") for top in LAYERS[index]):
+            return index
+    return None
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imported(path: Path) -> set[str]:
+    """Every project module `path` imports, at the top or inside a function."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            for alias in node.names:  # "from provided import chunks" imports provided.chunks
+                sub = f"{node.module}.{alias.name}"
+                is_module = (ROOT / Path(*sub.split("."))).with_suffix(".py").exists()
+                names.add(sub if is_module else node.module)
+    return names
+
+
+def project_files() -> list[Path]:
+    return [p for p in ROOT.rglob("*.py") if not {".git", "results"} & set(p.parts)]
+
+
+def test_no_import_runs_from_a_lower_layer_to_a_higher_one():
+    upward = []
+    for path in project_files():
+        own = layer(module_name(path))
+        for name in imported(path):
+            theirs = layer(name)
+            if own is not None and theirs is not None and theirs > own:
+                upward.append(f"{module_name(path)} (layer {own}) imports {name} (layer {theirs})")
+    assert not upward, "\n".join(upward)
+
+
+def test_the_env_and_the_experts_need_no_torch():
+    for path in [*ROOT.glob("env/*.py"), ROOT / "expert.py"]:
+        assert not {n for n in imported(path) if n.split(".")[0] == "torch"}, path
+
+
+def test_every_provided_module_has_a_test_file():
+    missing = [p.relative_to(ROOT).as_posix() for p in ROOT.glob("provided/**/*.py")
+               if p.name != "__init__.py" and not (ROOT / "tests" / f"test_{p.stem}.py").exists()]
+    assert not missing, f"no tests/test_<module>.py for {missing}"
+
+
+def test_the_top_level_is_the_design_cards():
+    top = {p.name for p in ROOT.iterdir() if not p.name.startswith(".")} - {"results", "build"}
+    top -= {p for p in top if p.endswith(".egg-info") or p == "__pycache__"}
+    assert top == {"main.py", "dagger.py", "expert.py", "bc.py", "flow.py", "env", "tests",
+                   "pyproject.toml", "README.md", "provided", "tools", "benchmarks"}, top

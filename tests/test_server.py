@@ -1,0 +1,24 @@
+"""The student process's two forms (provided/grading/server.py): both say READY before any
+student code runs, and the one-task form writes it ahead of its answer."""
+
+import io
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from provided.grading.protocol import READY
+from tools.assignment import ROOT
+
+
+def test_a_one_task_interpreter_writes_ready_then_its_answer(tmp_path):
+    request = tmp_path / "request.json"
+    request.write_text(json.dumps({"task": "preflight", "args": {"module": "bc"}}))
+    out = subprocess.run([sys.executable, "-m", "provided.grading.server", "--once",
+                          str(request), str(tmp_path / "answer")], cwd=ROOT, capture_output=True)
+    assert out.returncode == 0, out.stderr
+    data = (tmp_path / "answer").read_bytes()
+    assert data.startswith(READY)
+    with np.load(io.BytesIO(data[len(READY):]), allow_pickle=False) as npz:
+        assert bool(npz["ok"])

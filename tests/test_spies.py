@@ -1,0 +1,43 @@
+"""The autograder's spies (provided/grading/spies.py): what they observe shows in what they do."""
+
+import numpy as np
+import torch
+
+from env.flappy import FlappyBirdEnv
+from provided.chunks import ACTION_CHUNK
+from provided.grading.spies import RAMP, ScriptedPolicy, SpyEnv, SpyVelocity, new_log, log_arrays
+
+
+def test_the_scripted_policy_aims_at_a_gap_and_stamps_the_chunk_position():
+    chunk = ScriptedPolicy(gap_index=1).get_action_chunk(torch.tensor([0.5, 0.7, 0.3, 0.1]))
+    np.testing.assert_allclose(chunk, 0.7 + RAMP * np.arange(ACTION_CHUNK), rtol=0, atol=1e-6)
+
+
+def test_the_scripted_policy_shows_a_state_of_the_wrong_kind_in_its_answer():
+    policy = ScriptedPolicy(gap_index=1)
+    wrong = policy.get_action_chunk(torch.tensor([0.5, 0.7, 0.3, 0.1], dtype=torch.float64))
+    assert wrong[0] == np.float32(0.05), "a float64 state gets the tell-tale 0.05"
+    meta = ScriptedPolicy(device="meta").predict(torch.zeros(2, 4, device="meta"))
+    assert meta.device.type == "cpu" and float(meta[0, 0]) == 0.5
+
+
+def test_the_spy_env_logs_seeds_and_actions_truncates_and_can_reuse_its_buffer():
+    log = new_log()
+    env = SpyEnv(FlappyBirdEnv("hard"), log, reuse_buffer=True, max_steps=3)
+    first, _ = env.reset(seed=4)
+    done, steps = False, 0
+    while not done:
+        obs, _, terminated, truncated, _ = env.step(np.array([0.5 + steps / 100]))
+        assert obs is first, "one buffer for every observation"
+        done, steps = terminated or truncated, steps + 1
+    arrays = log_arrays(log)
+    assert list(arrays["seeds"]) == [4] and list(arrays["lengths"]) == [3]
+    np.testing.assert_allclose(arrays["executed"], [0.5, 0.51, 0.52])
+
+
+def test_the_spy_velocity_logs_copies_of_its_inputs():
+    spy = SpyVelocity(0.3)
+    x = torch.zeros(2, ACTION_CHUNK)
+    velocity = spy(x, torch.zeros(2), torch.ones(2, 4))
+    x += 1.0  # an in-place Euler update must not rewrite the log
+    assert float(spy.calls[0][0].sum()) == 0.0 and torch.allclose(velocity, torch.full_like(x, 0.3))

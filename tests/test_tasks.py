@@ -1,0 +1,30 @@
+"""The autograder's tasks (provided/grading/tasks.py), run here on the reference."""
+
+import io
+
+import numpy as np
+
+from provided.grading.tasks import TASKS, answer
+
+
+def unpack(data: bytes) -> dict:
+    with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+        return {name: npz[name] for name in npz.files}
+
+
+def test_every_problem_has_its_tasks():
+    assert {"preflight", "bc_loss", "flow_loss", "euler", "rollout_episode",
+            "rollout_and_relabel", "deterministic_expert", "run_dagger"} <= set(TASKS)
+
+
+def test_an_answer_is_arrays_and_an_error_is_words():
+    assert bool(unpack(answer({"task": "preflight", "args": {"module": "bc"}}))["ok"])
+    error = str(unpack(answer({"task": "preflight", "args": {"module": "no_such_file"}}))["error"])
+    assert error.startswith("ModuleNotFoundError") and "no_such_file" in error
+
+
+def test_run_dagger_hands_rollout_and_relabel_the_learner_spy_and_aggregates():
+    got = unpack(answer({"task": "run_dagger", "args": {"rounds": 3}}))
+    assert list(got["rounds"]) == [1, 2, 3]
+    assert got["n_samples"][2] - got["n_samples"][0] == len(got["states"]) > 0
+    assert list(got["envs"]) == ["hard", "hard"], "one env made with dagger.FlappyBirdEnv per round"

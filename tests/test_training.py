@@ -1,0 +1,64 @@
+"""The minibatch loop shared by BC and flow matching (provided/training.py)."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from provided.training import fit, iterate_minibatches
+
+
+def data(n=10):
+    return np.arange(n * 4, dtype=np.float32).reshape(n, 4), np.zeros((n, 3), np.float32)
+
+
+def test_minibatches_count_steps_and_cover_every_row_once_per_epoch():
+    states, actions = data(10)
+    batches = list(iterate_minibatches(states, actions, steps=7, batch_size=4, device="cpu", seed=0))
+    assert [len(s) for s, _ in batches] == [4, 4, 2, 4, 4, 2, 4], "an epoch ends with what is left"
+    first_epoch = torch.cat([s[:, 0] for s, _ in batches[:3]])
+    assert sorted(first_epoch.tolist()) == sorted(states[:, 0].tolist())
+
+
+def test_minibatches_repeat_for_a_seed_and_differ_for_another():
+    states, actions = data(10)
+    def order(seed):
+        return [s[:, 0].tolist() for s, _ in iterate_minibatches(states, actions, 3, 4, "cpu", seed)]
+    assert order(1) == order(1) and order(1) != order(2)
+
+
+def test_minibatches_refuse_empty_or_unpaired_data():
+    states, actions = data(3)
+    with pytest.raises(ValueError, match="at least one"):
+        next(iterate_minibatches(states[:0], actions[:0], 1, 4, "cpu", 0))
+    with pytest.raises(ValueError, match="as many"):
+        next(iterate_minibatches(states, actions[:2], 1, 4, "cpu", 0))
+
+
+def test_fit_decays_the_rate_to_zero_learns_and_leaves_eval_mode():
+    torch.manual_seed(0)
+    states = np.random.default_rng(0).uniform(size=(64, 4)).astype(np.float32)
+    actions = states[:, :2] * 2
+    policy = torch.nn.Linear(4, 2)
+    optimizer = torch.optim.Adam(policy.parameters(), lr=0.05)
+    rates = []
+
+    def loss_fn(model, mb_states, mb_actions):
+        assert model.training, "the policy trains in train mode"
+        rates.append(optimizer.param_groups[0]["lr"])
+        return ((model(mb_states) - mb_actions) ** 2).mean()
+
+    before = loss_fn(policy, torch.tensor(states), torch.tensor(actions)).item()
+    rates.clear()
+    fit(policy, loss_fn, states, actions, optimizer, steps=200, lr=0.05, batch_size=16,
+        device="cpu", seed=0)
+    after = ((policy(torch.tensor(states)) - torch.tensor(actions)) ** 2).mean().item()
+    assert after < before / 10 and not policy.training
+    assert rates[0] == 0.05 and rates[100] == pytest.approx(0.025, rel=0.05)
+    assert optimizer.param_groups[0]["lr"] == pytest.approx(0, abs=1e-12)
+    rates.clear()
+    fit(policy, loss_fn, states, actions, optimizer, steps=10, lr=0.01, batch_size=16,
+        device="cpu", seed=1)
+    assert rates[0] == 0.01, "a warm start restarts the cosine from its own rate"
+    assert rates[5] == pytest.approx(0.005 * (1 + math.cos(math.pi / 2)), rel=1e-6)
