@@ -1,5 +1,6 @@
 """Shared by the tests: the flat top-level modules importable from any working directory,
-a seeded torch per test, tiny settings for runs that only need to work, and Ctrl-C."""
+a seeded torch per test, tiny settings for runs that only need to work, Ctrl-C, and the
+score at the end of every run of the autograder files."""
 
 import signal
 import subprocess
@@ -43,3 +44,35 @@ def interrupt_once_written(args: list, path: Path) -> tuple[int, str]:
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     return proc.returncode, err
+
+
+_records = []  # every test report of this session, as tools/pytest_outcomes.py logs them
+
+
+def pytest_collectreport(report):
+    if report.failed:
+        from tools.pytest_outcomes import record
+
+        _records.append(record(report, "collect"))
+
+
+def pytest_runtest_logreport(report):
+    from tools.pytest_outcomes import record
+
+    _records.append(record(report, report.when))
+
+
+def pytest_unconfigure(config):
+    """End with the score of every autograder file that ran whole, as tools.grade counts it,
+    after pytest's own summary, so that the student's test command shows it last whether
+    tests fail or not."""
+    reporter = config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is None or not _records:
+        return
+    from tools.grade import session_score, table
+
+    results = session_score(_records)
+    if results:
+        reporter.write_line("score, as python -m tools.grade counts it:")
+        for line in table(results, []).splitlines():
+            reporter.write_line(line)

@@ -12,7 +12,6 @@ from provided.runs.health import check_results
 from provided.runs.results import with_episode_ci, write_results
 from provided.settings import settings_for
 from tools.assignment import copy_project
-from tools.mutation_check import MUTANTS
 
 # Mean episode lengths measured with the default settings on three instruction sets
 # (benchmarks/README.md, bench_bands): seeds 0-9, DAgger's rounds 1-5 per seed.
@@ -110,7 +109,9 @@ def test_tiny_runs_of_known_mistakes_name_their_blank_and_the_reference_none(tmp
                                                                             blank):
     copy_project(tmp_path / "tree")
     if mutant is not None:
-        file_name, old, new, _ = next(m for m in MUTANTS if m[3] == mutant)
+        # The staff's known mistakes; the student handout has no tools/mutation_check.py.
+        mutants = pytest.importorskip("tools.mutation_check").MUTANTS
+        file_name, old, new, _ = next(m for m in mutants if m[3] == mutant)
         path = tmp_path / "tree" / file_name
         path.write_text(path.read_text().replace(old, new))
     lines = run_tiny_dagger(tmp_path / "tree", tmp_path / "results")

@@ -20,8 +20,7 @@ from conftest import TINY
 from tools.assignment import PROBLEMS, ROOT, STAFF_ONLY, project_files
 from tools.build_autograder import BundleError, build_autograder, pinned_requirements
 from tools.grade import list_tests
-from tools.make_handout import (BEGIN, END, HandoutError, placeholder, solution_regions,
-                                strip_staff_sections)
+from tools.make_handout import BEGIN, END, HandoutError, placeholder, solution_regions
 from tools.mutation_check import MUTANTS
 
 from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
@@ -170,23 +169,18 @@ def test_handout_differs_from_the_reference_only_in_its_blanks(handout):
             assert text.count("# YOUR CODE HERE") == len(solution_regions(reference(rel), rel))
             assert restore(text, reference(rel), rel) == reference(rel), (
                 f"{rel}: with its solutions pasted back the handout is not the reference")
-        elif rel == "README.md":
-            assert (handout / rel).read_text() == strip_staff_sections(reference(rel))
         else:
             assert (handout / rel).read_bytes() == (ROOT / rel).read_bytes(), rel
 
 
-def test_handout_readme_keeps_the_student_parts_and_drops_the_staff_ones(handout):
+def test_the_handout_ships_the_short_student_readme_alone(handout):
     readme = (handout / "README.md").read_text()
-    assert "## Testing your work" in readme and "## Using it" in readme
-    for staff_only in ("mutation_check", "For course staff", "What the ablations show",
-                       "staff only"):
-        assert staff_only not in readme, f"the handout README still has {staff_only!r}"
-
-
-def test_unclosed_staff_section_is_an_error():
-    with pytest.raises(HandoutError, match="never closed"):
-        strip_staff_sections("intro\n<!-- staff only -->\nsecret\n")
+    assert len(readme.splitlines()) <= 150
+    assert "## Testing your work" in readme and "## What you fill in" in readme
+    for staff_only in ("mutation_check", "build_autograder", "results.json", "bench_bands"):
+        assert staff_only not in readme, f"the student README mentions {staff_only!r}"
+    assert not (handout / "tools" / "README.md").exists()
+    assert not (handout / "benchmarks" / "README.md").exists()
 
 
 def test_handout_main_help_works(handout):

@@ -265,6 +265,21 @@ def _grade_cases(cases: dict[str, list[dict]], test_timeout: float, problem_time
     return Fraction(passed, len(cases)), "passed" if not problems else "\n\n".join(problems)
 
 
+def session_score(records: list[dict], root: Path = ROOT) -> list[GradedTest]:
+    """The grades of the autograder files whose every test ran in one pytest session, from
+    its outcome records (tests/conftest.py prints them at the end of a run)."""
+    results = []
+    for problem in PROBLEMS:
+        mine = [r for r in records if r["nodeid"] == problem.test_file
+                or r["nodeid"].startswith(problem.test_file + "::")]
+        names = list_tests(root, problem.test_file)
+        ran = {re.sub(r"\[.*\]$", "", r["nodeid"].split("::", 1)[-1]) for r in mine}
+        if mine and (set(names) <= ran or any(r["when"] == "collect" for r in mine)):
+            results += _grade_tests(problem, names, mine, "", False, TEST_TIMEOUT_S,
+                                    PROBLEM_TIMEOUT_S)
+    return results
+
+
 def find_submitted(submission: Path, file_name: str) -> Path | str:
     """The submitted `file_name`: at the top of `submission`, else its one copy in a
     subfolder at most SEARCH_DEPTH deep. A string saying what is wrong if there is none,

@@ -168,30 +168,6 @@ def blank(text: str, filename: str) -> tuple[str, list[Region]]:
     return "\n".join(out + lines[start:]), regions
 
 
-STAFF_BEGIN, STAFF_END = "<!-- staff only -->", "<!-- end staff only -->"
-
-
-def strip_staff_sections(markdown: str) -> str:
-    """The README without its staff-only parts: the staff tools, the ablation findings.
-
-    A part starts with a line `<!-- staff only -->` and ends with `<!-- end staff only -->`.
-
-    Raises:
-        HandoutError: a part that is not closed.
-    """
-    kept, inside = [], False
-    for lineno, line in enumerate(markdown.splitlines(keepends=True), start=1):
-        if line.strip() == STAFF_BEGIN:
-            inside, start = True, lineno
-        elif line.strip() == STAFF_END:
-            inside = False
-        elif not inside:
-            kept.append(line)
-    if inside:
-        raise HandoutError(f"README.md:{start}: {STAFF_BEGIN} is never closed by {STAFF_END}")
-    return "".join(kept)
-
-
 def make_handout(out_dir: Path, root: Path = ROOT) -> list[str]:
     """Write the handout of the project at `root` into `out_dir`.
 
@@ -221,8 +197,6 @@ def make_handout(out_dir: Path, root: Path = ROOT) -> list[str]:
             if regions:
                 data = text.encode("utf-8")
                 blanked[rel] = [r.function for r in regions]
-        elif rel == "README.md":
-            data = strip_staff_sections(data.decode("utf-8")).encode("utf-8")
         contents[rel] = data
     for problem in PROBLEMS:
         if problem.student_file not in blanked:

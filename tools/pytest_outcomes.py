@@ -46,11 +46,15 @@ def _message(report) -> str:
     return re.sub(r"^(AssertionError|Failed): ?", "", crash.message).strip()
 
 
+def record(report, when: str) -> dict:
+    """A report as one outcome record: {"nodeid", "when", "outcome", "text"}."""
+    text = "" if report.outcome == "passed" else _message(report)[:TEXT_CHARS]
+    return {"nodeid": report.nodeid, "when": when, "outcome": report.outcome, "text": text}
+
+
 def _write(report, when: str) -> None:
     if _log is not None:
-        text = "" if report.outcome == "passed" else _message(report)[:TEXT_CHARS]
-        _log.write(json.dumps({"nodeid": report.nodeid, "when": when,
-                               "outcome": report.outcome, "text": text}) + "\n")
+        _log.write(json.dumps(record(report, when)) + "\n")
 
 
 def pytest_collectreport(report):

@@ -6,6 +6,7 @@ message for every way it can stop early (Ctrl-C, a blank not filled in, a bad ch
 from __future__ import annotations
 
 import sys
+import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -63,8 +64,9 @@ def run_command(command: Command) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 1
     except NotImplementedError as err:  # a student blank not filled in yet
-        print(f"error: not implemented yet: {err}; the autograder file of that problem "
-              f"(e.g. python -m pytest tests/test_bc.py) checks it", file=sys.stderr)
+        blank_file = Path(traceback.extract_tb(err.__traceback__)[-1].filename)
+        print(f"error: not implemented yet: {str(err).rstrip('.')} ({blank_file.name}); "
+              f"python -m pytest tests/test_{blank_file.stem}.py checks it", file=sys.stderr)
         return 1
     if command.ablations:
         from provided.runs.plots import plot_ablations  # lazy: matplotlib is only needed here
