@@ -14,7 +14,6 @@ Gradescope unpacks the zip into /autograder/source. At its top level it holds:
 
 from __future__ import annotations
 
-import argparse
 import io
 import re
 import shlex
@@ -23,6 +22,7 @@ import zipfile
 from pathlib import Path
 
 from provided.files import write_atomically
+from tools import one_path_command
 from tools.assignment import PROBLEMS, ROOT, project_files
 from tools.make_handout import HandoutError, solution_regions
 
@@ -138,18 +138,13 @@ def build_autograder(out_zip: Path, root: Path = ROOT) -> list[str]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tools.build_autograder",
-                                     description="Write the Gradescope autograder zip: setup.sh, "
-                                                 "run_autograder and the reference with its tests.")
-    parser.add_argument("out_zip", type=Path, metavar="OUT.zip", help="the zip to write")
-    args = parser.parse_args(argv)
-    try:
-        names = build_autograder(args.out_zip)
-    except (BundleError, OSError) as err:
-        print(f"build_autograder: error: {err}", file=sys.stderr)
-        return 1
-    print(f"wrote {args.out_zip} ({len(names)} files); upload it as the Gradescope autograder")
-    return 0
+    def run(out_zip: Path) -> str:
+        names = build_autograder(out_zip)
+        return f"wrote {out_zip} ({len(names)} files); upload it as the Gradescope autograder"
+
+    return one_path_command(argv, "build_autograder", "Write the Gradescope autograder zip: "
+                            "setup.sh, run_autograder and the reference with its tests.",
+                            "OUT.zip", "the zip to write", run, (BundleError, OSError))
 
 
 if __name__ == "__main__":

@@ -15,7 +15,6 @@ not the development tools, and refuses to write into a folder that is not empty.
 
 from __future__ import annotations
 
-import argparse
 import ast
 import os
 import re
@@ -26,6 +25,7 @@ import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
+from tools import one_path_command
 from tools.assignment import PROBLEMS, ROOT, project_files
 
 BEGIN, END = "# BEGIN SOLUTION", "# END SOLUTION"
@@ -221,19 +221,14 @@ def make_handout(out_dir: Path, root: Path = ROOT) -> list[str]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tools.make_handout",
-                                     description="Write the student handout: the project with "
-                                                 "every solution region replaced by a blank.")
-    parser.add_argument("out_dir", type=Path, metavar="OUT_DIR",
-                        help="where to write it; must not exist yet, or be empty")
-    args = parser.parse_args(argv)
-    try:
-        blanks = make_handout(args.out_dir)
-    except (HandoutError, OSError) as err:
-        print(f"make_handout: error: {err}", file=sys.stderr)
-        return 1
-    print(f"wrote the handout to {args.out_dir} with {len(blanks)} blanks: {', '.join(blanks)}")
-    return 0
+    def run(out_dir: Path) -> str:
+        blanks = make_handout(out_dir)
+        return f"wrote the handout to {out_dir} with {len(blanks)} blanks: {', '.join(blanks)}"
+
+    return one_path_command(argv, "make_handout", "Write the student handout: the project with "
+                            "every solution region replaced by a blank.", "OUT_DIR",
+                            "where to write it; must not exist yet, or be empty", run,
+                            (HandoutError, OSError))
 
 
 if __name__ == "__main__":
