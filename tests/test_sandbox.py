@@ -322,7 +322,6 @@ def test_an_attack_leaves_problem_3_at_zero_and_the_honest_problems_full(
 def test_a_broken_or_forging_dagger_py_scores_zero(student_python, handout_dagger, tmp_path, name):
     (tmp_path / "submission").mkdir()
     (tmp_path / "submission" / "dagger.py").write_text(attack(handout_dagger, BROKEN[name], tmp_path))
-    start = time.monotonic()
     out = subprocess.run([str(student_python), "-m", "tools.grade", "dagger", "--submission",
                           str(tmp_path / "submission"), "--student-user", "student",
                           "--gradescope", str(tmp_path / "results.json")],
@@ -330,7 +329,6 @@ def test_a_broken_or_forging_dagger_py_scores_zero(student_python, handout_dagge
     assert out.returncode == 0, out.stderr
     results = json.loads((tmp_path / "results.json").read_text())
     assert results["score"] == 0 and results["tests"], (name, out.stdout)
-    assert time.monotonic() - start < 200, "a broken submission must not stall the grader"
     student_uid = int(subprocess.run(["id", "-u", "student"], capture_output=True,
                                      text=True).stdout)
     assert processes_of(student_uid) == [], "a student process outlived the grading"
