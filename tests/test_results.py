@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from env.flappy import MAX_EPISODE_STEPS
 from provided.runs.results import (COLUMNS, SUMMARY_SEED, ResultsError, read_results, summarise, t_interval,
                      with_episode_ci, write_results)
 
@@ -66,7 +67,7 @@ def test_single_seed_has_no_summary_rows():
     assert summarise(seed_rows({4: [100.0, 200.0]})) == []
 
 
-def test_multi_seed_file_plots_the_summary_curve(tmp_path):
+def test_multi_seed_file_curve_is_the_summary_rows_mean_and_interval(tmp_path):
     rows = seed_rows({0: [100.0, 900.0], 1: [300.0, 1000.0]})
     path = tmp_path / "dagger_hard.txt"
     write_results(path, {"method": "dagger", "seed": "0 1"}, rows + summarise(rows))
@@ -74,7 +75,34 @@ def test_multi_seed_file_plots_the_summary_curve(tmp_path):
     assert res.seeds() == [0, 1]
     curve = res.curve()
     np.testing.assert_allclose(curve["mean"], [200.0, 950.0])
+    summary = res.column("seed") == SUMMARY_SEED
+    np.testing.assert_allclose(curve["low"], res.column("ci95_low")[summary])
+    np.testing.assert_allclose(curve["high"], res.column("ci95_high")[summary])
     assert (curve["low"] < curve["mean"]).all() and "ci95" in res.meta
+
+
+def test_intervals_in_a_results_file_stay_within_the_possible_lengths(tmp_path):
+    # 982 +- 108 over 100 episodes reached 1003.56; seeds at 10 and 200 reach below 0.
+    rows = [with_episode_ci({"round": 1, "mean": 982.02, "std": 108.005, "n_episodes": 100,
+                             "n_samples": 5}, 0),
+            *seed_rows({1: [10.0, 900.0], 2: [200.0, 1000.0]})]
+    path = tmp_path / "dagger_hard.txt"
+    write_results(path, {"method": "dagger"}, rows + summarise(rows[1:]))
+    res = read_results(path)
+    low, high = res.column("ci95_low"), res.column("ci95_high")
+    assert (low >= 0).all() and (high <= MAX_EPISODE_STEPS).all()
+    assert high[0] == MAX_EPISODE_STEPS and low[0] == pytest.approx(960.482), "only the end past 1000 moves"
+    assert (res.column("seed") == SUMMARY_SEED).sum() == 2 and low.min() == 0
+    assert f"[0, {MAX_EPISODE_STEPS}]" in res.meta["ci95"]
+
+
+def test_a_single_seed_band_stays_within_the_possible_lengths(tmp_path):
+    path = tmp_path / "bc_reg_hard.txt"
+    path.write_text("# seed: 0\nround mean std n_episodes n_samples\n1 982 108 100 49000\n"
+                    "2 40 60 100 49000\n")
+    curve = read_results(path).curve()
+    np.testing.assert_allclose(curve["low"], [874, 0])
+    np.testing.assert_allclose(curve["high"], [MAX_EPISODE_STEPS, 100])
 
 
 def test_episode_interval_of_a_seed_row_uses_its_std_and_count():

@@ -15,7 +15,8 @@ Rows are whitespace-separated numbers, one per evaluation and training seed: one
 BC and flow, one per round for DAgger. `K` counts every line up to and including the
 header. A run over several seeds adds summary rows with seed -1: mean and std of the
 per-seed means, and a 95% confidence interval over seeds (`summarise`). ci95_low/high of a
-per-seed row is the interval of that seed's mean over its episodes.
+per-seed row is the interval of that seed's mean over its episodes. Every interval is clipped
+to the lengths an episode can have, [0, MAX_EPISODE_STEPS].
 
 Files written before the seed and ci95 columns existed still read: `read_results` fills
 the seed from the metadata.
@@ -30,13 +31,15 @@ import numpy as np
 
 from scipy import stats
 
+from env.flappy import MAX_EPISODE_STEPS
 from provided.files import write_atomically
 
 COLUMNS = ("seed", "round", "mean", "std", "n_episodes", "n_samples", "ci95_low", "ci95_high")
 REQUIRED = ("round", "mean", "std", "n_episodes")  # what every file, old or new, must have
 SUMMARY_SEED = -1  # the seed column of rows that summarise all seeds
 CI_NOTE = ("Student-t 95% interval of the mean: over episodes for a seed's row, over seeds "
-           f"for the summary rows (seed {SUMMARY_SEED})")
+           f"for the summary rows (seed {SUMMARY_SEED}); clipped to the possible range "
+           f"[0, {MAX_EPISODE_STEPS}]")
 TITLE = "flappy-dagger results"
 
 
@@ -71,7 +74,8 @@ class Results:
 
         Returns:
             {"round", "mean", "low", "high"}: float64 (R,) each; low/high is the 95%
-            interval over seeds, or mean -/+ the std over episodes for a single seed.
+            interval over seeds, or mean -/+ the std over episodes for a single seed,
+            clipped to [0, MAX_EPISODE_STEPS] (files from before the clipping included).
         """
         seed = SUMMARY_SEED if len(self.seeds()) > 1 else self.seeds()[0]
         rows = self.column("seed") == seed
@@ -81,16 +85,28 @@ class Results:
         else:
             std = self.column("std")[rows]
             low, high = mean - std, mean + std
-        return {"round": self.column("round")[rows], "mean": mean, "low": low, "high": high}
+        return {"round": self.column("round")[rows], "mean": mean,
+                "low": clip_lengths(low), "high": clip_lengths(high)}
+
+
+def clip_lengths(lengths):
+    """Episode lengths (float or float64 array) clipped to what an episode can last."""
+    return np.clip(lengths, 0, MAX_EPISODE_STEPS)
 
 
 def t_interval(values, std: float | None = None, n: int | None = None) -> tuple[float, float]:
-    """Student-t 95% confidence interval of a mean.
+    """Student-t 95% confidence interval of a mean episode length.
+
+    The interval is clipped to [0, MAX_EPISODE_STEPS]: a mean near the 1000-step cap with
+    a few short episodes would otherwise reach past 1000, a length no episode can have.
 
     Args:
         values: the samples (array-like), or their mean if `std` and `n` are given.
         std: the samples' standard deviation (ddof=0), when only the summary is known.
         n: number of samples.
+
+    Returns:
+        (low, high), floats.
     """
     if std is None:
         values = np.asarray(values, dtype=np.float64)
@@ -100,7 +116,7 @@ def t_interval(values, std: float | None = None, n: int | None = None) -> tuple[
     if n < 2 or std == 0:
         return mean, mean
     half = stats.t.ppf(0.975, n - 1) * std * np.sqrt(n / (n - 1)) / np.sqrt(n)
-    return mean - half, mean + half
+    return float(clip_lengths(mean - half)), float(clip_lengths(mean + half))
 
 
 def with_episode_ci(row: dict, seed: int) -> dict:
