@@ -38,3 +38,9 @@ def test_the_comparison_draws_each_methods_bar_in_its_colour(tmp_path, capsys):
 def test_plot_with_no_results_draws_nothing_and_says_what_to_run(tmp_path, capsys):
     assert make_plots(tmp_path) == 1
     assert "no results" in capsys.readouterr().out and not list(tmp_path.iterdir())
+
+
+def test_plot_reports_the_files_it_wrote_and_not_the_runs_it_did_not_find(tmp_path, capsys):
+    write(tmp_path, "bc_reg", "easy", [990])
+    assert make_plots(tmp_path) == 0
+    assert capsys.readouterr().out == f"wrote {tmp_path / 'comparison_easy.png'}\n"

@@ -1,7 +1,8 @@
 """`python main.py --plot`: compare the methods, draw the DAgger learning curve and the ablations.
 
 With several training seeds in a results file, error bars and bands are 95% confidence
-intervals over seeds; with one seed they are the standard deviation over episodes.
+intervals over seeds; with one seed they are the standard deviation over episodes; both
+clipped to the lengths an episode can have (provided/runs/results.py).
 """
 
 from __future__ import annotations
@@ -42,25 +43,21 @@ def colour(run: str) -> str:
 
 
 def load_available(results_dir) -> dict:
-    """Read every known results file that exists; name the missing and the corrupt ones.
+    """Read every known results file that exists; name the corrupt ones.
 
     Returns:
         {(run, env): Results} for the files that could be read.
     """
-    found, missing = {}, []
+    found = {}
     for run in RUNS:
         for difficulty in DIFFICULTIES:
             path = results_path(results_dir, run, difficulty)
             if not path.exists():
-                if run in BASELINES:
-                    missing.append(path.name)
                 continue
             try:
                 found[(run, difficulty)] = read_results(path)
             except ResultsError as err:
                 print(f"skipping: {err}", file=sys.stderr)
-    if missing:
-        print(f"not found (run those methods to add them): {', '.join(missing)}")
     return found
 
 
@@ -77,7 +74,6 @@ def _bars(ax, found: dict, runs, difficulty: str) -> bool:
         if res is None:
             continue
         mean, low, high, n_seeds = final(res)
-        low, high = max(low, 0), min(high, MAX_EPISODE_STEPS)  # lengths lie in [0, 1000]
         seed_counts.add(n_seeds > 1)
         rounds = int(res.column("round").max())
         names.append(label(run) + (f"\n(round {rounds})" if rounds > 1 else ""))
@@ -116,8 +112,7 @@ def band_name(res) -> str:
 def _curve(ax, res, line_colour: str, name: str, band_label: bool = True) -> np.ndarray:
     curve = res.curve()
     ax.plot(curve["round"], curve["mean"], "o-", color=line_colour, label=name)
-    ax.fill_between(curve["round"], np.maximum(curve["low"], 0),
-                    np.minimum(curve["high"], MAX_EPISODE_STEPS), color=line_colour, alpha=0.2,
+    ax.fill_between(curve["round"], curve["low"], curve["high"], color=line_colour, alpha=0.2,
                     label=f"{name}: {band_name(res)}" if band_label else None)
     return curve["round"]
 
