@@ -10,7 +10,7 @@ FRAME_SIZE = 256                      # pixels per screen unit, width and height
 SKY = np.array([135, 206, 235], np.uint8)
 PIPE = np.array([60, 160, 60], np.uint8)
 BIRD = np.array([250, 200, 30], np.uint8)
-PLAN = np.array([200, 40, 40], np.uint8)
+PLAN = np.array([255, 255, 255], np.uint8)  # white, not red: the GIF's red marks a crash
 
 # Pixel-centre coordinates in screen units, y pointing up (row 0 is the top of the screen).
 _X = (np.arange(FRAME_SIZE) + 0.5) / FRAME_SIZE

@@ -1,5 +1,6 @@
 """Shared by the tests: the flat top-level modules importable from any working directory,
-a seeded torch per test, tiny settings for runs that only need to work, and Ctrl-C."""
+a seeded torch per test, tiny settings for runs that only need to work, Ctrl-C, and the
+colours in a picture."""
 
 import signal
 import subprocess
@@ -43,3 +44,18 @@ def interrupt_once_written(args: list, path: Path) -> tuple[int, str]:
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     return proc.returncode, err
+
+
+def has_colour(image, colour, tolerance=12) -> bool:
+    """Whether a picture has pixels of this matplotlib colour (bars, lines and marks are solid).
+
+    Args:
+        image: a PNG's path, or uint8 (H, W, 3) pixels (a GIF frame).
+    """
+    import imageio.v3 as iio  # here: every test loads this file, few look at pictures
+    import matplotlib.colors
+    import numpy as np
+
+    pixels = (iio.imread(image) if isinstance(image, (str, Path)) else image)[..., :3].astype(int)
+    want = np.array(matplotlib.colors.to_rgb(colour)) * 255
+    return bool((np.abs(pixels - want).max(axis=-1) <= tolerance).any())

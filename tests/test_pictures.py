@@ -1,13 +1,14 @@
-"""The episode GIF and the distribution-shift figures (pictures.py)."""
+"""The episode GIF, the distribution-shift figures and the palette (pictures.py)."""
 
 import imageio.v3 as iio
+import matplotlib.colors
 import numpy as np
 
 import main
 from provided.runs.checkpoints import load_policy
 from env.render import FRAME_SIZE
 from provided.evaluation import rollout_batch
-from provided.runs.pictures import FRAME_STRIDE
+from provided.runs.pictures import COLOURS, CRASH, FRAME_STRIDE, VARIANT_COLOUR
 from provided.seeds import eval_seeds
 
 TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--steps", "5", "--no-progress",
@@ -46,3 +47,11 @@ def test_plot_names_a_corrupt_checkpoint_and_still_plots_the_rest(tmp_path, caps
     err = capsys.readouterr().err
     assert "dagger_hard_seed0_round2.pt: not a readable checkpoint" in err
     assert (tmp_path / "dagger_curve_hard.png").exists()
+
+
+def test_every_method_has_its_own_colour_and_none_is_the_crash_red():
+    colours = [*COLOURS.values(), VARIANT_COLOUR]
+    assert len(set(colours)) == len(colours)
+    crash = np.array(matplotlib.colors.to_rgb(CRASH)) * 255
+    for colour in colours:
+        assert np.linalg.norm(np.array(matplotlib.colors.to_rgb(colour)) * 255 - crash) > 100, colour

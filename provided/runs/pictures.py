@@ -4,7 +4,8 @@
     python main.py --plot                        # also distribution_shift_<env>.png and
                                                  # coverage_<env>.png from DAgger's checkpoints
 
-Both reuse the checkpoints in results/checkpoints/ instead of retraining.
+Both reuse the checkpoints in results/checkpoints/ instead of retraining. The palette here
+is every figure's, plots.py's too: a method has one colour everywhere, and red means a crash.
 """
 
 from __future__ import annotations
@@ -30,8 +31,29 @@ from expert import Expert, collect_expert_data  # noqa: E402
 from provided.settings import DAGGER_VARIANTS, run_config, run_name  # noqa: E402
 from provided.seeds import eval_seeds  # noqa: E402
 
+LABELS = {"bc_reg": "BC regression", "bc_flow": "flow matching", "dagger": "DAgger",
+          "bc_det": "BC, deterministic expert", "dagger_stochastic": "DAgger, random expert",
+          "dagger_noagg": "DAgger, no aggregation"}
+# One colour per method in every figure: Okabe and Ito's colour-blind-safe palette without
+# its vermilion (red marks crashes, nothing else), its black (the expert's) and its yellow
+# (faint on white), and indigo and olive from Paul Tol's to make up the number.
+COLOURS = {"bc_reg": "#E69F00", "bc_flow": "#56B4E9", "dagger": "#0072B2",
+           "bc_det": "#CC79A7", "dagger_stochastic": "#009E73", "dagger_noagg": "#332288"}
+VARIANT_COLOUR = "#999933"  # a method's variant (DAgger with beta)
+CRASH = "#D62728"           # crash marks, and nothing else
+
 GIF_FPS = 50
 FRAME_STRIDE = 2  # keep every 2nd step: half the file, still smooth at GIF_FPS
+
+
+def label(run: str, method: str) -> str:
+    """A run's name in figures: its method's, plus a variant's settings ("DAgger beta0.5 linear")."""
+    return LABELS[method] + run[len(method):].replace("_", " ")
+
+
+def colour(run: str) -> str:
+    """The run's colour: its method's, or VARIANT_COLOUR for a variant (DAgger with beta)."""
+    return COLOURS.get(run, VARIANT_COLOUR)
 
 
 def save_figure(fig, path: Path) -> None:
@@ -51,7 +73,7 @@ def render_episode(method: str, difficulty: str, seed: int, settings: dict, devi
                    results_dir, train=None, progress: bool = False) -> Path:
     """Write results/<run>_<env>.gif: the first held-out episode of the seed's policy.
 
-    Each frame shows the pipes with both gaps, the bird, and as red dots the part of the
+    Each frame shows the pipes with both gaps, the bird, and as white dots the part of the
     current chunk still to be executed before the next re-plan.
 
     Args:
@@ -113,8 +135,8 @@ def _draw_double_pipe(ax) -> None:
     ax.set_xlabel("bird position relative to the pipe")
 
 
-def _trajectories(ax, episodes, colour, alpha, label) -> None:
-    """Draw each episode's approach to double-gap pipes as lines; x marks a crash."""
+def _trajectories(ax, episodes, line_colour: str, alpha: float, name: str) -> None:
+    """Draw each episode's approach to double-gap pipes as lines; a red x marks a crash."""
     first = True
     for states in episodes:
         x = -states[:, 3] * PIPE_SPACING
@@ -125,11 +147,11 @@ def _trajectories(ax, episodes, colour, alpha, label) -> None:
             segment = segment[near[segment]]
             if len(segment) < 2:
                 continue
-            ax.plot(x[segment], states[segment, 0], color=colour, alpha=alpha, linewidth=1,
-                    label=label if first else None)
+            ax.plot(x[segment], states[segment, 0], color=line_colour, alpha=alpha, linewidth=1,
+                    label=name if first else None)
             first = False
         if len(states) and near[-1] and len(states) < 1000:
-            ax.plot(x[-1], states[-1, 0], "x", color=colour, alpha=min(1, 2 * alpha))
+            ax.plot(x[-1], states[-1, 0], "x", color=CRASH, alpha=min(1, 2 * alpha))
 
 
 def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, device="cpu") -> list[Path]:
@@ -168,15 +190,15 @@ def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, de
     axes = np.atleast_1d(axes)
     _draw_double_pipe(axes[0])
     _trajectories(axes[0], expert_episodes, "black", 0.4, "expert (random gap)")
-    _trajectories(axes[0], visited[0], "tab:red", 0.5, "BC (round 1)")
+    _trajectories(axes[0], visited[0], COLOURS["bc_reg"], 0.5, "BC (round 1)")
     if bc_det is not None:
-        _trajectories(axes[0], bc_det, "tab:orange", 0.6, "BC, deterministic expert")
+        _trajectories(axes[0], bc_det, COLOURS["bc_det"], 0.6, LABELS["bc_det"])
     axes[0].set_title("expert vs BC")
     axes[0].set_ylabel("bird height")
     for dagger_round, (ax, episodes_r) in enumerate(zip(axes[1:], visited[1:]), start=2):
         _draw_double_pipe(ax)
-        _trajectories(ax, visited[0], "tab:red", 0.15, "BC (round 1)")
-        _trajectories(ax, episodes_r, "tab:green", 0.5, f"DAgger round {dagger_round}")
+        _trajectories(ax, visited[0], COLOURS["bc_reg"], 0.15, "BC (round 1)")
+        _trajectories(ax, episodes_r, COLOURS["dagger"], 0.5, f"DAgger round {dagger_round}")
         ax.set_title(f"DAgger round {dagger_round}")
     for ax in axes:
         ax.legend(loc="lower left", fontsize="x-small")

@@ -2,7 +2,8 @@
 
 With several training seeds in a results file, error bars and bands are 95% confidence
 intervals over seeds; with one seed they are the standard deviation over episodes; both
-clipped to the lengths an episode can have (provided/runs/results.py).
+clipped to the lengths an episode can have (provided/runs/results.py). Each method has the
+colour pictures.py gives it, in every figure.
 """
 
 from __future__ import annotations
@@ -19,27 +20,13 @@ import numpy as np  # noqa: E402
 from provided.runs.checkpoints import CheckpointError  # noqa: E402
 from env.flappy import DIFFICULTIES, MAX_EPISODE_STEPS  # noqa: E402
 from provided.settings import ABLATIONS, BASELINES, run_name, settings_for  # noqa: E402
-from provided.runs.pictures import plot_distribution_shift, save_figure  # noqa: E402
+from provided.runs.pictures import (COLOURS, colour, label, plot_distribution_shift,  # noqa: E402
+                                    save_figure)
 from provided.runs.results import ResultsError, read_results, results_path  # noqa: E402
 
-LABELS = {"bc_reg": "BC regression", "bc_flow": "flow matching", "dagger": "DAgger",
-          "bc_det": "BC, deterministic expert", "dagger_stochastic": "DAgger, random expert",
-          "dagger_noagg": "DAgger, no aggregation"}
-COLOURS = {"bc_reg": "tab:red", "bc_flow": "tab:blue", "dagger": "tab:green",
-           "bc_det": "tab:orange", "dagger_stochastic": "tab:purple", "dagger_noagg": "tab:brown"}
-# Every run `--ablations` makes, by results name: (method, label).
+# Every run `--ablations` makes, by results name: its method.
 RUNS = {run_name(method, settings_for(method, extra)): method for method, extra in ABLATIONS}
 Y_MAX = MAX_EPISODE_STEPS * 1.3  # head room above the expert line for the legend
-
-
-def label(run: str) -> str:
-    method = RUNS.get(run, run)
-    return LABELS.get(method, run) + (run[len(method):].replace("_", " ") if run != method else "")
-
-
-def colour(run: str) -> str:
-    """The method's colour; a variant of a method (DAgger with beta) gets its own."""
-    return COLOURS[run] if run in COLOURS else "tab:olive"
 
 
 def load_available(results_dir) -> dict:
@@ -76,7 +63,7 @@ def _bars(ax, found: dict, runs, difficulty: str) -> bool:
         mean, low, high, n_seeds = final(res)
         seed_counts.add(n_seeds > 1)
         rounds = int(res.column("round").max())
-        names.append(label(run) + (f"\n(round {rounds})" if rounds > 1 else ""))
+        names.append(label(run, RUNS[run]) + (f"\n(round {rounds})" if rounds > 1 else ""))
         means.append(mean)
         errors.append((mean - low, high - mean))
         colours.append(colour(run))
@@ -154,7 +141,7 @@ def plot_ablations_figure(found: dict, difficulty: str, path: Path) -> bool:
     for run in RUNS:
         res = found.get((run, difficulty))
         if res is not None and res.column("round").max() > 1:
-            rounds = _curve(curves, res, colour(run), label(run), band_label=False)
+            rounds = _curve(curves, res, colour(run), label(run, RUNS[run]), band_label=False)
             bands = band_name(res)
     _finish_curve(curves, rounds, f"DAgger variants per round (bands: {bands})")
     curves.legend(loc="center right", fontsize="x-small")
