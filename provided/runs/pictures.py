@@ -19,13 +19,16 @@ matplotlib.use("Agg")  # files only, no window
 import imageio.v3 as iio  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+# Pillow draws the GIF's caption: text needs a font, and numpy has none.
+from PIL import Image, ImageDraw, ImageFont  # noqa: E402
 
 from provided.files import write_atomically  # noqa: E402
 from provided.runs.checkpoints import (checkpoint_path, data_path, load_checkpoint,  # noqa: E402
                                        load_data, load_policy, saved_rounds, saved_seeds)
 from provided.chunks import EXECUTE_STEPS  # noqa: E402
-from env.flappy import (ACTION_MEANING, DOUBLE_GAP_CENTRES, GAP_HALF_HEIGHT, PIPE_SPACING,  # noqa: E402
-                        PIPE_WIDTH)
+from env.flappy import (ACTION_MEANING, BIRD_RADIUS, BIRD_X, DOUBLE_GAP_CENTRES,  # noqa: E402
+                        GAP_HALF_HEIGHT, MAX_EPISODE_STEPS, PIPE_SPACING, PIPE_WIDTH)
+from env.render import FRAME_SIZE  # noqa: E402
 from provided.evaluation import rollout_batch  # noqa: E402
 from expert import Expert, collect_expert_data  # noqa: E402
 from provided.settings import DAGGER_VARIANTS, run_config, run_name  # noqa: E402
@@ -44,6 +47,11 @@ CRASH = "#D62728"           # crash marks, and nothing else
 
 GIF_FPS = 50
 FRAME_STRIDE = 2  # keep every 2nd step: half the file, still smooth at GIF_FPS
+HOLD_MS = 1000    # how long the last frame stays up: time to see how the episode ended
+FONT = ImageFont.load_default(size=11)
+LINE_HEIGHT = 14  # pixels per caption line
+CAPTION_HEIGHT = 3 * LINE_HEIGHT + 4  # the run, the episode, the step; above the frame
+TEXT = "black"
 
 
 def label(run: str, method: str) -> str:
@@ -74,7 +82,9 @@ def render_episode(method: str, difficulty: str, seed: int, settings: dict, devi
     """Write results/<run>_<env>.gif: the first held-out episode of the seed's policy.
 
     Each frame shows the pipes with both gaps, the bird, and as white dots the part of the
-    current chunk still to be executed before the next re-plan.
+    current chunk still to be executed before the next re-plan, under a caption naming the
+    run, the episode and the step. The last frame is held for HOLD_MS and says how the
+    episode ended: a crash is ringed in red.
 
     Args:
         train: called as train() when the checkpoint does not exist yet; it must create it.
@@ -91,21 +101,100 @@ def render_episode(method: str, difficulty: str, seed: int, settings: dict, devi
         train()
     policy = load_policy(path, run_config(method, difficulty, seed, settings, pipe_speed),
                          device)
-    frames = []
-
-    def on_step(batch, live, chunks, k):
-        if batch.steps[0] % FRAME_STRIDE == 0:
-            frames.append(batch.frame(0, plan=chunks[0, k:EXECUTE_STEPS]))
-
+    run = run_name(method, settings)
     episode_seed = eval_seeds(seed, 1)[0]
-    lengths = rollout_batch(policy, difficulty, [episode_seed], pipe_speed, device,
-                            progress=progress, on_step=on_step)
-    gif = results_dir / f"{run_name(method, settings)}_{difficulty}.gif"
+    frames, length = _episode_frames(policy, difficulty, episode_seed, pipe_speed, device,
+                                     _caption(method, settings, difficulty, episode_seed),
+                                     colour(run), progress)
+    durations = [1000 / GIF_FPS] * (len(frames) - 1) + [HOLD_MS]
+    gif = results_dir / f"{run}_{difficulty}.gif"
     write_atomically(gif, lambda f: iio.imwrite(f, np.stack(frames), extension=".gif",
-                                                duration=1000 / GIF_FPS, loop=0), binary=True)
-    print(f"{method} {difficulty}: held-out episode {episode_seed} lasted {lengths[0]} steps "
+                                                duration=durations, loop=0), binary=True)
+    print(f"{method} {difficulty}: held-out episode {episode_seed} lasted {length} steps "
           f"({len(frames)} frames)")
     return gif
+
+
+def _caption(method: str, settings: dict, difficulty: str, episode_seed: int) -> str:
+    """The GIF's two caption lines: the run (DAgger: its final round), and the episode."""
+    run = label(run_name(method, settings), method)
+    if method in DAGGER_VARIANTS:
+        run += f", round {settings['rounds']}"
+    return f"{run}\n{difficulty} mode, held-out env seed {episode_seed}"
+
+
+def _episode_frames(policy, difficulty: str, episode_seed: int, pipe_speed: float, device,
+                    caption: str, swatch: str, progress: bool) -> tuple[list[np.ndarray], int]:
+    """Play one episode: its captioned frames (every FRAME_STRIDE-th step, then the end)
+    and its length."""
+    frames, batch = [], None
+
+    def on_step(stepped, live, chunks, k):
+        nonlocal batch
+        batch = stepped  # rollout_batch steps this one object: after it returns, the end
+        if batch.steps[0] % FRAME_STRIDE == 0:
+            frame = batch.frame(0, plan=chunks[0, k:EXECUTE_STEPS])
+            frames.append(gif_frame(frame, caption, swatch, f"step {batch.steps[0]}"))
+
+    length = int(rollout_batch(policy, difficulty, [episode_seed], pipe_speed, device,
+                               progress=progress, on_step=on_step)[0])
+    frames.append(end_frame(batch.frame(0), caption, swatch, length, float(batch.bird_y[0])))
+    return frames, length
+
+
+def gif_frame(frame: np.ndarray, caption: str, swatch: str, status: str) -> np.ndarray:
+    """One frame of the GIF under a white strip: the method's colour, the caption, the status.
+
+    Args:
+        frame: uint8 (FRAME_SIZE, FRAME_SIZE, 3), as FlappyBirdBatch.frame draws it.
+        caption: two lines: the run, and the episode.
+        swatch: the method's colour ("#RRGGBB"), drawn before its name.
+        status: the third line, e.g. "step 120".
+
+    Returns:
+        uint8 (CAPTION_HEIGHT + FRAME_SIZE, FRAME_SIZE, 3).
+    """
+    return np.asarray(_captioned(Image.fromarray(frame), caption, swatch, status)[0])
+
+
+def end_frame(frame: np.ndarray, caption: str, swatch: str, length: int, bird_y: float) -> np.ndarray:
+    """The GIF's last frame, as `gif_frame` but saying how the episode ended.
+
+    Args:
+        frame: uint8 (FRAME_SIZE, FRAME_SIZE, 3), the state the episode ended in.
+        caption, swatch: as for `gif_frame`.
+        length: the episode's length; under MAX_EPISODE_STEPS it ended in a crash, which
+            is ringed in CRASH red at the bird and named in the status line.
+        bird_y: the bird's height at the end.
+
+    Returns:
+        uint8 (CAPTION_HEIGHT + FRAME_SIZE, FRAME_SIZE, 3).
+    """
+    if length >= MAX_EPISODE_STEPS:
+        return gif_frame(frame, caption, swatch,
+                         f"step {length}: survived all {MAX_EPISODE_STEPS} steps")
+    picture = Image.fromarray(frame)
+    x, y, radius = BIRD_X * FRAME_SIZE, (1 - bird_y) * FRAME_SIZE, 2 * BIRD_RADIUS * FRAME_SIZE
+    ImageDraw.Draw(picture).ellipse((x - radius, y - radius, x + radius, y + radius),
+                                    outline=CRASH, width=3)
+    status = f"step {length}: "
+    image, draw = _captioned(picture, caption, swatch, status)
+    draw.text((4 + draw.textlength(status, font=FONT), 2 + 2 * LINE_HEIGHT), "crash",
+              fill=CRASH, font=FONT)
+    return np.asarray(image)
+
+
+def _captioned(picture: Image.Image, caption: str, swatch: str, status: str):
+    """`picture` under the caption strip; (the PIL image, an ImageDraw on it)."""
+    image = Image.new("RGB", (FRAME_SIZE, CAPTION_HEIGHT + FRAME_SIZE), "white")
+    image.paste(picture, (0, CAPTION_HEIGHT))
+    draw = ImageDraw.Draw(image)
+    draw.rectangle((4, 4, LINE_HEIGHT, LINE_HEIGHT), fill=swatch)
+    for row, line in enumerate([*caption.split("\n"), status]):
+        # The first line starts after the swatch.
+        draw.text((LINE_HEIGHT + 4 if row == 0 else 4, 2 + row * LINE_HEIGHT), line,
+                  fill=TEXT, font=FONT)
+    return image, draw
 
 
 def _dagger_rounds(checkpoint_dir, difficulty: str):
