@@ -3,20 +3,31 @@
 import imageio.v3 as iio
 import matplotlib.colors
 import numpy as np
+import torch
 from PIL import Image, ImageSequence
 
 import main
 from conftest import TINY, TINY_DAGGER, has_colour
 from env.batch import FlappyBirdBatch
-from env.flappy import BIRD_RADIUS, BIRD_X, MAX_EPISODE_STEPS
+from env.flappy import BIRD_RADIUS, BIRD_X, DEFAULT_PIPE_SPEED, MAX_EPISODE_STEPS
 from env.render import FRAME_SIZE
+from provided.chunks import ACTION_CHUNK
 from provided.evaluation import rollout_batch
+from provided.policy import ChunkPolicy
 from provided.runs.checkpoints import load_policy
 from provided.runs.pictures import (CAPTION_HEIGHT, COLOURS, CRASH, FRAME_STRIDE, GIF_FPS, HOLD_MS,
-                                    VARIANT_COLOUR, end_frame, gif_frame)
+                                    VARIANT_COLOUR, centre_x, collision_walls, end_frame,
+                                    gif_frame, rollout_states)
 from provided.seeds import eval_seeds
 
 CAPTION = "DAgger, round 5\nhard mode, held-out env seed 9000000"
+
+
+class Middle(ChunkPolicy):
+    """Aims between the two gaps, so it flies into a double-gap pipe's middle wall."""
+
+    def predict(self, states):
+        return torch.full((len(states), ACTION_CHUNK), 0.5)
 
 
 def dark_pixels(pixels: np.ndarray) -> int:
@@ -72,6 +83,17 @@ def test_the_last_frame_rings_a_crash_in_red_and_says_when_the_bird_survived():
         "survived all 1000 steps is written after the step"
 
 
+def test_crash_marks_sit_on_the_walls_widened_by_the_birds_radius():
+    states, crashes = rollout_states(Middle(), "hard", eval_seeds(0, 3), DEFAULT_PIPE_SPEED, "cpu")
+    assert len(crashes) == 3, "aiming between the gaps crashes every episode"
+    rounding = 1e-6  # the states are float32
+    for x, y in zip(centre_x(crashes), crashes[:, 0]):
+        assert any(x_low - rounding <= x <= x_high and y_low <= y <= y_high
+                   for x_low, x_high, y_low, y_high in collision_walls()), (x, y)
+    before = centre_x(np.stack([s[-1] for s in states]))
+    assert (before < -BIRD_RADIUS - rounding).all(), "the last state before the crash is short of it"
+
+
 def test_plot_draws_distribution_shift_and_coverage_from_dagger_checkpoints(tmp_path):
     assert main.main(["--method", "dagger", "--rounds", "3", "--results-dir", str(tmp_path),
                       *TINY_DAGGER]) == 0
@@ -79,6 +101,8 @@ def test_plot_draws_distribution_shift_and_coverage_from_dagger_checkpoints(tmp_
     for name in ("distribution_shift_hard.png", "coverage_hard.png"):
         image = iio.imread(tmp_path / name)
         assert image.ndim == 3 and image.shape[1] > image.shape[0], name
+    shift = tmp_path / "distribution_shift_hard.png"
+    assert has_colour(shift, COLOURS["bc_reg"]) and has_colour(shift, COLOURS["dagger"])
 
 
 def test_every_method_has_its_own_colour_and_none_is_the_crash_red():

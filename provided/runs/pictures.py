@@ -52,6 +52,9 @@ FONT = ImageFont.load_default(size=11)
 LINE_HEIGHT = 14  # pixels per caption line
 CAPTION_HEIGHT = 3 * LINE_HEIGHT + 4  # the run, the episode, the step; above the frame
 TEXT = "black"
+# Where the pipe figures look, as the bird's centre relative to the pipe's left edge: the
+# approach, and the pipe as far as the bird's centre can hit it.
+NEAR_X = (-0.3, PIPE_WIDTH + BIRD_RADIUS + 0.02)
 
 
 def label(run: str, method: str) -> str:
@@ -207,28 +210,65 @@ def _dagger_rounds(checkpoint_dir, difficulty: str):
     return seeds[0], paths, config
 
 
+def centre_x(states: np.ndarray) -> np.ndarray:
+    """The bird's centre relative to its next pipe's left edge, float32 (N,), from states (N, 4)."""
+    return -states[:, 3] * PIPE_SPACING
+
+
+def collision_walls() -> list[tuple[float, float, float, float]]:
+    """Where the bird's centre hits a double-gap pipe: boxes (x_low, x_high, y_low, y_high).
+
+    x as in `centre_x`. The bird is a disc of BIRD_RADIUS, so its centre hits a wall
+    BIRD_RADIUS before the wall itself: each wall is widened by it and each gap narrowed by
+    it, as in env.flappy.pipe_collision.
+    """
+    upper, lower = DOUBLE_GAP_CENTRES
+    clearance = GAP_HALF_HEIGHT - BIRD_RADIUS
+    x_low, x_high = -BIRD_RADIUS, PIPE_WIDTH + BIRD_RADIUS
+    return [(x_low, x_high, upper + clearance, 1.0),
+            (x_low, x_high, lower + clearance, upper - clearance),
+            (x_low, x_high, 0.0, lower - clearance)]
+
+
+def rollout_states(policy, difficulty: str, seeds, pipe_speed: float, device):
+    """One episode per seed, recorded for the pipe figures.
+
+    Returns:
+        states: list of float32 arrays (length_i, 4), the state before each step.
+        crashes: float32 (C, 4), the state each crashed episode ended in, the bird inside
+            the wall: the states before each step stop one step short of it.
+    """
+    batch = None
+
+    def keep(stepped, live, chunks, k):
+        nonlocal batch
+        batch = stepped  # rollout_batch steps this one object: after it returns, the end
+
+    lengths, states = rollout_batch(policy, difficulty, seeds, pipe_speed, device,
+                                    record_states=True, on_step=keep)
+    return states, batch.obs()[lengths < MAX_EPISODE_STEPS]
+
+
 def _near_double_pipe(states: np.ndarray) -> np.ndarray:
     """Mask of states whose next pipe has two gaps and is close: where the choice happens."""
-    x = -states[:, 3] * PIPE_SPACING  # the bird's position relative to the pipe's left edge
-    return (states[:, 1] != states[:, 2]) & (x > -0.3) & (x < PIPE_WIDTH + 0.02)
+    x = centre_x(states)
+    return (states[:, 1] != states[:, 2]) & (x > NEAR_X[0]) & (x < NEAR_X[1])
 
 
 def _draw_double_pipe(ax) -> None:
-    upper, lower = DOUBLE_GAP_CENTRES
-    for low, high in ((upper + GAP_HALF_HEIGHT, 1.0), (lower + GAP_HALF_HEIGHT, upper - GAP_HALF_HEIGHT),
-                      (0.0, lower - GAP_HALF_HEIGHT)):
-        ax.fill_between([0, PIPE_WIDTH], low, high, color="dimgrey", alpha=0.5, linewidth=0,
-                        label="pipe walls" if low == 0.0 else None)
-    ax.set_xlim(-0.3, PIPE_WIDTH + 0.02)
+    for x_low, x_high, y_low, y_high in collision_walls():
+        ax.fill_between([x_low, x_high], y_low, y_high, color="dimgrey", alpha=0.5, linewidth=0,
+                        label="pipe walls, widened by\nthe bird's radius" if y_low == 0.0 else None)
+    ax.set_xlim(*NEAR_X)
     ax.set_ylim(0, 1)
-    ax.set_xlabel("bird position relative to the pipe")
+    ax.set_xlabel("bird's centre relative to the pipe")
 
 
 def _trajectories(ax, episodes, line_colour: str, alpha: float, name: str) -> None:
-    """Draw each episode's approach to double-gap pipes as lines; a red x marks a crash."""
+    """Draw each episode's approach to double-gap pipes as lines."""
     first = True
     for states in episodes:
-        x = -states[:, 3] * PIPE_SPACING
+        x = centre_x(states)
         near = _near_double_pipe(states)
         # Split where a new pipe comes into view (x jumps back) or the bird is elsewhere.
         breaks = np.flatnonzero(np.diff(x) < 0) + 1
@@ -239,8 +279,21 @@ def _trajectories(ax, episodes, line_colour: str, alpha: float, name: str) -> No
             ax.plot(x[segment], states[segment, 0], color=line_colour, alpha=alpha, linewidth=1,
                     label=name if first else None)
             first = False
-        if len(states) and near[-1] and len(states) < 1000:
-            ax.plot(x[-1], states[-1, 0], "x", color=CRASH, alpha=min(1, 2 * alpha))
+
+
+def _crashes(ax, crashes: np.ndarray, alpha: float, name: str | None = None) -> None:
+    """Mark with a red x where each crash near a double-gap pipe happened."""
+    near = crashes[_near_double_pipe(crashes)]
+    ax.plot(centre_x(near), near[:, 0], "x", color=CRASH, alpha=alpha, linestyle="none",
+            label=name)
+
+
+def _legend(ax) -> None:
+    # Lines opaque and thick in the legend, so each shows its method's colour as it is in
+    # every other figure.
+    for line in ax.legend(loc="lower left", fontsize="x-small").get_lines():
+        line.set_alpha(1)
+        line.set_linewidth(3)
 
 
 def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, device="cpu") -> list[Path]:
@@ -263,8 +316,7 @@ def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, de
     visited = []
     for path in paths:
         policy = load_policy(path, {"run": "dagger", "env": difficulty, "seed": seed}, device)
-        visited.append(rollout_batch(policy, difficulty, seeds, config["pipe_speed"], device,
-                                     record_states=True)[1])
+        visited.append(rollout_states(policy, difficulty, seeds, config["pipe_speed"], device))
     # BC on the deterministic expert's demos, if it was run with the same seed: in drift mode
     # it is the run that shows distribution shift alone (its labels have one mode).
     bc_det_path = checkpoint_path(results_dir / "checkpoints", "bc_det", difficulty, seed)
@@ -272,25 +324,28 @@ def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, de
     if bc_det_path.exists():
         bc_det_policy = load_policy(bc_det_path, {"run": "bc_det", "env": difficulty, "seed": seed},
                                     device)
-        bc_det = rollout_batch(bc_det_policy, difficulty, seeds, config["pipe_speed"], device,
-                               record_states=True)[1]
+        bc_det = rollout_states(bc_det_policy, difficulty, seeds, config["pipe_speed"], device)
     # Panel 0: expert and BC (round 1); then one panel per DAgger round over BC's states.
     fig, axes = plt.subplots(1, len(paths), figsize=(3 * len(paths), 3.4), sharey=True)
     axes = np.atleast_1d(axes)
     _draw_double_pipe(axes[0])
     _trajectories(axes[0], expert_episodes, "black", 0.4, "expert (random gap)")
-    _trajectories(axes[0], visited[0], COLOURS["bc_reg"], 0.5, "BC (round 1)")
+    _trajectories(axes[0], visited[0][0], COLOURS["bc_reg"], 0.5, "BC (round 1)")
     if bc_det is not None:
-        _trajectories(axes[0], bc_det, COLOURS["bc_det"], 0.6, LABELS["bc_det"])
+        _trajectories(axes[0], bc_det[0], COLOURS["bc_det"], 0.6, LABELS["bc_det"])
+        _crashes(axes[0], bc_det[1], 1)
+    _crashes(axes[0], visited[0][1], 1, "crash")
     axes[0].set_title("expert vs BC")
     axes[0].set_ylabel("bird height")
-    for dagger_round, (ax, episodes_r) in enumerate(zip(axes[1:], visited[1:]), start=2):
+    for dagger_round, (ax, (states, crashes)) in enumerate(zip(axes[1:], visited[1:]), start=2):
         _draw_double_pipe(ax)
-        _trajectories(ax, visited[0], COLOURS["bc_reg"], 0.15, "BC (round 1)")
-        _trajectories(ax, episodes_r, COLOURS["dagger"], 0.5, f"DAgger round {dagger_round}")
+        _trajectories(ax, visited[0][0], COLOURS["bc_reg"], 0.15, "BC (round 1)")
+        _crashes(ax, visited[0][1], 0.3)
+        _trajectories(ax, states, COLOURS["dagger"], 0.5, f"DAgger round {dagger_round}")
+        _crashes(ax, crashes, 1, "crash")
         ax.set_title(f"DAgger round {dagger_round}")
     for ax in axes:
-        ax.legend(loc="lower left", fontsize="x-small")
+        _legend(ax)
     fig.suptitle(f"Near double-gap pipes, {difficulty} mode, {episodes} held-out episodes "
                  f"(seed {seed}); x = crash")
     written = [results_dir / f"distribution_shift_{difficulty}.png"]
@@ -310,11 +365,11 @@ def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, de
 def _plot_coverage(states, ends, difficulty, seed, path) -> None:
     fig, axes = plt.subplots(1, len(ends), figsize=(3 * len(ends), 3.4), sharey=True)
     axes = np.atleast_1d(axes)
-    bins = [np.linspace(-0.3, PIPE_WIDTH + 0.02, 40), np.linspace(0, 1, 40)]
+    bins = [np.linspace(*NEAR_X, 40), np.linspace(0, 1, 40)]
     for k, ax in enumerate(axes):
         new = states[(ends[k - 1] if k else 0):ends[k]]
         new = new[_near_double_pipe(new)]
-        ax.hist2d(-new[:, 3] * PIPE_SPACING, new[:, 0], bins=bins, cmap="Blues", cmin=1)
+        ax.hist2d(centre_x(new), new[:, 0], bins=bins, cmap="Blues", cmin=1)
         _draw_double_pipe(ax)
         ax.set_title("expert demos" if k == 0 else f"round {k}'s rollouts", fontsize="medium")
         ax.text(0.02, 0.97, f"{len(new)} states", transform=ax.transAxes, va="top",
