@@ -4,7 +4,8 @@
     python main.py --plot                        # also distribution_shift_<env>.png and
                                                  # coverage_<env>.png from DAgger's checkpoints
 
-Both reuse the checkpoints in results/checkpoints/ instead of retraining.
+Both reuse the checkpoints in results/checkpoints/ instead of retraining. The palette here
+is every figure's, plots.py's too: a method has one colour everywhere, and red means a crash.
 """
 
 from __future__ import annotations
@@ -18,20 +19,52 @@ matplotlib.use("Agg")  # files only, no window
 import imageio.v3 as iio  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+# Pillow draws the GIF's caption: text needs a font, and numpy has none.
+from PIL import Image, ImageDraw, ImageFont  # noqa: E402
 
 from provided.files import write_atomically  # noqa: E402
 from provided.runs.checkpoints import (checkpoint_path, data_path, load_checkpoint,  # noqa: E402
                                        load_data, load_policy, saved_rounds, saved_seeds)
 from provided.chunks import EXECUTE_STEPS  # noqa: E402
-from env.flappy import (ACTION_MEANING, DOUBLE_GAP_CENTRES, GAP_HALF_HEIGHT, PIPE_SPACING,  # noqa: E402
-                        PIPE_WIDTH)
+from env.flappy import (ACTION_MEANING, BIRD_RADIUS, BIRD_X, DOUBLE_GAP_CENTRES,  # noqa: E402
+                        GAP_HALF_HEIGHT, MAX_EPISODE_STEPS, PIPE_SPACING, PIPE_WIDTH)
+from env.render import FRAME_SIZE  # noqa: E402
 from provided.evaluation import rollout_batch  # noqa: E402
 from expert import Expert, collect_expert_data  # noqa: E402
 from provided.settings import DAGGER_VARIANTS, run_config, run_name  # noqa: E402
 from provided.seeds import eval_seeds  # noqa: E402
 
+LABELS = {"bc_reg": "BC regression", "bc_flow": "flow matching", "dagger": "DAgger",
+          "bc_det": "BC, deterministic expert", "dagger_stochastic": "DAgger, random expert",
+          "dagger_noagg": "DAgger, no aggregation"}
+# One colour per method in every figure: Okabe and Ito's colour-blind-safe palette without
+# its vermilion (red marks crashes, nothing else), its black (the expert's) and its yellow
+# (faint on white), and indigo and olive from Paul Tol's to make up the number.
+COLOURS = {"bc_reg": "#E69F00", "bc_flow": "#56B4E9", "dagger": "#0072B2",
+           "bc_det": "#CC79A7", "dagger_stochastic": "#009E73", "dagger_noagg": "#332288"}
+VARIANT_COLOUR = "#999933"  # a method's variant (DAgger with beta)
+CRASH = "#D62728"           # crash marks, and nothing else
+
 GIF_FPS = 50
 FRAME_STRIDE = 2  # keep every 2nd step: half the file, still smooth at GIF_FPS
+HOLD_MS = 1000    # how long the last frame stays up: time to see how the episode ended
+FONT = ImageFont.load_default(size=11)
+LINE_HEIGHT = 14  # pixels per caption line
+CAPTION_HEIGHT = 3 * LINE_HEIGHT + 4  # the run, the episode, the step; above the frame
+TEXT = "black"
+# Where the pipe figures look, as the bird's centre relative to the pipe's left edge: the
+# approach, and the pipe as far as the bird's centre can hit it.
+NEAR_X = (-0.3, PIPE_WIDTH + BIRD_RADIUS + 0.02)
+
+
+def label(run: str, method: str) -> str:
+    """A run's name in figures: its method's, plus a variant's settings ("DAgger beta0.5 linear")."""
+    return LABELS[method] + run[len(method):].replace("_", " ")
+
+
+def colour(run: str) -> str:
+    """The run's colour: its method's, or VARIANT_COLOUR for a variant (DAgger with beta)."""
+    return COLOURS.get(run, VARIANT_COLOUR)
 
 
 def save_figure(fig, path: Path) -> None:
@@ -51,8 +84,10 @@ def render_episode(method: str, difficulty: str, seed: int, settings: dict, devi
                    results_dir, train=None, progress: bool = False) -> Path:
     """Write results/<run>_<env>.gif: the first held-out episode of the seed's policy.
 
-    Each frame shows the pipes with both gaps, the bird, and as red dots the part of the
-    current chunk still to be executed before the next re-plan.
+    Each frame shows the pipes with both gaps, the bird, and as white dots the part of the
+    current chunk still to be executed before the next re-plan, under a caption naming the
+    run, the episode and the step. The last frame is held for HOLD_MS and says how the
+    episode ended: a crash is ringed in red.
 
     Args:
         train: called as train() when the checkpoint does not exist yet; it must create it.
@@ -69,21 +104,100 @@ def render_episode(method: str, difficulty: str, seed: int, settings: dict, devi
         train()
     policy = load_policy(path, run_config(method, difficulty, seed, settings, pipe_speed),
                          device)
-    frames = []
-
-    def on_step(batch, live, chunks, k):
-        if batch.steps[0] % FRAME_STRIDE == 0:
-            frames.append(batch.frame(0, plan=chunks[0, k:EXECUTE_STEPS]))
-
+    run = run_name(method, settings)
     episode_seed = eval_seeds(seed, 1)[0]
-    lengths = rollout_batch(policy, difficulty, [episode_seed], pipe_speed, device,
-                            progress=progress, on_step=on_step)
-    gif = results_dir / f"{run_name(method, settings)}_{difficulty}.gif"
+    frames, length = _episode_frames(policy, difficulty, episode_seed, pipe_speed, device,
+                                     _caption(method, settings, difficulty, episode_seed),
+                                     colour(run), progress)
+    durations = [1000 / GIF_FPS] * (len(frames) - 1) + [HOLD_MS]
+    gif = results_dir / f"{run}_{difficulty}.gif"
     write_atomically(gif, lambda f: iio.imwrite(f, np.stack(frames), extension=".gif",
-                                                duration=1000 / GIF_FPS, loop=0), binary=True)
-    print(f"{method} {difficulty}: held-out episode {episode_seed} lasted {lengths[0]} steps "
+                                                duration=durations, loop=0), binary=True)
+    print(f"{method} {difficulty}: held-out episode {episode_seed} lasted {length} steps "
           f"({len(frames)} frames)")
     return gif
+
+
+def _caption(method: str, settings: dict, difficulty: str, episode_seed: int) -> str:
+    """The GIF's two caption lines: the run (DAgger: its final round), and the episode."""
+    run = label(run_name(method, settings), method)
+    if method in DAGGER_VARIANTS:
+        run += f", round {settings['rounds']}"
+    return f"{run}\n{difficulty} mode, held-out env seed {episode_seed}"
+
+
+def _episode_frames(policy, difficulty: str, episode_seed: int, pipe_speed: float, device,
+                    caption: str, swatch: str, progress: bool) -> tuple[list[np.ndarray], int]:
+    """Play one episode: its captioned frames (every FRAME_STRIDE-th step, then the end)
+    and its length."""
+    frames, batch = [], None
+
+    def on_step(stepped, live, chunks, k):
+        nonlocal batch
+        batch = stepped  # rollout_batch steps this one object: after it returns, the end
+        if batch.steps[0] % FRAME_STRIDE == 0:
+            frame = batch.frame(0, plan=chunks[0, k:EXECUTE_STEPS])
+            frames.append(gif_frame(frame, caption, swatch, f"step {batch.steps[0]}"))
+
+    length = int(rollout_batch(policy, difficulty, [episode_seed], pipe_speed, device,
+                               progress=progress, on_step=on_step)[0])
+    frames.append(end_frame(batch.frame(0), caption, swatch, length, float(batch.bird_y[0])))
+    return frames, length
+
+
+def gif_frame(frame: np.ndarray, caption: str, swatch: str, status: str) -> np.ndarray:
+    """One frame of the GIF under a white strip: the method's colour, the caption, the status.
+
+    Args:
+        frame: uint8 (FRAME_SIZE, FRAME_SIZE, 3), as FlappyBirdBatch.frame draws it.
+        caption: two lines: the run, and the episode.
+        swatch: the method's colour ("#RRGGBB"), drawn before its name.
+        status: the third line, e.g. "step 120".
+
+    Returns:
+        uint8 (CAPTION_HEIGHT + FRAME_SIZE, FRAME_SIZE, 3).
+    """
+    return np.asarray(_captioned(Image.fromarray(frame), caption, swatch, status)[0])
+
+
+def end_frame(frame: np.ndarray, caption: str, swatch: str, length: int, bird_y: float) -> np.ndarray:
+    """The GIF's last frame, as `gif_frame` but saying how the episode ended.
+
+    Args:
+        frame: uint8 (FRAME_SIZE, FRAME_SIZE, 3), the state the episode ended in.
+        caption, swatch: as for `gif_frame`.
+        length: the episode's length; under MAX_EPISODE_STEPS it ended in a crash, which
+            is ringed in CRASH red at the bird and named in the status line.
+        bird_y: the bird's height at the end.
+
+    Returns:
+        uint8 (CAPTION_HEIGHT + FRAME_SIZE, FRAME_SIZE, 3).
+    """
+    if length >= MAX_EPISODE_STEPS:
+        return gif_frame(frame, caption, swatch,
+                         f"step {length}: survived all {MAX_EPISODE_STEPS} steps")
+    picture = Image.fromarray(frame)
+    x, y, radius = BIRD_X * FRAME_SIZE, (1 - bird_y) * FRAME_SIZE, 2 * BIRD_RADIUS * FRAME_SIZE
+    ImageDraw.Draw(picture).ellipse((x - radius, y - radius, x + radius, y + radius),
+                                    outline=CRASH, width=3)
+    status = f"step {length}: "
+    image, draw = _captioned(picture, caption, swatch, status)
+    draw.text((4 + draw.textlength(status, font=FONT), 2 + 2 * LINE_HEIGHT), "crash",
+              fill=CRASH, font=FONT)
+    return np.asarray(image)
+
+
+def _captioned(picture: Image.Image, caption: str, swatch: str, status: str):
+    """`picture` under the caption strip; (the PIL image, an ImageDraw on it)."""
+    image = Image.new("RGB", (FRAME_SIZE, CAPTION_HEIGHT + FRAME_SIZE), "white")
+    image.paste(picture, (0, CAPTION_HEIGHT))
+    draw = ImageDraw.Draw(image)
+    draw.rectangle((4, 4, LINE_HEIGHT, LINE_HEIGHT), fill=swatch)
+    for row, line in enumerate([*caption.split("\n"), status]):
+        # The first line starts after the swatch.
+        draw.text((LINE_HEIGHT + 4 if row == 0 else 4, 2 + row * LINE_HEIGHT), line,
+                  fill=TEXT, font=FONT)
+    return image, draw
 
 
 def _dagger_rounds(checkpoint_dir, difficulty: str):
@@ -96,28 +210,65 @@ def _dagger_rounds(checkpoint_dir, difficulty: str):
     return seeds[0], paths, config
 
 
+def centre_x(states: np.ndarray) -> np.ndarray:
+    """The bird's centre relative to its next pipe's left edge, float32 (N,), from states (N, 4)."""
+    return -states[:, 3] * PIPE_SPACING
+
+
+def collision_walls() -> list[tuple[float, float, float, float]]:
+    """Where the bird's centre hits a double-gap pipe: boxes (x_low, x_high, y_low, y_high).
+
+    x as in `centre_x`. The bird is a disc of BIRD_RADIUS, so its centre hits a wall
+    BIRD_RADIUS before the wall itself: each wall is widened by it and each gap narrowed by
+    it, as in env.flappy.pipe_collision.
+    """
+    upper, lower = DOUBLE_GAP_CENTRES
+    clearance = GAP_HALF_HEIGHT - BIRD_RADIUS
+    x_low, x_high = -BIRD_RADIUS, PIPE_WIDTH + BIRD_RADIUS
+    return [(x_low, x_high, upper + clearance, 1.0),
+            (x_low, x_high, lower + clearance, upper - clearance),
+            (x_low, x_high, 0.0, lower - clearance)]
+
+
+def rollout_states(policy, difficulty: str, seeds, pipe_speed: float, device):
+    """One episode per seed, recorded for the pipe figures.
+
+    Returns:
+        states: list of float32 arrays (length_i, 4), the state before each step.
+        crashes: float32 (C, 4), the state each crashed episode ended in, the bird inside
+            the wall: the states before each step stop one step short of it.
+    """
+    batch = None
+
+    def keep(stepped, live, chunks, k):
+        nonlocal batch
+        batch = stepped  # rollout_batch steps this one object: after it returns, the end
+
+    lengths, states = rollout_batch(policy, difficulty, seeds, pipe_speed, device,
+                                    record_states=True, on_step=keep)
+    return states, batch.obs()[lengths < MAX_EPISODE_STEPS]
+
+
 def _near_double_pipe(states: np.ndarray) -> np.ndarray:
     """Mask of states whose next pipe has two gaps and is close: where the choice happens."""
-    x = -states[:, 3] * PIPE_SPACING  # the bird's position relative to the pipe's left edge
-    return (states[:, 1] != states[:, 2]) & (x > -0.3) & (x < PIPE_WIDTH + 0.02)
+    x = centre_x(states)
+    return (states[:, 1] != states[:, 2]) & (x > NEAR_X[0]) & (x < NEAR_X[1])
 
 
 def _draw_double_pipe(ax) -> None:
-    upper, lower = DOUBLE_GAP_CENTRES
-    for low, high in ((upper + GAP_HALF_HEIGHT, 1.0), (lower + GAP_HALF_HEIGHT, upper - GAP_HALF_HEIGHT),
-                      (0.0, lower - GAP_HALF_HEIGHT)):
-        ax.fill_between([0, PIPE_WIDTH], low, high, color="dimgrey", alpha=0.5, linewidth=0,
-                        label="pipe walls" if low == 0.0 else None)
-    ax.set_xlim(-0.3, PIPE_WIDTH + 0.02)
+    for x_low, x_high, y_low, y_high in collision_walls():
+        ax.fill_between([x_low, x_high], y_low, y_high, color="dimgrey", alpha=0.5, linewidth=0,
+                        label="pipe walls, widened by\nthe bird's radius" if y_low == 0.0 else None)
+    ax.set_xlim(*NEAR_X)
     ax.set_ylim(0, 1)
-    ax.set_xlabel("bird position relative to the pipe")
+    ax.set_xlabel("bird's centre relative to the pipe")
 
 
-def _trajectories(ax, episodes, colour, alpha, label) -> None:
-    """Draw each episode's approach to double-gap pipes as lines; x marks a crash."""
+def _trajectories(ax, episodes, line_colour: str, alpha: float, name: str) -> None:
+    """Draw each episode's approach to double-gap pipes as lines."""
     first = True
     for states in episodes:
-        x = -states[:, 3] * PIPE_SPACING
+        x = centre_x(states)
         near = _near_double_pipe(states)
         # Split where a new pipe comes into view (x jumps back) or the bird is elsewhere.
         breaks = np.flatnonzero(np.diff(x) < 0) + 1
@@ -125,11 +276,24 @@ def _trajectories(ax, episodes, colour, alpha, label) -> None:
             segment = segment[near[segment]]
             if len(segment) < 2:
                 continue
-            ax.plot(x[segment], states[segment, 0], color=colour, alpha=alpha, linewidth=1,
-                    label=label if first else None)
+            ax.plot(x[segment], states[segment, 0], color=line_colour, alpha=alpha, linewidth=1,
+                    label=name if first else None)
             first = False
-        if len(states) and near[-1] and len(states) < 1000:
-            ax.plot(x[-1], states[-1, 0], "x", color=colour, alpha=min(1, 2 * alpha))
+
+
+def _crashes(ax, crashes: np.ndarray, alpha: float, name: str | None = None) -> None:
+    """Mark with a red x where each crash near a double-gap pipe happened."""
+    near = crashes[_near_double_pipe(crashes)]
+    ax.plot(centre_x(near), near[:, 0], "x", color=CRASH, alpha=alpha, linestyle="none",
+            label=name)
+
+
+def _legend(ax) -> None:
+    # Lines opaque and thick in the legend, so each shows its method's colour as it is in
+    # every other figure.
+    for line in ax.legend(loc="lower left", fontsize="x-small").get_lines():
+        line.set_alpha(1)
+        line.set_linewidth(3)
 
 
 def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, device="cpu") -> list[Path]:
@@ -152,8 +316,7 @@ def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, de
     visited = []
     for path in paths:
         policy = load_policy(path, {"run": "dagger", "env": difficulty, "seed": seed}, device)
-        visited.append(rollout_batch(policy, difficulty, seeds, config["pipe_speed"], device,
-                                     record_states=True)[1])
+        visited.append(rollout_states(policy, difficulty, seeds, config["pipe_speed"], device))
     # BC on the deterministic expert's demos, if it was run with the same seed: in drift mode
     # it is the run that shows distribution shift alone (its labels have one mode).
     bc_det_path = checkpoint_path(results_dir / "checkpoints", "bc_det", difficulty, seed)
@@ -161,25 +324,28 @@ def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, de
     if bc_det_path.exists():
         bc_det_policy = load_policy(bc_det_path, {"run": "bc_det", "env": difficulty, "seed": seed},
                                     device)
-        bc_det = rollout_batch(bc_det_policy, difficulty, seeds, config["pipe_speed"], device,
-                               record_states=True)[1]
+        bc_det = rollout_states(bc_det_policy, difficulty, seeds, config["pipe_speed"], device)
     # Panel 0: expert and BC (round 1); then one panel per DAgger round over BC's states.
     fig, axes = plt.subplots(1, len(paths), figsize=(3 * len(paths), 3.4), sharey=True)
     axes = np.atleast_1d(axes)
     _draw_double_pipe(axes[0])
     _trajectories(axes[0], expert_episodes, "black", 0.4, "expert (random gap)")
-    _trajectories(axes[0], visited[0], "tab:red", 0.5, "BC (round 1)")
+    _trajectories(axes[0], visited[0][0], COLOURS["bc_reg"], 0.5, "BC (round 1)")
     if bc_det is not None:
-        _trajectories(axes[0], bc_det, "tab:orange", 0.6, "BC, deterministic expert")
+        _trajectories(axes[0], bc_det[0], COLOURS["bc_det"], 0.6, LABELS["bc_det"])
+        _crashes(axes[0], bc_det[1], 1)
+    _crashes(axes[0], visited[0][1], 1, "crash")
     axes[0].set_title("expert vs BC")
     axes[0].set_ylabel("bird height")
-    for dagger_round, (ax, episodes_r) in enumerate(zip(axes[1:], visited[1:]), start=2):
+    for dagger_round, (ax, (states, crashes)) in enumerate(zip(axes[1:], visited[1:]), start=2):
         _draw_double_pipe(ax)
-        _trajectories(ax, visited[0], "tab:red", 0.15, "BC (round 1)")
-        _trajectories(ax, episodes_r, "tab:green", 0.5, f"DAgger round {dagger_round}")
+        _trajectories(ax, visited[0][0], COLOURS["bc_reg"], 0.15, "BC (round 1)")
+        _crashes(ax, visited[0][1], 0.3)
+        _trajectories(ax, states, COLOURS["dagger"], 0.5, f"DAgger round {dagger_round}")
+        _crashes(ax, crashes, 1, "crash")
         ax.set_title(f"DAgger round {dagger_round}")
     for ax in axes:
-        ax.legend(loc="lower left", fontsize="x-small")
+        _legend(ax)
     fig.suptitle(f"Near double-gap pipes, {difficulty} mode, {episodes} held-out episodes "
                  f"(seed {seed}); x = crash")
     written = [results_dir / f"distribution_shift_{difficulty}.png"]
@@ -199,11 +365,11 @@ def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, de
 def _plot_coverage(states, ends, difficulty, seed, path) -> None:
     fig, axes = plt.subplots(1, len(ends), figsize=(3 * len(ends), 3.4), sharey=True)
     axes = np.atleast_1d(axes)
-    bins = [np.linspace(-0.3, PIPE_WIDTH + 0.02, 40), np.linspace(0, 1, 40)]
+    bins = [np.linspace(*NEAR_X, 40), np.linspace(0, 1, 40)]
     for k, ax in enumerate(axes):
         new = states[(ends[k - 1] if k else 0):ends[k]]
         new = new[_near_double_pipe(new)]
-        ax.hist2d(-new[:, 3] * PIPE_SPACING, new[:, 0], bins=bins, cmap="Blues", cmin=1)
+        ax.hist2d(centre_x(new), new[:, 0], bins=bins, cmap="Blues", cmin=1)
         _draw_double_pipe(ax)
         ax.set_title("expert demos" if k == 0 else f"round {k}'s rollouts", fontsize="medium")
         ax.text(0.02, 0.97, f"{len(new)} states", transform=ax.transAxes, va="top",

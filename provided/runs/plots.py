@@ -1,7 +1,9 @@
 """`python main.py --plot`: compare the methods, draw the DAgger learning curve and the ablations.
 
 With several training seeds in a results file, error bars and bands are 95% confidence
-intervals over seeds; with one seed they are the standard deviation over episodes.
+intervals over seeds; with one seed they are the standard deviation over episodes; both
+clipped to the lengths an episode can have (provided/runs/results.py). Each method has the
+colour pictures.py gives it, in every figure.
 """
 
 from __future__ import annotations
@@ -18,49 +20,31 @@ import numpy as np  # noqa: E402
 from provided.runs.checkpoints import CheckpointError  # noqa: E402
 from env.flappy import DIFFICULTIES, MAX_EPISODE_STEPS  # noqa: E402
 from provided.settings import ABLATIONS, BASELINES, run_name, settings_for  # noqa: E402
-from provided.runs.pictures import plot_distribution_shift, save_figure  # noqa: E402
+from provided.runs.pictures import (COLOURS, colour, label, plot_distribution_shift,  # noqa: E402
+                                    save_figure)
 from provided.runs.results import ResultsError, read_results, results_path  # noqa: E402
 
-LABELS = {"bc_reg": "BC regression", "bc_flow": "flow matching", "dagger": "DAgger",
-          "bc_det": "BC, deterministic expert", "dagger_stochastic": "DAgger, random expert",
-          "dagger_noagg": "DAgger, no aggregation"}
-COLOURS = {"bc_reg": "tab:red", "bc_flow": "tab:blue", "dagger": "tab:green",
-           "bc_det": "tab:orange", "dagger_stochastic": "tab:purple", "dagger_noagg": "tab:brown"}
-# Every run `--ablations` makes, by results name: (method, label).
+# Every run `--ablations` makes, by results name: its method.
 RUNS = {run_name(method, settings_for(method, extra)): method for method, extra in ABLATIONS}
 Y_MAX = MAX_EPISODE_STEPS * 1.3  # head room above the expert line for the legend
 
 
-def label(run: str) -> str:
-    method = RUNS.get(run, run)
-    return LABELS.get(method, run) + (run[len(method):].replace("_", " ") if run != method else "")
-
-
-def colour(run: str) -> str:
-    """The method's colour; a variant of a method (DAgger with beta) gets its own."""
-    return COLOURS[run] if run in COLOURS else "tab:olive"
-
-
 def load_available(results_dir) -> dict:
-    """Read every known results file that exists; name the missing and the corrupt ones.
+    """Read every known results file that exists; name the corrupt ones.
 
     Returns:
         {(run, env): Results} for the files that could be read.
     """
-    found, missing = {}, []
+    found = {}
     for run in RUNS:
         for difficulty in DIFFICULTIES:
             path = results_path(results_dir, run, difficulty)
             if not path.exists():
-                if run in BASELINES:
-                    missing.append(path.name)
                 continue
             try:
                 found[(run, difficulty)] = read_results(path)
             except ResultsError as err:
                 print(f"skipping: {err}", file=sys.stderr)
-    if missing:
-        print(f"not found (run those methods to add them): {', '.join(missing)}")
     return found
 
 
@@ -77,10 +61,9 @@ def _bars(ax, found: dict, runs, difficulty: str) -> bool:
         if res is None:
             continue
         mean, low, high, n_seeds = final(res)
-        low, high = max(low, 0), min(high, MAX_EPISODE_STEPS)  # lengths lie in [0, 1000]
         seed_counts.add(n_seeds > 1)
         rounds = int(res.column("round").max())
-        names.append(label(run) + (f"\n(round {rounds})" if rounds > 1 else ""))
+        names.append(label(run, RUNS[run]) + (f"\n(round {rounds})" if rounds > 1 else ""))
         means.append(mean)
         errors.append((mean - low, high - mean))
         colours.append(colour(run))
@@ -116,8 +99,7 @@ def band_name(res) -> str:
 def _curve(ax, res, line_colour: str, name: str, band_label: bool = True) -> np.ndarray:
     curve = res.curve()
     ax.plot(curve["round"], curve["mean"], "o-", color=line_colour, label=name)
-    ax.fill_between(curve["round"], np.maximum(curve["low"], 0),
-                    np.minimum(curve["high"], MAX_EPISODE_STEPS), color=line_colour, alpha=0.2,
+    ax.fill_between(curve["round"], curve["low"], curve["high"], color=line_colour, alpha=0.2,
                     label=f"{name}: {band_name(res)}" if band_label else None)
     return curve["round"]
 
@@ -159,7 +141,7 @@ def plot_ablations_figure(found: dict, difficulty: str, path: Path) -> bool:
     for run in RUNS:
         res = found.get((run, difficulty))
         if res is not None and res.column("round").max() > 1:
-            rounds = _curve(curves, res, colour(run), label(run), band_label=False)
+            rounds = _curve(curves, res, colour(run), label(run, RUNS[run]), band_label=False)
             bands = band_name(res)
     _finish_curve(curves, rounds, f"DAgger variants per round (bands: {bands})")
     curves.legend(loc="center right", fontsize="x-small")
