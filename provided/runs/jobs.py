@@ -91,7 +91,7 @@ def _run_job(command: Command, method: str, settings: dict, recorder: ResultsRec
     if not command.render:
         train()
         return
-    from provided.runs.pictures import render_episode  # lazy: imageio is only needed here
+    from provided.runs.pictures import render_episode  # lazy: imageio and Pillow only here
 
     gif = render_episode(method, command.difficulty, command.seeds[0], settings, command.device,
                          command.pipe_speed, command.results_dir, train,
