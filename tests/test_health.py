@@ -120,3 +120,9 @@ def test_tiny_runs_of_known_mistakes_name_their_blank_and_the_reference_none(tmp
         assert lines and not bugs, lines
     else:
         assert bugs and blank in bugs[0], lines
+
+
+def test_several_seeds_are_checked_one_by_one(tmp_path):
+    lines = health(tmp_path, "bc_reg", "easy", [1000, 320])
+    assert lines[0].startswith("health, seed 0: ") and "likely bug" not in lines[0]
+    assert lines[1].startswith("health, seed 1: likely bug: ")

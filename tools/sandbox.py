@@ -49,7 +49,8 @@ import numpy as np
 
 from provided.grading import protocol
 from provided.grading.protocol import READY
-from tools.cleanup import enter_private_namespaces, namespaces_allowed, work_folder, writable_places
+from tools.cleanup import (enter_private_namespaces, namespaces_allowed, work_folder,
+                           writable_places)
 
 ROOT = Path(__file__).resolve().parent.parent
 CALL_TIMEOUT_S = 10.0          # one task; the slowest reference task takes about 1 s
@@ -289,9 +290,10 @@ class StudentProcess:
             self.server.wait(EXIT_WAIT_S)
             words = last_line(_read_available(self.server.stderr)) or (
                 f"it exited with status {self.server.returncode} and printed no error")
-        except subprocess.TimeoutExpired:  # alive but silent: hung in its imports
+        except subprocess.TimeoutExpired:  # alive but silent
             self._kill(self.server.pid, self.server)
-            words = f"it did not say it was ready within {START_TIMEOUT_S:g} s"
+            words = ("it stopped answering and was stopped" if started else
+                     f"it did not say it was ready within {START_TIMEOUT_S:g} s")
         what = "has gone away" if started else "could not start"
         self.broken = StudentStartError(f"the student process {what}: {quoted(words)}")
         return self.broken
