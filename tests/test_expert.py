@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from provided.chunks import ACTION_CHUNK, window_chunks
+from provided.chunks import ACTION_CHUNK
 from dagger import DeterministicExpert
 from env.flappy import DOUBLE_GAP_CENTRES, MAX_EPISODE_STEPS, FlappyBirdEnv
 from expert import Expert, collect_expert_data, speed_command

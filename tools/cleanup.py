@@ -118,9 +118,15 @@ def outermost(places) -> list[str]:
     """The places that do not lie inside another one."""
     kept = []
     for place in sorted(places):
-        if not any(place.startswith(k.rstrip("/") + "/") for k in kept):
+        if not covers(kept, place):
             kept.append(place)
     return kept
+
+
+def covers(places, path) -> bool:
+    """Whether `path` lies in one of `places` (a private tmpfs there would hide it)."""
+    path = os.path.realpath(path)
+    return any(path == p or path.startswith(p.rstrip("/") + "/") for p in places)
 
 
 def work_folder(prefix: str, for_student_user: bool) -> Path:
@@ -216,9 +222,8 @@ def sweep(uid: int, places, limit: int = SWEEP_LIMIT) -> list[str]:
 
 def _delete_entries(place: str, place_fd: int, names: list[str], counter, limit) -> list[str]:
     """Delete the entries `names` of the folder `place` (open as `place_fd`), all of them."""
-    staging = f".flappy-sweep-{os.getpid()}-{next(counter)}"
-    try:
-        os.mkdir(staging, 0o700, dir_fd=place_fd)
+    try:  # a name no one can have taken before: mkdtemp draws it and retries
+        staging = os.path.basename(tempfile.mkdtemp(prefix=".flappy-sweep-", dir=place))
     except OSError:  # a file system without folders (mqueue): plain entries only
         for name in names:
             try:

@@ -49,7 +49,7 @@ import numpy as np
 
 from provided.grading import protocol
 from provided.grading.protocol import READY
-from tools.cleanup import (enter_private_namespaces, namespaces_allowed, work_folder,
+from tools.cleanup import (covers, enter_private_namespaces, namespaces_allowed, work_folder,
                            writable_places)
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -162,6 +162,9 @@ class StudentProcess:
         # namespaces (tools/cleanup.py); after every problem tools.grade sweeps them anyway.
         self.places = writable_places(self.user.pw_uid, self.user.pw_gid) if (
             dedicated and namespaces_allowed()) else None
+        if self.places is not None and any(covers(self.places, p) for p in (
+                python, Path(python).parent.parent, self.tree)):
+            self.places = None  # a tmpfs over them would hide them: the sweep must do
         self.environment = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"),
                             "HOME": str(self.home), "TMPDIR": str(self.home),
                             "LANG": "C.UTF-8", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}

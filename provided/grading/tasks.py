@@ -77,8 +77,8 @@ def rollout_episode(difficulty: str, seed: int, gap_index: int = 2, reuse_buffer
 
     log = new_log()
     with patched(dagger, DeterministicExpert=_labeller_class(dagger, labeller)):
-        env = SpyEnv(FlappyBirdEnv(difficulty), log, reuse_buffer)
-        states, labels = dagger.rollout_episode(env, ScriptedPolicy(gap_index), seed,
+        spy_env = SpyEnv(FlappyBirdEnv(difficulty), log, reuse_buffer)
+        states, labels = dagger.rollout_episode(spy_env, ScriptedPolicy(gap_index), seed,
                                                 ACTION_CHUNK, "cpu")
     kinds = [f"{type(s).__name__} {getattr(s, 'dtype', '')} {getattr(s, 'shape', '')}"
              for s in states]
