@@ -36,8 +36,10 @@ def run_cli(*args, timeout=300) -> subprocess.CompletedProcess:
 
 def interrupt_once_written(args: list, path: Path) -> tuple[int, str]:
     """Run main.py with `args`, press Ctrl-C once `path` exists; (exit status, stderr)."""
+    # A child of a shell's background job would inherit an ignored SIGINT: restore it.
     proc = subprocess.Popen([sys.executable, str(ROOT / "main.py"), *args], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 120
     while not path.exists() and time.time() < deadline and proc.poll() is None:
         time.sleep(0.05)

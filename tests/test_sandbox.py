@@ -52,7 +52,8 @@ def test_a_student_process_that_cannot_start_says_why_once_in_every_test(tmp_pat
     assert out.returncode == 1, out.stdout
     line = ("the student process could not start: ModuleNotFoundError: No module named "
             "'torch'")
-    assert out.stdout.count(line) == 3, out.stdout  # once in each of the three tests
+    failures = out.stdout.split("short test summary info")[0]
+    assert failures.count(line) == 3, out.stdout  # once in each of the three tests
     assert not any(word in out.stdout for word in LOST), out.stdout
 
 

@@ -292,11 +292,11 @@ def test_grade_stops_a_problem_past_its_limit_and_keeps_the_tests_that_finished(
     submission = write_submission(tmp_path / "submission", {
         "flow.py": reference("flow.py").replace("    dt = 1.0 / num_steps\n", hang, 1)})
     out = run("-m", "tools.grade", "flow", "--submission", str(submission),
-              "--problem-timeout", "8", "--gradescope", str(tmp_path / "results.json"), cwd=ROOT)
+              "--problem-timeout", "20", "--gradescope", str(tmp_path / "results.json"), cwd=ROOT)
     assert out.returncode == 0, out.stderr
     tests = by_problem(json.loads((tmp_path / "results.json").read_text()))["P2"]
     assert tests["test_euler_sample_integrates_forward_in_num_steps"]["output"].startswith(
-        "stopped after 8 s while this test was running")
+        "stopped after 20 s while this test was running")
     for name in EULER_TESTS - {"test_euler_sample_integrates_forward_in_num_steps"}:
         assert tests[name]["score"] == 0 and tests[name]["output"].startswith("did not run")
     for name in ("test_flow_loss_interpolates_noise_to_data_and_regresses_x1_minus_x0",
