@@ -4,20 +4,30 @@
     python -m tools.mutation_check bc       # only those of bc.py
 
 Every mutant is one mistake students make (the list in the autograder issue). The
-reference must pass its autograder file, and every mutant must fail it. Every variant is a
-*correct* solution written differently from the reference; it must pass, so that the
-autograder grades what the code does, not how it is spelled. Prints `killed K/N` and
-`variants passed P/Q`, and exits 1 unless all mutants fail and all variants pass.
+reference must pass its autograder file, and every mutant must fail it, and fail it
+*well*: the first failure message the student reads must name the blank the mistake is in
+(the function whose solution region holds the mutated reference text, found with
+tools.make_handout.solution_regions), so that a student is sent to the right function first.
+Each mutant's first message is printed under it. Every variant is a *correct* solution
+written differently from the reference; it must pass, so that the autograder grades what
+the code does, not how it is spelled. Prints `killed K/N`, `named N2/N` and
+`variants passed P/Q`, and exits 1 unless all mutants fail with a message that names their
+blank and all variants pass.
 """
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import tempfile
+import textwrap
 from pathlib import Path
 
 from tools.assignment import AUTOGRADER, copy_project
+from tools.make_handout import solution_regions
+
+MESSAGE_CHARS = 400  # of each mutant's first failure message, what is printed
 
 # (file, exact reference text, wrong replacement, name)
 MUTANTS = [
@@ -124,18 +134,58 @@ VARIANTS = [
 ]
 
 
-def grade(tree: Path, test_file: str) -> bool:
-    """Run one autograder file in `tree`; True if it passes."""
-    result = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
-                             test_file], cwd=tree, capture_output=True, text=True, timeout=600)
-    return result.returncode == 0
+def grade(tree: Path, test_file: str) -> tuple[bool, str]:
+    """Run one autograder file in `tree`, stopping at its first failure.
+
+    Returns:
+        (whether it passed, the first failure's message as tools.pytest_outcomes logs it:
+        the one message the test gives, "" if it passed).
+    """
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "outcomes.jsonl"
+        result = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p",
+                                 "no:cacheprovider", "-p", "tools.pytest_outcomes",
+                                 "--outcomes-log", str(log), test_file], cwd=tree,
+                                capture_output=True, text=True, timeout=600)
+        lines = log.read_text().splitlines() if log.exists() else []
+    if result.returncode == 0:
+        return True, ""
+    records = []
+    for line in lines:
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:  # a line cut short
+            continue
+    failed = [r for r in records if r.get("outcome") == "failed"]  # as they ran: in file order
+    return False, (failed[0]["text"] if failed else
+                   "(no failure was logged; pytest said: " + result.stdout[-MESSAGE_CHARS:] + ")")
+
+
+def blank_of(text: str, file_name: str, old: str) -> str:
+    """The qualified name of the function whose solution region holds `old`'s first line.
+
+    Raises:
+        ValueError: `old` does not start inside a solution region.
+    """
+    first_line = text[:text.index(old)].count("\n")
+    for region in solution_regions(text, file_name):
+        if region.begin < first_line < region.end:
+            return region.function
+    raise ValueError(f"{old.splitlines()[0].strip()!r} does not start inside a solution region "
+                     f"of {file_name}; a mutant changes a blank")
+
+
+def names(message: str, blank: str) -> bool:
+    """Whether a failure message names the blank: "DeterministicExpert.act", "rollout_episode"."""
+    return blank in message
 
 
 def apply_each(tree: Path, changes: list):
-    """Grade `tree` with each change applied on its own; yields (label, passed) in order.
+    """Grade `tree` with each change applied on its own; yields (label, blank, passed,
+    first failure message) in order.
 
     Raises:
-        ValueError: a change's reference text is not found exactly once.
+        ValueError: a change's reference text is not found exactly once, or is in no blank.
     """
     for file_name, old, new, label in changes:
         path = tree / file_name
@@ -143,12 +193,24 @@ def apply_each(tree: Path, changes: list):
         if reference.count(old) != 1:
             raise ValueError(f"{label!r}: its reference text is not found once in {file_name}; "
                              f"update tools/mutation_check.py")
+        try:
+            blank = blank_of(reference, file_name, old)
+        except ValueError as err:
+            raise ValueError(f"{label!r}: {err}") from None
         path.write_text(reference.replace(old, new))
         try:
-            passed = grade(tree, AUTOGRADER[file_name])
+            passed, message = grade(tree, AUTOGRADER[file_name])
         finally:
             path.write_text(reference)
-        yield label, passed
+        yield label, blank, passed, message
+
+
+def shown(message: str) -> str:
+    """A first failure message as printed under its mutant: indented, cut to MESSAGE_CHARS."""
+    message = " ".join(message.split())
+    if len(message) > MESSAGE_CHARS:
+        message = message[:MESSAGE_CHARS - 3] + "..."
+    return textwrap.indent(textwrap.fill(message, 92), "           ")
 
 
 def main(only: list[str]) -> int:
@@ -159,25 +221,35 @@ def main(only: list[str]) -> int:
         tree.mkdir()
         copy_project(tree)
         for name in sorted({m[0] for m in mutants + variants}):
-            if not grade(tree, AUTOGRADER[name]):
+            if not grade(tree, AUTOGRADER[name])[0]:
                 print(f"the reference {name} fails {AUTOGRADER[name]}; fix that first")
                 return 1
         try:
-            killed = 0
-            for (file_name, *_), (label, survived) in zip(mutants, apply_each(tree, mutants)):
+            killed = named = 0
+            for (file_name, *_), (label, blank, survived, message) in zip(
+                    mutants, apply_each(tree, mutants)):
+                well_named = not survived and names(message, blank)
                 killed += not survived
-                print(f"{'SURVIVED' if survived else 'killed  '} {file_name}: {label}", flush=True)
+                named += well_named
+                verdict = "SURVIVED" if survived else "killed  " if well_named else "MISNAMED"
+                print(f"{verdict} {file_name}: {label} (in {blank})", flush=True)
+                if not survived:
+                    print(shown(message), flush=True)
             passed = 0
-            for (file_name, *_), (label, ok) in zip(variants, apply_each(tree, variants)):
+            for (file_name, *_), (label, _, ok, message) in zip(variants,
+                                                                 apply_each(tree, variants)):
                 passed += ok
                 print(f"{'passed  ' if ok else 'REJECTED'} {file_name}: correct variant {label}",
                       flush=True)
+                if not ok:
+                    print(shown(message), flush=True)
         except ValueError as err:
             print(f"mutant or variant {err}")
             return 1
     print(f"killed {killed}/{len(mutants)}")
+    print(f"named {named}/{len(mutants)}")
     print(f"variants passed {passed}/{len(variants)}")
-    return 0 if killed == len(mutants) and passed == len(variants) else 1
+    return 0 if killed == named == len(mutants) and passed == len(variants) else 1
 
 
 if __name__ == "__main__":
