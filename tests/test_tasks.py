@@ -4,6 +4,8 @@ import io
 
 import numpy as np
 
+from provided.chunks import EXECUTE_STEPS
+from provided.grading.spies import RAMP
 from provided.grading.tasks import TASKS, answer
 
 
@@ -28,3 +30,21 @@ def test_run_dagger_hands_rollout_and_relabel_the_learner_spy_and_aggregates():
     assert list(got["rounds"]) == [1, 2, 3]
     assert got["n_samples"][2] - got["n_samples"][0] == len(got["states"]) > 0
     assert list(got["envs"]) == ["hard", "hard"], "one env made with dagger.FlappyBirdEnv per round"
+
+
+def test_an_error_says_the_student_function_it_was_raised_in():
+    # _track_pipe (expert.py, provided) cannot unpack a 2-entry state; act is the student's.
+    got = unpack(answer({"task": "deterministic_expert", "args": {"states": [[0.5, 0.7]]}}))
+    assert str(got["error"]).startswith("ValueError")
+    assert str(got["raised_in"]) == "DeterministicExpert.act"
+    assert str(unpack(answer({"task": "preflight", "args": {"module": "no_such_file"}}))[
+        "raised_in"]) == ""
+
+
+def test_rollout_episode_queries_the_policy_on_the_given_device():
+    # The spy on "meta" answers 0.5 (+ the ramp of the chunk position) to a right query.
+    got = unpack(answer({"task": "rollout_episode",
+                         "args": {"difficulty": "hard", "seed": 0, "device": "meta"}}))
+    assert "error" not in got and len(got["executed"]) == len(got["labels"]) > EXECUTE_STEPS
+    np.testing.assert_allclose(got["executed"][:EXECUTE_STEPS],
+                               0.5 + RAMP * np.arange(EXECUTE_STEPS), rtol=0, atol=1e-6)

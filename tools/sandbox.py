@@ -72,10 +72,14 @@ class StudentError(Exception):
 
     Attributes:
         reason: why, without the task's name.
+        raised_in: where the student code raised, as the student process says (words for a
+            message, never a grade): the student function ("rollout_episode"), "" for no
+            student function, None when it did not raise but gave no answer (stopped, killed).
     """
 
-    def __init__(self, reason: str, task: str | None = None):
+    def __init__(self, reason: str, task: str | None = None, raised_in: str | None = None):
         self.reason = reason
+        self.raised_in = raised_in
         super().__init__(f"{task}: {reason}" if task else reason)
 
 
@@ -240,7 +244,9 @@ class StudentProcess:
             raise StudentError("the student process answered with something that is not an "
                                "answer", task)
         if "error" in answer:  # the student's words: cut and made printable before they go on
-            raise StudentError(f"the student code raised {quoted(str(answer['error']))}", task)
+            where = quoted(str(answer.get("raised_in", "")))[:200]
+            raise StudentError(f"the student code raised {quoted(str(answer['error']))}"
+                               + (f" (in {where})" if where else ""), task, where)
         return answer
 
     def _fork(self, request: Path, output, timeout: float):

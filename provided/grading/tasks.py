@@ -8,6 +8,7 @@ as an .npz, or the student code's error in words. Nothing here decides a grade.
 from __future__ import annotations
 
 import io
+import sys
 import traceback
 
 import numpy as np
@@ -72,14 +73,14 @@ def _labeller_class(dagger, kind: str):
 
 @task
 def rollout_episode(difficulty: str, seed: int, gap_index: int = 2, reuse_buffer: bool = False,
-                    labeller: str = "student"):
+                    labeller: str = "student", device: str = "cpu"):
     import dagger
 
     log = new_log()
     with patched(dagger, DeterministicExpert=_labeller_class(dagger, labeller)):
         env = SpyEnv(FlappyBirdEnv(difficulty), log, reuse_buffer)
-        states, labels = dagger.rollout_episode(env, ScriptedPolicy(gap_index), seed,
-                                                ACTION_CHUNK, "cpu")
+        states, labels = dagger.rollout_episode(env, ScriptedPolicy(gap_index, device), seed,
+                                                ACTION_CHUNK, device)
     kinds = [f"{type(s).__name__} {getattr(s, 'dtype', '')} {getattr(s, 'shape', '')}"
              for s in states]
     return {"states": as_float_array(states, "ep_states"),
@@ -244,14 +245,30 @@ def euler(seed: int, rows: int, num_steps: int, velocity: float, action_chunk: i
     return result
 
 
+STUDENT_MODULES = ("bc", "flow", "dagger")
+
+
+def raised_in(err: BaseException) -> str:
+    """The student function an error was raised in, "DeterministicExpert.act", from the
+    innermost frame of a student file in its traceback; "" if none. For the messages only."""
+    files = {getattr(sys.modules.get(name), "__file__", None): name for name in STUDENT_MODULES}
+    found = ""
+    for frame, _ in traceback.walk_tb(err.__traceback__):
+        if frame.f_code.co_filename in files:
+            found = getattr(frame.f_code, "co_qualname", frame.f_code.co_name)
+    return found
+
+
 def answer(request: dict) -> bytes:
-    """Run one request {"task", "args", "torch_seed"}; the answer as .npz bytes."""
+    """Run one request {"task", "args", "torch_seed"}; the answer as .npz bytes. An error
+    is its words and the student function it was raised in."""
     try:
         torch.manual_seed(request.get("torch_seed", 0))
         data = TASKS[request["task"]](**request["args"])
     except BaseException as err:  # everything the student's code raises goes home as words
         lines = traceback.format_exception_only(type(err), err)
-        data = {"error": np.array("".join(lines).strip()[-2000:])}
+        data = {"error": np.array("".join(lines).strip()[-2000:]),
+                "raised_in": np.array(raised_in(err)[:200])}
     buffer = io.BytesIO()
     np.savez(buffer, **data)
     return buffer.getvalue()
