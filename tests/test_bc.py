@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from checks import check, fail, number, same
 from tools.sandbox import StudentError, call, prepare, shaped
 
 prepare("bc")  # start the student process before any test's clock runs
@@ -21,7 +22,7 @@ def student(cases):
         return shaped(call("bc_loss", "bc", cases=cases), losses=(n,), dims=(n,), graphs=(n,),
                       weight_grads=(n, 4, chunk), bias_grads=(n, chunk))
     except StudentError as err:
-        raise pytest.fail.Exception(str(err), pytrace=False) from None  # said once, unchained
+        fail(f"bc_loss: {err.reason}")  # said once, unchained
 
 
 def make_case(seed, batch=7, chunk=20):
@@ -45,11 +46,13 @@ def expected(case):
 def test_bc_loss_is_the_mean_squared_error():
     case = make_case(0)
     answer = student([case])
-    assert answer["dims"][0] == 0, "bc_loss must return a scalar tensor (reduce with .mean())"
+    check(answer["dims"][0] == 0, f"bc_loss: returned a tensor of {int(answer['dims'][0])} "
+          f"dimension(s), not a scalar: reduce with .mean() over all entries")
     want = expected(case)[0]
-    assert float(answer["losses"][0]) == pytest.approx(want, rel=1e-6), (
-        f"bc_loss returned {answer['losses'][0]:.6f}, but the mean squared error over all B*T "
-        f"entries is {want:.6f}; check the square, the reduction (mean, not sum) and the order")
+    check(float(answer["losses"][0]) == pytest.approx(want, rel=1e-6),
+          f"bc_loss: returned {answer['losses'][0]:.6f}, but the mean squared error over all "
+          f"B*T entries is {want:.6f}; check the square, the reduction (mean, not sum) and the "
+          f"order")
 
 
 def test_bc_loss_does_not_depend_on_batch_size_or_chunk_length():
@@ -57,28 +60,33 @@ def test_bc_loss_does_not_depend_on_batch_size_or_chunk_length():
     big = {**small, "states": small["states"] * 3, "targets": small["targets"] * 3}
     short = make_case(2, batch=4, chunk=5)
     answer = student([small, big])
-    assert float(answer["losses"][0]) == pytest.approx(float(answer["losses"][1]), rel=1e-6), (
-        "repeating the batch 3 times changed the loss: use the mean over all entries, not a sum")
+    check(float(answer["losses"][0]) == pytest.approx(float(answer["losses"][1]), rel=1e-6),
+          f"bc_loss: repeating the batch 3 times changed the loss from "
+          f"{number(answer['losses'][0])} to {number(answer['losses'][1])}: use the mean over "
+          f"all entries, not a sum")
     losses = [*answer["losses"], *student([short])["losses"]]
     for loss, case in zip(losses, (small, big, short)):
-        assert float(loss) == pytest.approx(expected(case)[0], rel=1e-6), (
-            f"bc_loss returned {loss:.6f} where the mean over all B*T entries is "
-            f"{expected(case)[0]:.6f} (B={len(case['states'])}, T={len(case['bias'])})")
+        check(float(loss) == pytest.approx(expected(case)[0], rel=1e-6),
+              f"bc_loss: returned {loss:.6f} where the mean over all B*T entries is "
+              f"{expected(case)[0]:.6f} (B={len(case['states'])}, T={len(case['bias'])})")
 
 
 def test_bc_loss_calls_the_policy_on_the_given_states_and_has_gradients():
     case = make_case(3, batch=5)
     answer = student([case])
-    assert answer["graphs"][0], (
-        "bc_loss returned a loss with no graph: do not detach, call .item() or use "
-        "torch.no_grad, or training cannot call loss.backward()")
+    check(answer["graphs"][0],
+          "bc_loss: returned a loss with no graph: do not detach, call .item() or use "
+          "torch.no_grad, or training cannot call loss.backward()")
     loss, weight_grad, bias_grad = expected(case)
-    assert float(answer["losses"][0]) == pytest.approx(loss, rel=1e-6), (
-        f"bc_loss returned {answer['losses'][0]:.6f}, but the mean squared error of "
-        f"policy(states) against action_chunks is {loss:.6f}")
-    assert np.abs(answer["weight_grads"][0]).sum() > 0, (
-        "no gradient reached the policy: do not detach or convert to numpy inside bc_loss")
-    np.testing.assert_allclose(answer["weight_grads"][0], weight_grad, rtol=1e-4, atol=1e-7,
-                               err_msg="the gradient of bc_loss is not the gradient of the "
-                                       "mean squared error of policy(states)")
-    np.testing.assert_allclose(answer["bias_grads"][0], bias_grad, rtol=1e-4, atol=1e-7)
+    check(float(answer["losses"][0]) == pytest.approx(loss, rel=1e-6),
+          f"bc_loss: returned {answer['losses'][0]:.6f}, but the mean squared error of "
+          f"policy(states) against action_chunks is {loss:.6f}")
+    check(np.abs(answer["weight_grads"][0]).sum() > 0,
+          "bc_loss: no gradient reached the policy: do not detach or convert to numpy inside "
+          "bc_loss")
+    same(answer["weight_grads"][0], weight_grad, "bc_loss: the gradient of the loss with "
+         "respect to the policy's weights is not that of the mean squared error of "
+         "policy(states) against action_chunks", rtol=1e-4, atol=1e-7, at="weight row")
+    same(answer["bias_grads"][0], bias_grad, "bc_loss: the gradient of the loss with respect "
+         "to the policy's bias is not that of the mean squared error of policy(states) against "
+         "action_chunks", rtol=1e-4, atol=1e-7, at="bias entry")
