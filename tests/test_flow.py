@@ -6,21 +6,33 @@ Euler integration from those logs and the seeded inputs, so a number counts only
 the right function of what the spy saw. It never imports flow.py.
 """
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 import torch
 
+from checks import check, fail, number, numbers, same
 from provided.chunks import ACTION_CHUNK
 from tools.sandbox import StudentError, call, prepare, shaped
 
 prepare("flow")  # start the student process before any test's clock runs
+
+FUNCTION = {"flow_loss": "flow_matching_loss", "euler": "euler_sample"}  # task -> its blank
 
 
 def student(task, **args):
     try:
         return call(task, "flow", **args)
     except StudentError as err:
-        raise pytest.fail.Exception(str(err), pytrace=False) from None  # said once, unchained
+        fail(f"{FUNCTION[task]}: {err.reason}")  # said once, unchained
+
+
+def answer_shapes(answer, blank, **shapes):
+    try:
+        shaped(answer, **shapes)
+    except StudentError as err:
+        fail(f"{blank}: {err.reason}")  # said once, unchained
 
 
 def inputs(seed, rows):
@@ -31,178 +43,280 @@ def inputs(seed, rows):
     return states, actions
 
 
+def looks_like_noise(x0) -> bool:
+    """Whether `x0` could be a draw of N(0, I): its sample mean and std are off by about
+    1 / sqrt(n)."""
+    x0 = x0[np.isfinite(x0)]
+    n = max(x0.size, 1)
+    return bool(x0.size > 0 and abs(x0.mean()) < 4 / n ** 0.5 + 0.02
+                and abs(x0.std() - 1) < 4 / n ** 0.5 + 0.02)
+
+
+def interpolation_hint(x_t, t, x1, actions) -> str:
+    """What the logged x_t shows of a wrong interpolation, in words."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if looks_like_noise((x_t - t[:, None] * actions) / (1 - t[:, None])):
+            return ("x1 must be to_flow_space(action_chunks) = 2 * actions - 1, in [-1, 1]; "
+                    "x_t was built from the actions in [0, 1] as they are")
+        if looks_like_noise((x_t - (1 - t[:, None]) * x1) / t[:, None]):
+            return ("the interpolation runs the wrong way: x_t = (1 - t) * x0 + t * x1, so "
+                    "that t = 0 is the noise and t = 1 the data")
+    return ("check the interpolation direction (t = 0 is noise, t = 1 is data), the action "
+            "scaling (x1 = to_flow_space(action_chunks)) and that x0 = torch.randn_like(x1)")
+
+
 def check_flow_loss(answer, seed, rows, velocity, call_index=0):
     """Recompute one logged loss: from x_t and t recover x0, then the MSE to x1 - x0."""
-    assert int(answer["calls"]) >= call_index + 1 and "x_t" in answer, (
-        "flow_matching_loss must call the model exactly once per loss, on the given device")
     calls = int(answer["calls"])
-    try:
-        shaped(answer, x_t=(calls, rows, ACTION_CHUNK), t=(calls, rows), states=(calls, rows, 4),
-               t_shapes=(calls,), losses=(None,), graphs=(None,), grads=(None,))
-    except StudentError as err:
-        raise pytest.fail.Exception(str(err), pytrace=False) from None  # said once, unchained
+    check(calls >= call_index + 1 and "x_t" in answer,
+          f"flow_matching_loss: must call the model exactly once per loss, with tensors on the "
+          f"given device; it called it {calls} times for {call_index + 1} losses")
+    answer_shapes(answer, "flow_matching_loss", x_t=(calls, rows, ACTION_CHUNK), t=(calls, rows),
+                  states=(calls, rows, 4), t_shapes=(calls,), losses=(None,), graphs=(None,),
+                  grads=(None,))
     states, actions = inputs(seed, rows)
     x_t, t = answer["x_t"][call_index], answer["t"][call_index]
-    assert bool(answer["t_shapes"][call_index]), "t must be one time per row, shape (B,)"
-    np.testing.assert_allclose(answer["states"][call_index], states, rtol=0, atol=1e-7,
-                               err_msg="condition the model on the given states")
+    check(bool(answer["t_shapes"][call_index]),
+          "flow_matching_loss: pass the model t as one time per row, shape (B,)")
+    same(answer["states"][call_index], states, "flow_matching_loss: the model was not given the "
+         "states: condition it on the given states, as they are", atol=1e-7, rows="states")
+    usable = np.abs(1 - t) > 1e-3  # x0 is recovered by dividing by 1 - t
+    check((~usable).sum() <= 0.1 * rows + 2,
+          f"flow_matching_loss: t must be drawn uniformly from [0, 1) for every row "
+          f"(torch.rand(B)); got t = {numbers(t, with_count=False)}{', ...' * (rows > 8)} "
+          f"with {len(np.unique(t))} distinct values among {rows} rows")
     x1 = 2 * actions - 1  # to_flow_space
     x0 = (x_t - t[:, None] * x1) / (1 - t[:, None])  # invert x_t = (1 - t) x0 + t x1
-    n = x0.size  # the noise's sample mean and std are off by about 1 / sqrt(n)
-    assert abs(x0.mean()) < 4 / n ** 0.5 + 0.02 and abs(x0.std() - 1) < 4 / n ** 0.5 + 0.02, (
-        "x_t is not (1 - t) * x0 + t * x1 with x0 ~ N(0, I) and x1 = to_flow_space(actions): "
-        "check the interpolation direction (t = 0 is noise, t = 1 is data) and the action scaling")
+    check(looks_like_noise(x0[usable]),
+          f"flow_matching_loss: x_t is not (1 - t) * x0 + t * x1 with x0 ~ N(0, I) and "
+          f"x1 = to_flow_space(actions): {interpolation_hint(x_t, t, x1, actions)}")
     want = ((velocity - (x1 - x0)) ** 2).mean()
-    wrong_sign = ((velocity - (x0 - x1)) ** 2).mean()
     loss = float(answer["losses"][call_index])
-    assert loss == pytest.approx(want, rel=1e-4), (
-        f"loss {loss:.4f} != mean((v - (x1 - x0))^2) = {want:.4f}"
-        + (" (it matches the target x0 - x1: the velocity must point from noise to data)"
-           if loss == pytest.approx(wrong_sign, rel=1e-4) else
-           "; use the MSE averaged over all entries"))
+    if loss != pytest.approx(want, rel=1e-4):
+        if loss == pytest.approx(((velocity - (x0 - x1)) ** 2).mean(), rel=1e-4):
+            hint = ("it is the error to x0 - x1: the target velocity is x1 - x0, from the noise "
+                    "towards the data")
+        elif loss == pytest.approx(want * x0.size, rel=1e-4):
+            hint = "it is the sum over all entries: average them with .mean()"
+        else:
+            hint = ("check the target x1 - x0 and the mean squared error over all B * T entries "
+                    "of model(x_t, t, states)")
+        fail(f"flow_matching_loss: returned {number(loss, want)}, but the mean of "
+             f"(model(x_t, t, states) - (x1 - x0))^2 over what the model was given is "
+             f"{number(want, loss)}; {hint}")
     return x0, t
+
+
+def fraction_list(n: int) -> str:
+    """The times an n-step Euler sampler calls the model at: "0, 1/7, 2/7, ..., 6/7"."""
+    times = [str(Fraction(i, n)) for i in range(n)]
+    return ", ".join(times) if n <= 4 else ", ".join(times[:3] + ["..."] + times[-1:])
+
+
+def times_hint(times, n: int) -> str:
+    """What a wrong list of model times shows, in words."""
+    def like(candidate):
+        return len(times) == n and np.allclose(times, candidate, atol=1e-6)
+
+    i = np.arange(n)
+    if like(1 - i / n) or like(1 - (i + 1) / n):
+        return "the times run backwards: integrate forwards, from the noise at t = 0"
+    if like((i + 1) / n):
+        return "the first call must be at t = 0 (t = i * dt, then step), not at dt"
+    if n > 1 and like(i / (n - 1)):
+        return "that is t = i / (num_steps - 1): with dt = 1 / num_steps, t = i * dt"
+    if like(i / (n + 1)):
+        return f"that is dt = 1 / (num_steps + 1): use dt = 1 / num_steps = 1/{n}"
+    return "use t = i * dt with dt = 1 / num_steps, for i = 0, ..., num_steps - 1"
 
 
 def check_euler(answer, num_steps, velocity, rows, chunk=ACTION_CHUNK, call_index=0):
     """Recompute one logged sample of a constant velocity field; returns its noise x0."""
     calls = int(answer["calls"])
-    assert calls >= num_steps * (call_index + 1) and "x_t" in answer, (
-        f"euler_sample must call the model num_steps={num_steps} times, called it {calls} "
-        f"times (on the given device)")
-    try:
-        shaped(answer, x_t=(calls, rows, chunk), t=(calls, rows), t_shapes=(calls,))
-        if "out" in answer:
-            shaped(answer, out=(rows, chunk))
-    except StudentError as err:
-        raise pytest.fail.Exception(str(err), pytrace=False) from None  # said once, unchained
+    check(calls >= num_steps * (call_index + 1) and "x_t" in answer,
+          f"euler_sample: must call the model num_steps={num_steps} times, with tensors on the "
+          f"given device; called it {calls} times")
+    answer_shapes(answer, "euler_sample", x_t=(calls, rows, chunk), t=(calls, rows),
+                  t_shapes=(calls,))
+    if "out" in answer:
+        answer_shapes(answer, "euler_sample", out=(rows, chunk))
     steps = slice(call_index * num_steps, (call_index + 1) * num_steps)
     times = answer["t"][steps, 0]
-    assert times == pytest.approx([i / num_steps for i in range(num_steps)], abs=1e-6), (
-        f"the model must be called at t = 0, 1/{num_steps}, ..., {num_steps - 1}/{num_steps} "
-        f"(forwards from noise), got {np.round(times, 3)}")
-    assert answer["t_shapes"][steps].all(), "pass t as a (B,) tensor"
+    check(times == pytest.approx([i / num_steps for i in range(num_steps)], abs=1e-6),
+          f"euler_sample: with num_steps={num_steps} the model must be called at "
+          f"t = {fraction_list(num_steps)}, that is t = i * dt with dt = 1/{num_steps}, "
+          f"forwards from the noise at t = 0; the last call is at t = 1 - dt = "
+          f"{Fraction(num_steps - 1, num_steps)}, not 1. It was called at t = {numbers(times)}: "
+          f"{times_hint(times, num_steps)}")
+    check(answer["t_shapes"][steps].all(),
+          "euler_sample: pass t to the model as a (B,) tensor, one time per row")
     x0 = answer["x_t"][steps][0]
-    assert x0.shape == (rows, chunk), (
-        f"the noise must have shape (B, model.action_chunk) = {(rows, chunk)}, got {x0.shape}")
-    assert abs(x0.std() - 1) < 0.5, "start from x ~ N(0, I)"
+    check(abs(x0.std() - 1) < 0.5,
+          f"euler_sample: start from x ~ N(0, I) (torch.randn); the first x the model got has "
+          f"std {number(x0.std())}")
     for i, x in enumerate(answer["x_t"][steps]):  # each step adds dt * v
-        np.testing.assert_allclose(x, x0 + i * velocity / num_steps, atol=1e-5, err_msg=(
-            "each Euler step must be x = x + dt * model(x, t, states) with dt = 1 / num_steps"))
+        same(x, x0 + i * velocity / num_steps, f"euler_sample: the x of model call {i + 1} is not "
+             f"the noise plus {i} Euler steps of a constant velocity {velocity}; each step must "
+             f"be x = x + dt * model(x, t, states) with dt = 1 / num_steps", atol=1e-5,
+             rtol=1e-7)
     return x0
+
+
+def check_sample(out, x0, velocity):
+    """The returned sample of a constant velocity field, from its noise x0."""
+    want = np.clip(0.5 * (x0 + velocity + 1), 0, 1)
+    hint = "check dt = 1 / num_steps and the final mapping from_flow_space(x).clamp(0, 1)"
+    if out.shape == want.shape:
+        if np.allclose(out, 0.5 * (x0 + velocity + 1), atol=1e-5):
+            hint = "it is not clamped: return from_flow_space(x).clamp(0, 1)"
+        elif np.allclose(out, np.clip(x0 + velocity, 0, 1), atol=1e-5):
+            hint = "x was not mapped back: return from_flow_space(x), clamped to [0, 1]"
+    same(out, want, f"euler_sample: with a constant velocity v the sample must be "
+         f"from_flow_space(x0 + v) clamped to [0, 1]; {hint}", atol=1e-5, rtol=1e-7)
+
+
+def on_another_device(task, blank, hint, **args):
+    """The task with its states on "meta", which stands in for a GPU; an error there is
+    said with what to check."""
+    try:
+        return call(task, "flow", device="meta", **args)
+    except StudentError as err:
+        fail(f"{blank}: with the states on another device (\"meta\", standing in for a GPU) "
+             f"{err.reason}: {hint}")
 
 
 def test_flow_loss_interpolates_noise_to_data_and_regresses_x1_minus_x0():
     answer = student("flow_loss", seed=0, rows=512, velocity=0.3)
-    assert int(answer["calls"]) == 1, "call the model exactly once per loss"
-    assert int(answer["dim"]) == 0, "flow_matching_loss must return a scalar tensor"
+    check(int(answer["calls"]) == 1, f"flow_matching_loss: call the model exactly once per loss; "
+          f"it called it {int(answer['calls'])} times")
+    check(int(answer["dim"]) == 0, f"flow_matching_loss: must return a scalar tensor (the mean "
+          f"over all entries), got one of {int(answer['dim'])} dimension(s)")
     check_flow_loss(answer, 0, 512, 0.3)
 
 
 def test_flow_loss_draws_t_uniformly_on_zero_one():
     answer = student("flow_loss", seed=1, rows=4000)
     _, t = check_flow_loss(answer, 1, 4000, 0.3)
-    assert t.min() >= 0 and t.max() <= 1, "t must lie in [0, 1]"
-    assert t.min() < 0.02 and t.max() > 0.98 and abs(t.mean() - 0.5) < 0.03, (
-        f"t should be uniform on [0, 1] (torch.rand); got min {t.min():.3f}, max {t.max():.3f}, "
-        f"mean {t.mean():.3f}")
-    assert len(np.unique(t)) > 3000, "draw a fresh t for every row"
+    check(t.min() >= 0 and t.max() <= 1, f"flow_matching_loss: t must lie in [0, 1], got values "
+          f"from {number(t.min())} to {number(t.max())}")
+    check(t.min() < 0.02 and t.max() > 0.98 and abs(t.mean() - 0.5) < 0.03,
+          f"flow_matching_loss: t should be uniform on [0, 1] (torch.rand); got min "
+          f"{t.min():.3f}, max {t.max():.3f}, mean {t.mean():.3f}")
+    check(len(np.unique(t)) > 3000, f"flow_matching_loss: draw a fresh t for every row "
+          f"(torch.rand(B)); 4000 rows got {len(np.unique(t))} distinct values of t")
 
 
 def test_flow_loss_is_a_mean_not_a_sum():
     answer = student("flow_loss", seed=2, rows=4000, velocity=0.0)
     loss = float(answer["losses"][0])
-    assert 0.5 < loss < 5, (
-        f"with a zero velocity the loss should be about E|x1 - x0|^2 per entry (~1.3), got "
-        f"{loss:.1f}: average over all entries instead of summing")
+    check(0.5 < loss < 5, f"flow_matching_loss: with a zero velocity the loss should be about "
+          f"E|x1 - x0|^2 per entry (~1.3), got {loss:.1f}: average over all entries with "
+          f".mean() instead of summing")
     check_flow_loss(answer, 2, 4000, 0.0)
 
 
 def test_flow_loss_has_gradients():
     answer = student("flow_loss", seed=4, rows=64, velocity=0.3)
-    assert answer["graphs"][0], (
-        "flow_matching_loss returned a loss with no graph: do not detach the prediction or "
-        "compute it under torch.no_grad, or train_flow cannot call loss.backward()")
+    check(answer["graphs"][0],
+          "flow_matching_loss: returned a loss with no graph: do not detach the prediction or "
+          "compute it under torch.no_grad, or train_flow cannot call loss.backward()")
     x0, _ = check_flow_loss(answer, 4, 64, 0.3)
     x1 = 2 * inputs(4, 64)[1] - 1
     want = 2 * (0.3 - (x1 - x0)).mean()  # d/d offset of mean((0.3 + offset - (x1 - x0))^2)
-    assert float(answer["grads"][0]) == pytest.approx(want, rel=1e-3, abs=1e-6), (
-        "no gradient, or the wrong one, reached the model's parameters")
+    got = float(answer["grads"][0])
+    check(got == pytest.approx(want, rel=1e-3, abs=1e-6),
+          f"flow_matching_loss: the gradient that reached the model is {number(got, want)}, "
+          f"where that of the mean squared error to x1 - x0 is {number(want, got)}: compute the "
+          f"loss from model(x_t, t, states) itself, without detaching it")
 
 
 def test_euler_sample_integrates_forward_in_num_steps():
     answer = student("euler", seed=3, rows=8, num_steps=7, velocity=0.5)
-    assert int(answer["calls"]) == 7, (
-        f"euler_sample must call the model num_steps=7 times, called {int(answer['calls'])}")
+    check(int(answer["calls"]) == 7, f"euler_sample: must call the model num_steps=7 times, "
+          f"called it {int(answer['calls'])} times")
     x0 = check_euler(answer, 7, 0.5, 8)
-    want = np.clip(0.5 * (x0 + 0.5 + 1), 0, 1)  # 7 steps of dt * 0.5 add up to 0.5
-    np.testing.assert_allclose(answer["out"], want, atol=1e-5, err_msg=(
-        "with a constant velocity v, the sample must be from_flow_space(x0 + v) clamped to "
-        "[0, 1]: check dt = 1 / num_steps and the final mapping"))
+    check_sample(answer["out"], x0, 0.5)  # 7 steps of dt * 0.5 add up to 0.5
 
 
 def test_euler_sample_draws_fresh_noise_for_every_row():
     answer = student("euler", seed=5, rows=16, num_steps=2, velocity=0.0)
     x0 = check_euler(answer, 2, 0.0, 16)
-    assert len({row.tobytes() for row in x0}) == 16, (
-        "every row of the batch must start from its own noise: draw x with shape "
-        "(B, model.action_chunk), do not repeat one row")
+    check(len({row.tobytes() for row in x0}) == 16,
+          f"euler_sample: every row of the batch must start from its own noise, but the 16 "
+          f"rows started from only {len({row.tobytes() for row in x0})} distinct ones: draw x "
+          f"with shape (B, model.action_chunk), do not repeat one row")
 
 
 def test_euler_sample_clamps_to_the_action_range():
     for velocity in (50.0, -50.0):
         answer = student("euler", seed=6, rows=16, num_steps=3, velocity=velocity)
         x0 = check_euler(answer, 3, velocity, 16)
-        out = answer["out"]
-        assert out.shape == (16, 20), f"euler_sample must return (B, T) = (16, 20), got {out.shape}"
-        assert out.max() <= 1.0 and out.min() >= 0.0, "clamp the chunk to [0, 1]"
-        np.testing.assert_allclose(out, np.clip(0.5 * (x0 + velocity + 1), 0, 1), atol=1e-5)
+        out = answer.get("out")
+        check(out is not None and out.shape == (16, 20),
+              f"euler_sample: must return (B, T) = (16, 20), got "
+              f"{None if out is None else out.shape}")
+        check(out.max() <= 1.0 and out.min() >= 0.0,
+              f"euler_sample: clamp the chunk to [0, 1]; with velocity {velocity:g} it returned "
+              f"values from {number(out.min())} to {number(out.max())}")
+        check_sample(out, x0, velocity)
+
+
+def test_euler_sample_uses_the_models_chunk_length():
+    answer = student("euler", seed=9, rows=3, num_steps=2, velocity=0.1, action_chunk=8)
+    if "x_t" in answer and answer["x_t"].ndim == 3:
+        check(answer["x_t"].shape[2] == 8,
+              f"euler_sample: the model's action_chunk is 8, but the noise had "
+              f"{answer['x_t'].shape[2]} entries per row: draw it with shape "
+              f"(B, model.action_chunk), not a hard-coded chunk length")
+    x0 = check_euler(answer, 2, 0.1, 3, chunk=8)
+    check(answer["out"].shape == (3, 8),
+          f"euler_sample: got shape {answer['out'].shape} for a model with action_chunk 8: "
+          f"draw the noise with shape (B, model.action_chunk), not a hard-coded chunk length")
+    check_sample(answer["out"], x0, 0.1)
 
 
 def test_get_action_chunk_returns_one_numpy_chunk():
     answer = student("euler", seed=7, rows=1, num_steps=4, velocity=0.2, through_policy=True)
     kind = str(answer["kinds"][0])
-    assert kind == "ndarray (20,)", (
-        f"get_action_chunk must return a numpy (20,) chunk, got {kind}: euler_sample returns "
-        f"(B, T) and the policy takes row 0")
+    check(kind == "ndarray (20,)",
+          f"euler_sample: FlowMatchingPolicy.get_action_chunk (provided) must return a numpy "
+          f"(20,) chunk, got {kind[:100]}: euler_sample must return a (B, T) tensor, of which "
+          f"the policy takes row 0")
     x0 = check_euler(answer, 4, 0.2, 1)
-    np.testing.assert_allclose(answer["out"], np.clip(0.5 * (x0 + 0.2 + 1), 0, 1), atol=1e-5)
+    check_sample(answer["out"], x0, 0.2)
 
 
 def test_flow_draws_noise_and_time_on_the_states_device():
     # "meta" tensors stand in for a GPU: a tensor drawn without device= lands on the CPU.
     on_cpu = student("flow_loss", seed=8, rows=8)
     check_flow_loss(on_cpu, 8, 8, 0.3)
-    answer = student("flow_loss", seed=8, rows=8, device="meta")
-    assert list(answer["devices"]) == ["meta", "meta"], (
-        f"flow_matching_loss must draw x0 and t on states.device; the model got x_t and t on "
-        f"{list(answer['devices'])}")
+    answer = on_another_device("flow_loss", "flow_matching_loss", "draw x0 and t on "
+                               "states.device (torch.randn_like(x1), torch.rand(B, "
+                               "device=states.device))", seed=8, rows=8)
+    devices = [str(d) for d in answer.get("devices", ["cpu"])]
+    check(devices == ["meta", "meta"],
+          f"flow_matching_loss: must draw x0 and t on states.device (torch.randn_like(x1), "
+          f"torch.rand(B, device=states.device)); the model got x_t and t on {devices[:4]}")
     on_cpu = student("euler", seed=8, rows=8, num_steps=2, velocity=0.1)
     check_euler(on_cpu, 2, 0.1, 8)
-    answer = student("euler", seed=8, rows=8, num_steps=2, velocity=0.1, device="meta")
-    assert set(answer["devices"]) == {"meta"}, (
-        "euler_sample must draw the noise and build t on states.device")
-    assert str(answer["kinds"][0]).endswith("meta"), (
-        "euler_sample must return the chunk on states.device")
-
-
-def test_euler_sample_uses_the_models_chunk_length():
-    answer = student("euler", seed=9, rows=3, num_steps=2, velocity=0.1, action_chunk=8)
-    x0 = check_euler(answer, 2, 0.1, 3, chunk=8)
-    assert answer["out"].shape == (3, 8), (
-        f"got shape {answer['out'].shape}: draw the noise with shape (B, model.action_chunk), "
-        "not a hard-coded chunk length")
-    np.testing.assert_allclose(answer["out"], np.clip(0.5 * (x0 + 0.1 + 1), 0, 1), atol=1e-5)
+    answer = on_another_device("euler", "euler_sample", "draw the noise and build t on "
+                               "states.device", seed=8, rows=8, num_steps=2, velocity=0.1)
+    devices = sorted({str(d) for d in answer.get("devices", ["cpu"])})
+    check(devices == ["meta"],
+          f"euler_sample: must draw the noise and build t on states.device; the model got x and "
+          f"t on {devices[:4]}")
+    check(str(answer["kinds"][0]).endswith("meta"),
+          "euler_sample: must return the chunk on states.device")
 
 
 def test_flow_does_not_reseed_the_global_generator():
     answer = student("flow_loss", seed=10, rows=16, calls=2)
     _, t0 = check_flow_loss(answer, 10, 16, 0.3, call_index=0)
     _, t1 = check_flow_loss(answer, 10, 16, 0.3, call_index=1)
-    assert not np.array_equal(t0, t1), (
-        "two calls of flow_matching_loss drew the same t: do not call torch.manual_seed inside it")
+    check(not np.array_equal(t0, t1), "flow_matching_loss: two calls drew the same t: do not "
+          "call torch.manual_seed inside it")
     answer = student("euler", seed=10, rows=16, num_steps=1, velocity=0.0, calls=2)
     first = check_euler(answer, 1, 0.0, 16, call_index=0)
     second = check_euler(answer, 1, 0.0, 16, call_index=1)
-    assert not np.array_equal(first, second), (
-        "two calls of euler_sample started from the same noise: do not call torch.manual_seed "
-        "inside it")
+    check(not np.array_equal(first, second), "euler_sample: two calls started from the same "
+          "noise: do not call torch.manual_seed inside it")
