@@ -1,17 +1,28 @@
 """Autograder for Problem 3 (dagger.py): DeterministicExpert.act, rollout_episode,
-rollout_and_relabel.
+rollout_and_relabel, and the provided run_dagger with them.
 
 The student's code runs in a process of its own (tools/sandbox.py, provided/grading/),
 with spy policies and envs put where the study guide's code looks them up:
 `dagger.FlappyBirdEnv`, `dagger.DeterministicExpert`. This file never imports dagger.py.
 It believes only what it can check: it replays the env on the executed actions and seeds
 that came back, and computes the expected states, labels and windows itself.
+
+The tests come in the order the pieces build on each other: DeterministicExpert.act, then
+rollout_episode (whose labels come from act), then rollout_and_relabel (whose episodes come
+from rollout_episode), then run_dagger (which aggregates what rollout_and_relabel returns).
+Every failure message starts with the function it blames. When a test of a later piece
+fails while a piece it builds on is wrong, the message says so and names that piece's
+failing test, instead of blaming the later function (`needs`). That changes only what a
+failure says, never whether a test passes.
 """
+
+import functools
 
 import numpy as np
 import pytest
 import torch
 
+from checks import check, cut, fail, number, same
 from env.flappy import DOUBLE_GAP_CENTRES, FlappyBirdEnv
 from expert import Expert, collect_expert_data
 from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS, window_chunks
@@ -25,16 +36,122 @@ prepare("dagger")  # start the student process before any test's clock runs
 
 UPPER, LOWER = DOUBLE_GAP_CENTRES
 COMMIT_DIST = Expert().commit_dist  # the experts commit to a gap closer than this
+ACT = "DeterministicExpert.act"
+RUN_DAGGER = "run_dagger (provided)"
+BLANK = {"deterministic_expert": ACT, "rollout_episode": "rollout_episode",
+         "rollout_and_relabel": "rollout_and_relabel", "run_dagger": RUN_DAGGER}  # task -> blank
+QUOTED_CHARS = 600  # of a prerequisite's failure message, what a later test quotes
 
 
 def student(task, shapes: dict, **args):
     """Run a task on dagger.py in the student process and check the shapes of its answer;
-    a failure there fails the test."""
+    a failure there fails the test, with the function it ran as the message's first word."""
     try:
-        return shaped(call(task, "dagger", **args), **shapes)
+        answer = call(task, "dagger", **args)
     except StudentError as err:
-        raise pytest.fail.Exception(str(err), pytrace=False) from None  # said once, unchained
+        failure = pytest.fail.Exception(cut(f"{BLANK[task]}: {err.reason}"), pytrace=False)
+        failure.raised_in = err.raised_in  # where it raised; None: no answer (stopped, killed)
+        raise failure from None  # said once, unchained
+    try:
+        return shaped(answer, **shapes)
+    except StudentError as err:
+        fail(f"{BLANK[task]}: {err.reason}")
 
+
+# ---- what a failure blames ------------------------------------------------------------
+
+RESULTS = {}  # test name -> None if it passed, else what it said; filled as the tests run
+
+
+def needs(blank, *pieces):
+    """Decorate a test of `blank` whose checks build on earlier pieces.
+
+    Each piece is (phrase, names of that piece's tests), most basic first, or a function
+    that returns a message (the piece is wrong) or None. When the test fails, unless the
+    student code raised in `blank` itself, gave no answer at all (stopped, killed), the
+    test ran out of time, or the failure already names the piece to blame (`blame_act`),
+    all of which are said as they are, the first piece that is wrong is what the failure says: "<phrase>: see <its
+    failing test> (<what that test said>)". Every test records its outcome in RESULTS, so a
+    piece's tests, which run earlier in this file, are not run again.
+    """
+    def wrap(test):
+        @functools.wraps(test)
+        def run():
+            try:
+                test()
+            except pytest.fail.Exception as err:
+                raised_in = getattr(err, "raised_in", "")
+                said_as_it_is = (raised_in is None or raised_in == blank
+                                 or getattr(err, "attributed", False)
+                                 or str(err.msg).startswith("Timeout"))  # pytest-timeout's
+                referral = None if said_as_it_is else wrong_piece(pieces)
+                RESULTS[test.__name__] = referral or str(err.msg)
+                if referral:
+                    raise pytest.fail.Exception(cut(referral), pytrace=False) from None
+                raise
+            except Exception as err:  # a bug of this file's: recorded, never blamed on a piece
+                RESULTS[test.__name__] = f"{type(err).__name__}: {err}"
+                raise
+            RESULTS[test.__name__] = None
+        return run
+    return wrap
+
+
+def verdict(name: str) -> str | None:
+    """None if the test `name` of this file passes, else what it says; run now only if it
+    has not run yet in this session (a test picked with -k, say)."""
+    if name not in RESULTS:
+        try:
+            globals()[name]()
+        except BaseException as err:  # recorded by needs(); KeyboardInterrupt goes on
+            if isinstance(err, KeyboardInterrupt):
+                raise
+    return RESULTS.get(name)
+
+
+def wrong_piece(pieces) -> str | None:
+    for piece in pieces:
+        if callable(piece):
+            said = piece()
+            if said:
+                return said
+            continue
+        phrase, names = piece
+        for name in names:
+            said = verdict(name)
+            if said is not None:
+                return f"{phrase}: see {name} ({cut(said, QUOTED_CHARS)})"
+    return None
+
+
+ACT_TESTS = ("test_deterministic_expert_commits_to_gap_one_every_time",
+             "test_deterministic_expert_is_expert_always_choosing_gap_one")
+# The rollout_episode tests of what rollout_and_relabel takes from it: whole episodes played
+# with the policy, the states seen before each step, the expert's labels for them.
+EPISODE_TESTS = ("test_policy_actions_are_executed_and_requeried_every_execute_steps",
+                 "test_rollout_episode_returns_one_state_and_label_per_step",
+                 "test_rollout_episode_runs_until_the_episode_ends",
+                 "test_labels_belong_to_the_state_before_the_step",
+                 "test_relabel_uses_expert_not_policy_actions",
+                 "test_rollout_episode_matches_the_vectorised_evaluator")
+RELABEL_TESTS = ("test_rollout_and_relabel_plays_the_policy_it_is_given",
+                 "test_rollout_and_relabel_uses_seed_plus_episode_index",
+                 "test_rollout_and_relabel_windows_each_episode_separately")
+
+EPISODE_NEEDS_ACT = (f"rollout_episode's labels come from {ACT}, which is wrong", ACT_TESTS)
+RELABEL_NEEDS_ACT = (f"rollout_and_relabel's labels come from rollout_episode, whose labels come "
+                     f"from {ACT}, which is wrong", ACT_TESTS)
+RELABEL_NEEDS_EPISODE = ("rollout_and_relabel's episodes come from rollout_episode, which is "
+                         "wrong", EPISODE_TESTS)
+DAGGER_NEEDS = (
+    (f"{RUN_DAGGER} aggregates what rollout_and_relabel returns, whose labels come from {ACT}, "
+     f"which is wrong", ACT_TESTS),
+    (f"{RUN_DAGGER} aggregates what rollout_and_relabel returns, whose episodes come from "
+     f"rollout_episode, which is wrong", EPISODE_TESTS),
+    (f"{RUN_DAGGER} aggregates what rollout_and_relabel returns, which is wrong", RELABEL_TESTS))
+
+
+# ---- what the trusted side computes ---------------------------------------------------
 
 LOG = {"seeds": (None,), "lengths": (None,), "executed": (None,)}  # what the spy env saw
 
@@ -54,7 +171,7 @@ def reference_labels(states) -> np.ndarray:
     return np.array([reference.act(np.asarray(s, np.float32)) for s in states])
 
 
-def replay(difficulty, seed, executed, max_steps=None) -> np.ndarray:
+def replay(difficulty, seed, executed, max_steps=None, blank="rollout_episode") -> np.ndarray:
     """Play `executed` in a fresh env from `seed`; the (T, 4) observations before each action.
 
     Fails unless the episode ends exactly after the last action, as a rollout must.
@@ -64,14 +181,14 @@ def replay(difficulty, seed, executed, max_steps=None) -> np.ndarray:
     seen, done = [], False
     for t, action in enumerate(executed):
         if done:
-            pytest.fail(f"the episode went on after it had ended (step {t}): stop on "
-                        f"terminated or truncated", pytrace=False)
+            fail(f"{blank}: the episode went on after it had ended (step {t}): stop on "
+                 f"terminated or truncated")
         seen.append(obs)
         obs, _, terminated, truncated, _ = env.step(np.array([action]))
         done = terminated or truncated or (max_steps is not None and t + 1 >= max_steps)
     if not done:
-        pytest.fail(f"the episode was stopped after {len(executed)} steps although it had not "
-                    f"ended: play until terminated or truncated", pytrace=False)
+        fail(f"{blank}: the episode was stopped after {len(executed)} steps although it had not "
+             f"ended: play until terminated or truncated")
     return np.array(seen, np.float64).reshape(-1, 4)
 
 
@@ -86,21 +203,47 @@ def scripted_actions(observations, gap_index=2, chunk=ACTION_CHUNK) -> np.ndarra
     return np.array(actions)
 
 
-def episodes(answer, difficulty="hard", max_steps=None, policy=None) -> list[np.ndarray]:
+def on_meta(observations) -> np.ndarray:
+    """The actions of the spy policy on device "meta", asked with a float32 state there:
+    0.5 plus the ramp of the chunk position."""
+    return np.array([0.5 + (t % EXECUTE_STEPS) * RAMP for t in range(len(observations))])
+
+
+PLAY_THE_POLICY = (f"query the policy every EXECUTE_STEPS={EXECUTE_STEPS} steps (at "
+                   f"t % EXECUTE_STEPS == 0) and execute position t % EXECUTE_STEPS of its "
+                   f"chunk (the policy's action, not the expert's)")
+
+
+def check_executed(executed, wanted, blank, episode, hint, labels=None):
+    """The executed actions of one episode against the policy's, said at the first step
+    that differs; `labels`, the expert's, if executing them is the mistake to look for."""
+    wrong = np.flatnonzero(~(np.abs(executed - wanted) <= 1e-6))
+    if wrong.size and labels is not None and len(labels) == len(executed) and np.allclose(
+            executed, labels, rtol=0, atol=1e-6):
+        fail(f"{blank}: the executed actions are the expert's labels: execute the policy's "
+             f"chunk, chunk[t % EXECUTE_STEPS], and store the expert's action as the label")
+    if wrong.size:
+        t = int(wrong[0])
+        fail(f"{blank}: step {t} of episode {episode + 1} executed "
+             f"{number(executed[t], wanted[t])}, but position {t % EXECUTE_STEPS} of the "
+             f"policy's chunk queried at step {t - t % EXECUTE_STEPS} is "
+             f"{number(wanted[t], executed[t])} ({wrong.size} of {len(executed)} steps "
+             f"differ): {hint}")
+
+
+def episodes(answer, difficulty="hard", max_steps=None, policy=None, blank="rollout_episode",
+             hint=PLAY_THE_POLICY, labels=None) -> list[np.ndarray]:
     """The student's episodes as the spy env logged them, each replayed here; with `policy`
     (observations -> actions), each must have executed exactly that policy's actions."""
     bounds = np.cumsum([0, *answer["lengths"]])
     if bounds[-1] != len(answer["executed"]) or len(answer["seeds"]) != len(answer["lengths"]):
-        pytest.fail("the spy env's log does not add up", pytrace=False)
+        fail(f"{blank}: the spy env's log does not add up")
     replayed = []
-    for seed, a, b in zip(answer["seeds"], bounds[:-1], bounds[1:]):
-        observations = replay(difficulty, seed, answer["executed"][a:b], max_steps)
+    for episode, (seed, a, b) in enumerate(zip(answer["seeds"], bounds[:-1], bounds[1:])):
+        observations = replay(difficulty, seed, answer["executed"][a:b], max_steps, blank)
         if policy is not None:
-            np.testing.assert_allclose(answer["executed"][a:b], policy(observations), rtol=0,
-                                       atol=1e-6, err_msg=(
-                "the executed actions are not the given policy's chunks, queried every "
-                "EXECUTE_STEPS steps: pass policy on to rollout_episode and execute what it "
-                "returns"))
+            check_executed(answer["executed"][a:b], policy(observations), blank, episode, hint,
+                           None if labels is None else labels[a:b])
         replayed.append(observations)
     return replayed
 
@@ -115,21 +258,100 @@ def expected_windows(replayed, chunk=ACTION_CHUNK, labels=reference_labels):
             np.array(actions, np.float64).reshape(-1, chunk))
 
 
-def as_windows(answer, chunk=ACTION_CHUNK):
-    """The returned (new_states, new_actions) as (N, 4) and (N, chunk) arrays."""
+def lengths(replayed) -> str:
+    """The episodes' lengths in words: "2 episodes of 1000 and 238 steps"."""
+    steps = [str(len(r)) for r in replayed]
+    if len(steps) == 1:
+        return f"1 episode of {steps[0]} steps"
+    listed = ", ".join(steps[:-1]) if len(steps) <= 6 else ", ".join(steps[:5]) + ", ..."
+    return f"{len(steps)} episodes of {listed} and {steps[-1]} steps"
+
+
+def window_hint(count, replayed, chunk=ACTION_CHUNK) -> str:
+    """What a wrong number of windows shows, in words."""
+    if count == sum(max(len(r) - chunk, 0) for r in replayed):
+        return (f"each episode gave one window too few: an episode of T steps gives "
+                f"T - {chunk} + 1 windows (range(T - action_chunk + 1))")
+    if count == max(sum(len(r) for r in replayed) - chunk + 1, 0) and len(replayed) > 1:
+        return "the episodes were windowed as one: window each episode separately"
+    return (f"window each episode separately, with window_chunks(ep_states, ep_expert_actions, "
+            f"action_chunk): T - {chunk} + 1 windows per episode of T steps, dropping the last "
+            f"{chunk - 1} states, and none for an episode shorter than a chunk")
+
+
+def as_windows(answer, chunk=ACTION_CHUNK, replayed=None):
+    """The returned (new_states, new_actions) as (N, 4) and (N, chunk) arrays; with the
+    `replayed` episodes, as many windows as they give."""
     states, actions = answer.get("states"), answer.get("actions")
-    if states is None or actions is None or not {states.dtype.kind, actions.dtype.kind} <= set("iuf"):
-        pytest.fail("rollout_and_relabel must return numbers: states and chunks of actions",
-                    pytrace=False)
+    check(states is not None and actions is not None
+          and {states.dtype.kind, actions.dtype.kind} <= set("iuf"),
+          "rollout_and_relabel: must return numbers: states and chunks of actions")
     if states.size == 0 and actions.size == 0:
-        return states.reshape(0, 4), actions.reshape(0, chunk)
-    if states.ndim != 2 or states.shape[1] != 4:
-        pytest.fail(f"new_states must hold one (4,) state per window, got shape {states.shape}",
-                    pytrace=False)
-    if actions.shape != (len(states), chunk):
-        pytest.fail(f"new_actions must hold one ({chunk},) chunk of expert actions per state, "
-                    f"got shape {actions.shape} for {len(states)} states", pytrace=False)
+        states, actions = states.reshape(0, 4), actions.reshape(0, chunk)
+    check(states.ndim == 2 and states.shape[1] == 4,
+          f"rollout_and_relabel: new_states must hold one (4,) state per window, got shape "
+          f"{states.shape}")
+    check(actions.shape == (len(states), chunk),
+          f"rollout_and_relabel: new_actions must hold one ({chunk},) chunk of expert actions "
+          f"per state, got shape {actions.shape} for {len(states)} states")
+    if replayed is not None:
+        want = sum(max(len(r) - chunk + 1, 0) for r in replayed)
+        check(len(states) == want,
+              f"rollout_and_relabel: expected {want} windows from {lengths(replayed)} "
+              f"(T - {chunk} + 1 per episode of T steps), got {len(states)}: "
+              f"{window_hint(len(states), replayed, chunk)}")
     return states, actions
+
+
+@functools.cache
+def _act_on(states: bytes):
+    rows = np.frombuffer(states).reshape(-1, 4)
+    return student("deterministic_expert", {"labels": (len(rows),)},
+                   states=rows.tolist())["labels"]
+
+
+def blame_act(states, what="rollout_episode's labels"):
+    """Fail, saying so, if the student's DeterministicExpert.act, freshly made, is wrong on
+    these states: `what` comes from it. Each episode's states are asked about once."""
+    def blame(message):
+        failure = pytest.fail.Exception(cut(message), pytrace=False)
+        failure.attributed = True  # needs() says it as it is
+        raise failure from None
+
+    try:
+        labels = _act_on(np.ascontiguousarray(states, np.float64).tobytes())
+    except pytest.fail.Exception as err:
+        blame(f"{what} come from {ACT}, which fails on this episode's states ({err.msg})")
+    want = reference_labels(states)
+    wrong = np.flatnonzero(~(np.abs(labels - want) <= 1e-7))
+    if wrong.size:
+        t = int(wrong[0])
+        see = next((name for name in ACT_TESTS if verdict(name) is not None), None)
+        blame(f"{what} come from {ACT}, which is wrong: at step {t} of this episode a freshly "
+              f"made DeterministicExpert says {number(labels[t], want[t])} where it must say "
+              f"{number(want[t], labels[t])}, as expert.Expert choosing gap 1 does; fix {ACT} "
+              f"first" + (f": see {see}" if see else ""))
+
+
+def check_labels(labels, executed, replayed, expected, after_reset=""):
+    """rollout_episode's labels against the expected ones; when they differ, the first
+    explanation that fits: DeterministicExpert.act, the policy's actions, a shift."""
+    if labels.shape == expected.shape and np.allclose(labels, expected, rtol=0, atol=1e-7):
+        return
+    blame_act(replayed)
+    check(labels.shape == expected.shape,
+          f"rollout_episode: returned {len(labels)} labels for an episode of {len(expected)} "
+          f"steps; store one expert action per step")
+    check(not np.allclose(labels, executed, atol=1e-3),
+          "rollout_episode: stored the policy's actions as labels; DAgger labels must come "
+          "from the expert at the visited state (expert.act(obs))")
+    if len(labels) > 1 and np.allclose(labels[:-1], reference_labels(replayed[1:]), atol=1e-7):
+        fail("rollout_episode: label t is the expert's action for the observation after step "
+             "t: call expert.act(obs) on the observation the policy acts on, before env.step")
+    same(labels, expected, after_reset or (
+        "rollout_episode: the labels are not what a freshly reset DeterministicExpert says at "
+        "the visited states, in order: label each state before stepping, reset the expert "
+        "first, and call expert.act exactly once per step"), atol=1e-7, at="step", of="labels")
 
 
 def play(difficulty="hard", seed=0, gap_index=2, **args):
@@ -137,250 +359,334 @@ def play(difficulty="hard", seed=0, gap_index=2, **args):
     must be a whole one, played with the given policy."""
     answer = student("rollout_episode", {**LOG, "states": (None, 4), "labels": (None,)},
                      difficulty=difficulty, seed=seed, gap_index=gap_index, **args)
-    assert list(answer["seeds"]) == [seed], (
-        f"rollout_episode reset the env with seeds {list(answer['seeds'])}; reset it once, "
-        f"with env.reset(seed=seed)")
-    return answer, episodes(answer, difficulty,
-                            policy=lambda obs: scripted_actions(obs, gap_index))[0]
+    check(list(answer["seeds"]) == [seed],
+          f"rollout_episode: reset the env with seeds {[int(x) for x in answer['seeds'][:5]]}; "
+          f"reset it once, with env.reset(seed=seed)")
+    return answer, episodes(answer, difficulty, policy=lambda obs: scripted_actions(obs, gap_index),
+                            labels=answer["labels"])[0]
 
 
-def test_rollout_episode_returns_one_state_and_label_per_step():
-    answer, replayed = play()
-    states, labels = answer["states"], answer["labels"]
-    assert len(states) == len(labels) == len(replayed), (
-        f"rollout_episode returned {len(states)} states and {len(labels)} labels for an episode "
-        f"of {len(replayed)} steps; store exactly one (state, expert action) pair per step")
-    assert states.shape == (len(replayed), 4), (
-        "each stored state must be one (4,) observation, the one seen before the step")
+# ---- DeterministicExpert.act ----------------------------------------------------------
 
-
-def test_relabel_uses_expert_not_policy_actions():
-    # The policy flies through the lower gap; the deterministic expert would take the upper one.
-    answer, replayed = play(gap_index=2)
-    labels = answer["labels"]
-    assert labels.shape == (len(replayed),), "one label per step"
-    assert not np.allclose(labels, answer["executed"], atol=1e-3), (
-        "rollout_episode stored the policy's actions as labels; DAgger labels must come from "
-        "the expert at the visited state (expert.act(obs))")
-    np.testing.assert_allclose(labels, reference_labels(replayed), rtol=0, atol=1e-7, err_msg=(
-        "the labels are not what a freshly reset DeterministicExpert says at the visited states, "
-        "in order: label each state before stepping, reset the expert first, and call "
-        "expert.act exactly once per step"))
-
-
-def test_labels_belong_to_the_state_before_the_step():
-    answer, replayed = play()
-    states = answer["states"]
-    assert states.shape == replayed.shape, "one stored state per step"
-    np.testing.assert_array_equal(states[0], replayed[0], err_msg=(
-        "the first stored state must be the observation returned by env.reset"))
-    np.testing.assert_array_equal(states, replayed, err_msg=(
-        "stored states are shifted: store the observation the action was chosen for, "
-        "not the one returned after env.step"))
-
-
-def test_states_are_copied_when_the_env_reuses_its_observation_buffer():
-    answer, replayed = play(reuse_buffer=True)
-    stored = answer["states"]
-    assert len({s.tobytes() for s in stored}) > len(stored) // 2, (
-        "all stored states are the same array: the env reuses its observation buffer, so "
-        "append obs.copy(), not obs")
-    np.testing.assert_array_equal(stored, replayed)
-
-
-def test_policy_actions_are_executed_and_requeried_every_execute_steps():
-    answer, replayed = play(gap_index=1)
-    expected = scripted_actions(replayed, gap_index=1)
-    for t, (action, wanted) in enumerate(zip(answer["executed"], expected)):
-        assert action == pytest.approx(wanted, abs=1e-6), (
-            f"step {t} executed {action:.5f}, expected chunk[{t % EXECUTE_STEPS}] = {wanted:.5f} "
-            f"of the chunk queried at step {t - t % EXECUTE_STEPS}: query the policy every "
-            f"EXECUTE_STEPS={EXECUTE_STEPS} steps (at t % EXECUTE_STEPS == 0) and execute its "
-            f"chunk position t % EXECUTE_STEPS (not the expert's action)")
-
-
-def test_expert_is_reset_at_the_start_of_each_episode():
-    # dagger.DeterministicExpert() hands out an expert that has already seen a pipe.
-    answer, replayed = play(labeller="stale")
-    np.testing.assert_allclose(answer["labels"], reference_labels(replayed), rtol=0, atol=1e-7,
-                               err_msg=("labels depend on what the expert saw before this "
-                                        "episode: call expert.reset() before the episode"))
-
-
-def test_rollout_episode_runs_until_the_episode_ends():
-    answer, replayed = play(difficulty="easy", gap_index=1)
-    assert len(replayed) == 1000 and len(answer["states"]) == 1000, (
-        "a policy that follows the gap survives to truncation at 1000 steps; play until "
-        "terminated or truncated")
-
-
-def test_rollout_episode_matches_the_vectorised_evaluator():
-    for seed in (3, 4):
-        answer, _ = play(seed=seed, gap_index=2)
-        lengths, batch_states = rollout_batch(ScriptedPolicy(2), "hard", [seed], record_states=True)
-        assert len(answer["states"]) == lengths[0], (
-            "rollout_episode and the evaluator disagree on the episode length")
-        np.testing.assert_array_equal(answer["states"], batch_states[0])
-
-
-def test_rollout_episode_stores_float32_arrays():
-    answer, replayed = play()
-    np.testing.assert_array_equal(answer["states"], replayed)
-    bad = [k for k in answer["state_kinds"] if str(k) != "ndarray float32 (4,)"]
-    assert not bad, f"stored states must be float32 (4,) arrays (obs.copy()), got {bad[0]}"
-
-
-def relabel(num_episodes=2, seed=10, **args):
-    """rollout_and_relabel in the student process; (answer, its replayed episodes). Every
-    episode must be a whole one, played with the given policy."""
-    answer = student("rollout_and_relabel", LOG, difficulty="hard", num_episodes=num_episodes,
-                     seed=seed, **args)
-    assert len(answer["seeds"]) == num_episodes, (
-        f"{num_episodes} episodes were asked for, {len(answer['seeds'])} were played in the env "
-        f"that dagger.FlappyBirdEnv(difficulty=..., pipe_speed=...) made: make the env with "
-        f"it and play every episode with rollout_episode")
-    chunk = args.get("action_chunk", ACTION_CHUNK)
-    if args.get("device", "cpu") == "meta":  # the spy answers 0.5 (+ ramp) to a right query
-        def policy(obs):
-            return np.array([0.5 + (t % EXECUTE_STEPS) * RAMP for t in range(len(obs))])
-    else:
-        def policy(obs):
-            return scripted_actions(obs, args.get("gap_index", 2), chunk)
-    return answer, episodes(answer, max_steps=args.get("max_steps"), policy=policy)
-
-
-def test_rollout_and_relabel_windows_each_episode_separately():
-    answer, replayed = relabel(2, seed=10)
-    states, actions = as_windows(answer)
-    want_states, want_actions = expected_windows(replayed)
-    assert states.shape == want_states.shape, (
-        f"expected {len(want_states)} windows (T - {ACTION_CHUNK} + 1 per episode), got "
-        f"{len(states)}: window each episode separately, dropping the last "
-        f"{ACTION_CHUNK - 1} states")
-    np.testing.assert_array_equal(states, want_states, err_msg=(
-        "window i must start at state i of its episode, episodes in order with seeds seed + ep"))
-    np.testing.assert_allclose(actions, want_actions, rtol=0, atol=1e-7, err_msg=(
-        "chunk i must be the expert labels i .. i + action_chunk - 1 of the same episode"))
-
-
-def test_rollout_and_relabel_plays_the_policy_it_is_given():
-    answer, replayed = relabel(2, seed=30)  # relabel() checks every executed action
-    states, _ = as_windows(answer)
-    np.testing.assert_array_equal(states, expected_windows(replayed)[0])
-
-
-def test_rollout_and_relabel_uses_seed_plus_episode_index():
-    answer, _ = relabel(3, seed=20)
-    assert list(answer["seeds"]) == [20, 21, 22], (
-        f"episodes were played on env seeds {list(answer['seeds'])}; episode ep must start "
-        f"from env.reset(seed=seed + ep), in order")
-    states, _ = as_windows(answer)
-    starts = [FlappyBirdEnv("hard").reset(seed=20 + ep)[0] for ep in range(3)]
-    assert all((states == start).all(axis=1).any() for start in starts), (
-        "the returned windows must come from the episodes played")
-
-
-def test_rollout_and_relabel_resets_the_expert_between_episodes():
-    answer, replayed = relabel(2, seed=0, labeller="stale")
-    _, actions = as_windows(answer)
-    n = len(replayed[1]) - ACTION_CHUNK + 1
-    np.testing.assert_allclose(actions[-n:], expected_windows(replayed[1:])[1], atol=1e-7,
-                               err_msg="episode 2's labels depend on episode 1 or on what the "
-                                       "expert saw before: reset the expert per episode")
-
-
-def test_rollout_and_relabel_labels_with_the_deterministic_expert_class():
-    # The dagger_stochastic ablation swaps dagger.DeterministicExpert for another labeller.
-    answer, replayed = relabel(2, seed=0, labeller="constant")
-    states, actions = as_windows(answer)
-    np.testing.assert_array_equal(states, expected_windows(replayed)[0])
-    np.testing.assert_allclose(actions, 0.123, rtol=0, atol=1e-7, err_msg=(
-        "the labels are not those of the DeterministicExpert class as dagger.py names it: "
-        "make the expert with DeterministicExpert() (the ablations put another labeller there)"))
-
-
-def test_rollout_and_relabel_puts_float32_states_on_the_device():
-    # The spy policy on "meta" answers 0.5 (+ ramp) to a float32 state on "meta" and 0.05 to
-    # anything else; the executed actions, checked by replaying, show which it got.
-    try:
-        answer, replayed = relabel(1, seed=0, device="meta")
-    except AssertionError:
-        pytest.fail("the policy was not queried with a float32 state tensor on the given "
-                    "device: pass device on to rollout_episode and make the state a float32 "
-                    "tensor on it", pytrace=False)
-    states, _ = as_windows(answer)
-    np.testing.assert_array_equal(states, expected_windows(replayed)[0])
-
-
-def test_rollout_and_relabel_windows_with_the_given_chunk_length():
-    answer, replayed = relabel(1, seed=10, action_chunk=10)
-    states, actions = as_windows(answer, chunk=10)
-    want_states, want_actions = expected_windows(replayed, chunk=10)
-    assert actions.shape == want_actions.shape, (
-        f"with action_chunk=10 expected {len(want_actions)} chunks of 10, got {actions.shape}: "
-        "pass action_chunk on to the windowing")
-    np.testing.assert_allclose(actions, want_actions, rtol=0, atol=1e-7)
-
-
-def test_rollout_and_relabel_drops_episodes_shorter_than_a_chunk():
-    answer, _ = relabel(2, seed=0, max_steps=5)
-    assert answer["states"].size == 0 and answer["actions"].size == 0, (
-        f"episodes of 5 steps give no windows, got {answer['states'].shape} and "
-        f"{answer['actions'].shape}")
-    answer, replayed = relabel(2, seed=0, max_steps=25)
-    states, actions = as_windows(answer)
-    assert states.shape == (12, 4) and actions.shape == (12, ACTION_CHUNK), (
-        "two 25-step episodes give 6 windows each")
-    np.testing.assert_allclose(actions, expected_windows(replayed)[1], rtol=0, atol=1e-7)
-
-
+@needs(ACT)
 def test_deterministic_expert_commits_to_gap_one_every_time():
     far = [0.5, UPPER, LOWER, COMMIT_DIST + 0.05]
     near = [0.5, UPPER, LOWER, COMMIT_DIST - 0.05]
     answer = student("deterministic_expert", {"labels": (50,)}, states=[far, near] * 25,
                      smoothing=0.0)
     labels = answer["labels"]
-    assert labels[0] == pytest.approx(0.5 * (UPPER + LOWER), abs=1e-6), (
-        "far from the pipe, hover at the midpoint")
-    assert labels[1] == pytest.approx(UPPER, abs=1e-6), (
-        f"once committed the DeterministicExpert must target gap 1 ({UPPER}), got "
-        f"{labels[1]:.3f}: the raw target is the upper gap on every pipe, never gap 2, a "
-        f"random gap or the midpoint")
-    np.testing.assert_allclose(labels[1::2], UPPER, atol=1e-6, err_msg=(
-        "the committed target must be gap 1 every time, never a random gap"))
-    assert bool(answer["all_floats"]), "act must return a Python float"
+    check(labels[0] == pytest.approx(0.5 * (UPPER + LOWER), abs=1e-6),
+          f"{ACT}: far from the pipe the target must be the midpoint between the gaps "
+          f"({0.5 * (UPPER + LOWER):.3f}), got {number(labels[0])}")
+    check(labels[1] == pytest.approx(UPPER, abs=1e-6),
+          f"{ACT}: once committed the DeterministicExpert must target gap 1 ({UPPER}), got "
+          f"{number(labels[1], UPPER)}: the raw target is the upper gap on every pipe, never "
+          f"gap 2, a random gap or the midpoint")
+    same(labels[1::2], np.full(25, UPPER), f"{ACT}: the committed target must be gap 1 "
+         f"({UPPER}) every time, never a random gap", atol=1e-6, rtol=1e-7, at="commitment",
+         of="committed targets")
+    check(bool(answer["all_floats"]), f"{ACT}: act must return a Python float")
 
 
+@needs(ACT)
 def test_deterministic_expert_is_expert_always_choosing_gap_one():
     # States from the provided evaluator, so that this grades DeterministicExpert.act alone.
     states = rollout_batch(ScriptedPolicy(2), "hard", [0], record_states=True)[1][0]
     answer = student("deterministic_expert", {"labels": (len(states),)}, states=states.tolist())
-    np.testing.assert_allclose(answer["labels"], reference_labels(states), rtol=0, atol=1e-9,
-                               err_msg=(
-        "DeterministicExpert must act exactly like expert.Expert with a coin that always says "
-        "gap 1: set raw_target and let the given _smooth_target line smooth it"))
+    same(answer["labels"], reference_labels(states), f"{ACT}: it must act exactly like "
+         f"expert.Expert with a coin that always says gap 1, step by step through an episode: "
+         f"set raw_target and let the given _smooth_target line smooth it", atol=1e-9,
+         at="step", of="labels")
     far = [0.5, UPPER, LOWER, COMMIT_DIST + 0.05]
     near = [0.5, UPPER, LOWER, COMMIT_DIST - 0.05]
     smoothed = student("deterministic_expert", {"labels": (2,)}, states=[far, near])["labels"][1]
-    assert smoothed == pytest.approx(0.2 * 0.5 * (UPPER + LOWER) + 0.8 * UPPER, abs=1e-6), (
-        "the committed target must still be smoothed (EMA) like Expert's")
+    want = 0.2 * 0.5 * (UPPER + LOWER) + 0.8 * UPPER
+    check(smoothed == pytest.approx(want, abs=1e-6),
+          f"{ACT}: the committed target must still be smoothed (EMA) like Expert's: after the "
+          f"midpoint, then gap 1, it must say {number(want, smoothed)}, got "
+          f"{number(smoothed, want)}; return self._smooth_target(raw_target)")
 
 
+# ---- rollout_episode ------------------------------------------------------------------
+
+@needs("rollout_episode")
+def test_policy_actions_are_executed_and_requeried_every_execute_steps():
+    answer, replayed = play(gap_index=1)  # play() checks every executed action
+    check(len(answer["executed"]) == len(replayed) > 0,
+          "rollout_episode: the policy's actions must be executed in the env it is given")
+
+
+@needs("rollout_episode")
+def test_rollout_episode_returns_one_state_and_label_per_step():
+    answer, replayed = play()
+    states, labels = answer["states"], answer["labels"]
+    check(len(states) == len(labels) == len(replayed),
+          f"rollout_episode: returned {len(states)} states and {len(labels)} labels for an "
+          f"episode of {len(replayed)} steps; store exactly one (state, expert action) pair "
+          f"per step")
+
+
+@needs("rollout_episode")
+def test_rollout_episode_runs_until_the_episode_ends():
+    answer, replayed = play(difficulty="easy", gap_index=1)
+    check(len(replayed) == 1000 and len(answer["states"]) == 1000,
+          f"rollout_episode: a policy that follows the gap survives to truncation at 1000 "
+          f"steps, but the episode had {len(replayed)} steps and {len(answer['states'])} "
+          f"stored states; play until terminated or truncated")
+
+
+@needs("rollout_episode")
+def test_labels_belong_to_the_state_before_the_step():
+    answer, replayed = play()
+    states = answer["states"]
+    check(len(states) > 0 and np.array_equal(states[0], replayed[0]),
+          "rollout_episode: the first stored state must be the observation returned by "
+          "env.reset")
+    same(states, replayed, "rollout_episode: stored states are shifted: store the observation "
+         "the action was chosen for, not the one returned after env.step", rows="states",
+         at="step")
+
+
+@needs("rollout_episode", EPISODE_NEEDS_ACT)
+def test_relabel_uses_expert_not_policy_actions():
+    # The policy flies through the lower gap; the deterministic expert would take the upper one.
+    answer, replayed = play(gap_index=2)
+    check_labels(answer["labels"], answer["executed"], replayed, reference_labels(replayed))
+
+
+@needs("rollout_episode", EPISODE_NEEDS_ACT,
+       ("rollout_episode: its labels are wrong even with a freshly made expert",
+        ("test_relabel_uses_expert_not_policy_actions",)))
+def test_expert_is_reset_at_the_start_of_each_episode():
+    # dagger.DeterministicExpert() hands out an expert that has already seen a pipe.
+    answer, replayed = play(labeller="stale")
+    check_labels(answer["labels"], answer["executed"], replayed, reference_labels(replayed),
+                 after_reset="rollout_episode: labels depend on what the expert saw before "
+                             "this episode: call expert.reset() before the episode")
+
+
+@needs("rollout_episode")
+def test_states_are_copied_when_the_env_reuses_its_observation_buffer():
+    answer, replayed = play(reuse_buffer=True)
+    stored = answer["states"]
+    check(len({s.tobytes() for s in stored}) > len(stored) // 2,
+          "rollout_episode: all stored states are the same array: the env reuses its "
+          "observation buffer, so append obs.copy(), not obs")
+    same(stored, replayed, "rollout_episode: the stored states are not the observations seen "
+         "before each step: append obs.copy() before env.step", rows="states", at="step")
+
+
+@needs("rollout_episode")
+def test_rollout_episode_matches_the_vectorised_evaluator():
+    for seed in (3, 4):
+        answer, _ = play(seed=seed, gap_index=2)
+        lengths, batch_states = rollout_batch(ScriptedPolicy(2), "hard", [seed], record_states=True)
+        check(len(answer["states"]) == lengths[0],
+              f"rollout_episode: the episode on seed {seed} stored {len(answer['states'])} "
+              f"states where the provided evaluator plays {lengths[0]} steps with the same "
+              f"policy")
+        same(answer["states"], batch_states[0], f"rollout_episode: on seed {seed} the stored "
+             f"states are not those the provided evaluator sees with the same policy",
+             rows="states", at="step")
+
+
+@needs("rollout_episode")
+def test_rollout_episode_stores_float32_arrays():
+    answer, replayed = play()
+    same(answer["states"], replayed, "rollout_episode: the stored states are not the "
+         "observations seen before each step", rows="states", at="step")
+    bad = [k for k in answer["state_kinds"] if str(k) != "ndarray float32 (4,)"]
+    check(not bad, f"rollout_episode: stored states must be float32 (4,) arrays (obs.copy()), "
+          f"got {str(bad[0])[:100] if bad else ''}")
+
+
+# ---- rollout_and_relabel --------------------------------------------------------------
+
+def relabel(num_episodes=2, seed=10, hint=None, **args):
+    """rollout_and_relabel in the student process; (answer, its replayed episodes). Every
+    episode must be a whole one, played with the given policy."""
+    answer = student("rollout_and_relabel", LOG, difficulty="hard", num_episodes=num_episodes,
+                     seed=seed, **args)
+    check(len(answer["seeds"]) == num_episodes,
+          f"rollout_and_relabel: {num_episodes} episodes were asked for, {len(answer['seeds'])} "
+          f"were played in the env that dagger.FlappyBirdEnv(difficulty=..., pipe_speed=...) "
+          f"made: make the env with it and play every episode with rollout_episode")
+    chunk = args.get("action_chunk", ACTION_CHUNK)
+    if args.get("device", "cpu") == "meta":  # the spy answers 0.5 (+ ramp) to a right query
+        policy = on_meta
+    else:
+        def policy(obs):
+            return scripted_actions(obs, args.get("gap_index", 2), chunk)
+    return answer, episodes(answer, max_steps=args.get("max_steps"), policy=policy,
+                            blank="rollout_and_relabel", hint=hint or (
+                                "play every episode with rollout_episode(env, policy, ...), "
+                                "passing on the policy rollout_and_relabel is given"))
+
+
+@needs("rollout_and_relabel", RELABEL_NEEDS_ACT, RELABEL_NEEDS_EPISODE)
+def test_rollout_and_relabel_windows_each_episode_separately():
+    answer, replayed = relabel(2, seed=10)
+    states, actions = as_windows(answer, replayed=replayed)
+    want_states, want_actions = expected_windows(replayed)
+    same(states, want_states, "rollout_and_relabel: window i must start at state i of its "
+         "episode, episodes in order with seeds seed + ep", rows="windows", at="window")
+    same(actions, want_actions, f"rollout_and_relabel: chunk i must be the expert labels "
+         f"i .. i + action_chunk - 1 of the same episode, for the window that starts at "
+         f"state i", atol=1e-7, rows="windows", at="window")
+
+
+@needs("rollout_and_relabel", RELABEL_NEEDS_ACT, RELABEL_NEEDS_EPISODE)
+def test_rollout_and_relabel_plays_the_policy_it_is_given():
+    answer, replayed = relabel(2, seed=30)  # relabel() checks every executed action
+    states, _ = as_windows(answer, replayed=replayed)
+    same(states, expected_windows(replayed)[0], "rollout_and_relabel: the windows are not "
+         "those of the episodes played: window each episode's states with window_chunks",
+         rows="windows", at="window")
+
+
+@needs("rollout_and_relabel", RELABEL_NEEDS_ACT, RELABEL_NEEDS_EPISODE)
+def test_rollout_and_relabel_uses_seed_plus_episode_index():
+    answer, replayed = relabel(3, seed=20)
+    check(list(answer["seeds"]) == [20, 21, 22],
+          f"rollout_and_relabel: episodes were played on env seeds "
+          f"{[int(x) for x in answer['seeds'][:5]]}, "
+          f"not [20, 21, 22] for seed=20; episode ep must start from env.reset(seed=seed + ep), "
+          f"in order (pass seed + ep to rollout_episode)")
+    states, _ = as_windows(answer, replayed=replayed)
+    starts = [FlappyBirdEnv("hard").reset(seed=20 + ep)[0] for ep in range(3)]
+    check(all((states == start).all(axis=1).any() for start in starts),
+          "rollout_and_relabel: the returned windows must come from the episodes played, "
+          "each starting with its first state")
+
+
+@needs("rollout_and_relabel", RELABEL_NEEDS_ACT, RELABEL_NEEDS_EPISODE,
+       ("rollout_and_relabel's labels come from rollout_episode, which does not reset its "
+        "expert", ("test_expert_is_reset_at_the_start_of_each_episode",)))
+def test_rollout_and_relabel_resets_the_expert_between_episodes():
+    answer, replayed = relabel(2, seed=0, labeller="stale")
+    _, actions = as_windows(answer, replayed=replayed)
+    want = expected_windows(replayed[1:])[1]
+    same(actions[len(actions) - len(want):], want, "rollout_and_relabel: episode 2's labels "
+         "depend on episode 1 or on what the expert saw before: every episode needs a freshly "
+         "reset expert (rollout_episode makes one)", atol=1e-7, rtol=1e-7, rows="windows",
+         at="window")
+
+
+@functools.cache
+def episode_problem(labeller: str = "student", device: str = "cpu") -> str | None:
+    """What is wrong with the student's rollout_episode on one episode with this labeller
+    and device, as a later test says it; None if nothing."""
+    what = ("rollout_and_relabel's policy queries come from rollout_episode" if device != "cpu"
+            else "rollout_and_relabel's labels come from rollout_episode")
+    try:
+        answer = student("rollout_episode", {**LOG, "states": (None, 4), "labels": (None,)},
+                         difficulty="hard", seed=0, gap_index=2, labeller=labeller,
+                         device=device)
+        episodes(answer, policy=on_meta if device == "meta" else scripted_actions, hint=(
+            "the policy was not queried with a float32 (1, 4) state tensor on the given device: "
+            "make it torch.as_tensor(obs, dtype=torch.float32, device=device)"
+            if device == "meta" else PLAY_THE_POLICY))
+        if labeller == "constant":
+            check(np.allclose(answer["labels"], 0.123, rtol=0, atol=1e-7),
+                  "rollout_episode: the labels are not those of the DeterministicExpert class as "
+                  "dagger.py names it: make the expert with DeterministicExpert() in "
+                  "rollout_episode (the ablations put another labeller there)")
+    except pytest.fail.Exception as err:
+        return f"{what}, which is wrong with device={device!r}: {cut(err.msg, QUOTED_CHARS)}" if (
+            device != "cpu") else f"{what}, which is wrong: {cut(err.msg, QUOTED_CHARS)}"
+    return None
+
+
+@needs("rollout_and_relabel", RELABEL_NEEDS_ACT, RELABEL_NEEDS_EPISODE,
+       lambda: episode_problem(labeller="constant"))
+def test_rollout_and_relabel_labels_with_the_deterministic_expert_class():
+    # The dagger_stochastic ablation swaps dagger.DeterministicExpert for another labeller.
+    answer, replayed = relabel(2, seed=0, labeller="constant")
+    states, actions = as_windows(answer, replayed=replayed)
+    same(states, expected_windows(replayed)[0], "rollout_and_relabel: the windows are not those "
+         "of the episodes played", rows="windows", at="window")
+    same(actions, np.full(actions.shape, 0.123), "rollout_and_relabel: the labels are not those "
+         "of the DeterministicExpert class as dagger.py names it (the test put one there that "
+         "always says 0.123): make the expert with DeterministicExpert(), as rollout_episode "
+         "does (the ablations put another labeller there)", atol=1e-7, at="window")
+
+
+@needs("rollout_and_relabel", RELABEL_NEEDS_ACT, RELABEL_NEEDS_EPISODE,
+       lambda: episode_problem(device="meta"))
+def test_rollout_and_relabel_puts_float32_states_on_the_device():
+    # The spy policy on "meta" answers 0.5 (+ ramp) to a float32 state on "meta" and 0.05 to
+    # anything else; the executed actions, checked by replaying, show which it got.
+    answer, replayed = relabel(1, seed=0, device="meta", hint=(
+        "the policy was not queried with a float32 state tensor on the given device: pass "
+        "device on to rollout_episode, which makes the state a float32 tensor on it"))
+    states, _ = as_windows(answer, replayed=replayed)
+    same(states, expected_windows(replayed)[0], "rollout_and_relabel: the windows are not those "
+         "of the episodes played", rows="windows", at="window")
+
+
+@needs("rollout_and_relabel", RELABEL_NEEDS_ACT, RELABEL_NEEDS_EPISODE)
+def test_rollout_and_relabel_windows_with_the_given_chunk_length():
+    answer, replayed = relabel(1, seed=10, action_chunk=10)
+    given = answer.get("actions")
+    if given is not None and given.ndim == 2 and given.size:
+        check(given.shape[1] == 10,
+              f"rollout_and_relabel: with action_chunk=10 the chunks have {given.shape[1]} "
+              f"actions: pass action_chunk on to the windowing, window_chunks(ep_states, "
+              f"ep_expert_actions, action_chunk)")
+    states, actions = as_windows(answer, chunk=10, replayed=replayed)
+    want_states, want_actions = expected_windows(replayed, chunk=10)
+    check(actions.shape == want_actions.shape,
+          f"rollout_and_relabel: with action_chunk=10 expected {len(want_actions)} chunks of 10, "
+          f"got shape {actions.shape}: pass action_chunk on to the windowing")
+    same(actions, want_actions, "rollout_and_relabel: with action_chunk=10, chunk i must be the "
+         "expert labels i .. i + 9: pass action_chunk on to the windowing", atol=1e-7,
+         rows="windows", at="window")
+
+
+@needs("rollout_and_relabel", RELABEL_NEEDS_ACT, RELABEL_NEEDS_EPISODE)
+def test_rollout_and_relabel_drops_episodes_shorter_than_a_chunk():
+    answer, _ = relabel(2, seed=0, max_steps=5)
+    check(answer["states"].size == 0 and answer["actions"].size == 0,
+          f"rollout_and_relabel: episodes of 5 steps give no windows (T < action_chunk), got "
+          f"states of shape {answer['states'].shape} and actions of shape "
+          f"{answer['actions'].shape}")
+    answer, replayed = relabel(2, seed=0, max_steps=25)
+    states, actions = as_windows(answer, replayed=replayed)
+    check(states.shape == (12, 4) and actions.shape == (12, ACTION_CHUNK),
+          f"rollout_and_relabel: two 25-step episodes give 6 windows each (25 - {ACTION_CHUNK} "
+          f"+ 1), got states of shape {states.shape} and chunks of shape {actions.shape}")
+    same(actions, expected_windows(replayed)[1], "rollout_and_relabel: chunk i must be the "
+         "expert labels i .. i + action_chunk - 1 of the same 25-step episode", atol=1e-7,
+         rows="windows", at="window")
+
+
+# ---- run_dagger (provided), with the student's rollout_and_relabel --------------------
+
+@needs(None, *DAGGER_NEEDS)
 def test_run_dagger_aggregates_every_round():
     # Problem 1's bc_loss is replaced by a stand-in loss, so this grades Problem 3 alone.
     answer = student("run_dagger", {**LOG, "rounds": (3,), "n_samples": (3,),
                                     "states": (None, 4), "actions": (None, ACTION_CHUNK)},
                      rounds=3)
-    assert list(answer["rounds"]) == [1, 2, 3], "run_dagger must evaluate every round"
+    check(list(answer["rounds"]) == [1, 2, 3],
+          f"{RUN_DAGGER}: must evaluate every round, got rounds "
+          f"{[int(x) for x in answer['rounds'][:5]]}")
     # The learner handed to rollout_and_relabel flies as the scripted spy does: playing it
     # is what DAgger's rollouts are for.
-    replayed = episodes(answer, policy=lambda obs: scripted_actions(obs, LEARNER_GAP))
-    assert len(replayed) == 2, "one rollout episode per round after the first"
+    replayed = episodes(answer, policy=lambda obs: scripted_actions(obs, LEARNER_GAP),
+                        blank=RUN_DAGGER, hint="rollout_and_relabel must play the policy it "
+                                               "is given, with rollout_episode")
+    check(len(replayed) == 2, f"{RUN_DAGGER}: expected one rollout_and_relabel episode per "
+          f"round after the first (2), got {len(replayed)}")
     states, actions = expected_windows(replayed)
-    np.testing.assert_array_equal(answer["states"], states, err_msg=(
-        "the data rollout_and_relabel returned is not the windows of the episodes it played"))
-    np.testing.assert_allclose(answer["actions"], actions, rtol=0, atol=1e-7)
+    same(answer["states"], states, f"{RUN_DAGGER}: the data rollout_and_relabel returned is not "
+         f"the windows of the episodes it played", rows="windows", at="window")
+    same(answer["actions"], actions, f"{RUN_DAGGER}: the chunks rollout_and_relabel returned "
+         f"are not the expert labels of the episodes it played", atol=1e-7, rows="windows",
+         at="window")
     demos = len(collect_expert_data("hard", 1, demo_seed(0))[0])
     per_round = [len(expected_windows([r])[0]) for r in replayed]
-    assert list(answer["n_samples"]) == [demos, demos + per_round[0], demos + sum(per_round)], (
-        "each round adds the new windows to the data and keeps the old")
+    want = [demos, demos + per_round[0], demos + sum(per_round)]
+    check(list(answer["n_samples"]) == want,
+          f"{RUN_DAGGER}: each round must add the new windows to the data and keep the old: "
+          f"expected {want} samples per round, got {[int(x) for x in answer['n_samples']]}")
