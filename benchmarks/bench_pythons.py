@@ -11,7 +11,7 @@ command, installs the pins. On Linux that gives Python 3.12 and 3.13 PyPI's CUDA
 torch (about 5 GB per venv, downloaded once), and 3.11 the CPU build this machine keeps on
 disk. Then, in the repository, with that venv's Python, it runs `python -m pytest` (or only
 the three autograder files) and `python -m tools.grade`, and prints per version the torch
-build, pytest's last line and the grade's total, with wall times in seconds and in units
+build, pytest's count of passed and failed tests and the grade's total, with wall times in seconds and in units
 (benchmarks/bench_units.py, measured here at the start).
 
 As root the suite also runs the grader's attack tests; their student side runs on the
@@ -23,6 +23,7 @@ minutes per version. Prints the figures; asserts nothing.
 from __future__ import annotations
 
 import argparse
+import re
 import subprocess
 import time
 from pathlib import Path
@@ -66,9 +67,11 @@ def timed(command: list[str]) -> tuple[subprocess.CompletedProcess, float]:
     return out, time.perf_counter() - start
 
 
-def last_line(text: str) -> str:
-    lines = [line for line in text.strip().splitlines() if line.strip()]
-    return lines[-1].strip("= ") if lines else "(nothing printed)"
+def outcome(text: str) -> str:
+    """pytest's count line ("312 passed in 401.2s"), or the grader's total line."""
+    lines = [line.strip("= ") for line in text.splitlines()
+             if re.search(r"\d+ (passed|failed)|^total ", line)]
+    return lines[-1] if lines else "(no outcome printed)"
 
 
 def main() -> None:
@@ -88,13 +91,12 @@ def main() -> None:
         venv_python = str(venv_for(version, python, args.venvs))
         torch = subprocess.run([venv_python, "-c", "import torch; print(torch.__version__)"],
                                capture_output=True, text=True).stdout.strip()
-        suite, suite_s = timed([venv_python, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                                *tests])
+        suite, suite_s = timed([venv_python, "-m", "pytest", "-p", "no:cacheprovider", *tests])
         grade, grade_s = timed([venv_python, "-m", "tools.grade"])
         print(f"Python {version}, torch {torch}:\n"
-              f"  pytest {' '.join(tests) or '(the whole suite)'}: {last_line(suite.stdout)} "
+              f"  pytest {' '.join(tests) or '(the whole suite)'}: {outcome(suite.stdout)} "
               f"(exit {suite.returncode}; {suite_s:.0f} s = {suite_s / unit:.1f} units)\n"
-              f"  tools.grade: {last_line(grade.stdout)} "
+              f"  tools.grade: {outcome(grade.stdout)} "
               f"(exit {grade.returncode}; {grade_s:.0f} s = {grade_s / unit:.1f} units)",
               flush=True)
         if suite.returncode != 0:

@@ -53,10 +53,6 @@ RESULTS_BYTES = 900_000   # results.json stays under 1 MiB: outputs are cut furt
 OUTPUT_LINES = 60         # of a file that could not be loaded, the last lines of its error
 # The line of a collection error that says what went wrong ("E   ModuleNotFoundError: ...").
 ERROR_LINE = re.compile(r"^E\s+(\w+(Error|Exception|Exit)|Failed):")
-# np.testing's own lines around the test's err_msg, skipped when picking the summary.
-NUMPY_NOISE = ("Not equal to tolerance", "Arrays are not", "Mismatched elements",
-               "Mismatch", "Max absolute", "Max relative", " x:", " y:", " ACTUAL", " DESIRED",
-               "(shapes")
 SUMMARY_CHARS = 300
 SEARCH_DEPTH = 8          # how many folders deep a submitted file is looked for
 SEARCH_ENTRIES = 10_000   # how many entries of the submission are looked at, at most
@@ -89,8 +85,7 @@ class GradedTest:
         """One line: "passed" or the line of the output that says what is wrong."""
         lines = [line.strip() for line in self.output.splitlines() if line.strip()] or [""]
         errors = [re.sub(r"^E\s+", "", line) for line in lines if ERROR_LINE.match(line)]
-        words = [line for line in lines if not line.startswith(NUMPY_NOISE)]
-        line = (errors or words or lines)[0]
+        line = (errors or lines)[0]
         return line if len(line) <= SUMMARY_CHARS else line[:SUMMARY_CHARS - 3] + "..."
 
 
