@@ -49,9 +49,9 @@ class DeterministicExpert(GapTrackingExpert):
         float.
 
         Far from the pipe (not committed) the raw target is the midpoint between the gaps,
-        exactly as `Expert` does. Once committed, set `raw_target` to the centre of the
-        *upper* gap, gap 1, on every pipe, as a float: never the lower gap, never a random
-        choice, never the midpoint. On a single-gap pipe gap 1 is the gap.
+        exactly as `Expert` does. Once committed it is gap 1 on every pipe: never the lower
+        gap, never a random choice, never the midpoint. On a single-gap pipe gap 1 is the
+        gap.
         """
         gap1_y, gap2_y, committed = self._track_pipe(obs)
         if committed:
