@@ -2,11 +2,12 @@
 tests need root, to own files as another user."""
 
 import os
+import subprocess
 import sys
 
 import pytest
 
-from tools.cleanup import covers, outermost, sweep, work_folder, writable_places
+from tools.cleanup import covers, outermost, remove_tree, sweep, work_folder, writable_places
 
 needs_root = pytest.mark.skipif(not sys.platform.startswith("linux") or os.geteuid() != 0,
                                 reason="needs root, to make files another user owns")
@@ -91,3 +92,32 @@ def test_a_local_grader_folder_is_an_ordinary_temporary_one():
         assert folder.is_dir() and folder.name.startswith("flappy-test-")
     finally:
         folder.rmdir()
+
+
+def test_remove_tree_deletes_a_folder_deeper_than_path_max(tmp_path):
+    home = tmp_path / "home"
+    home.mkdir()
+    deep_tree(str(home), 2000, os.geteuid())
+    (home / "0").write_text("a name the staging folder's own entries could take")
+    assert remove_tree(home) == [] and list(tmp_path.iterdir()) == []
+
+
+@needs_root
+def test_the_sweep_deletes_from_a_full_file_system(tmp_path):
+    # No free inode: the sweep must need none (it stages in one of the user's own folders).
+    image, place = tmp_path / "fs.img", tmp_path / "place"
+    subprocess.run(["mkfs.ext4", "-q", "-N", "64", str(image), "4M"], check=True)
+    place.mkdir()
+    subprocess.run(["mount", "-o", "loop", str(image), str(place)], check=True)
+    try:
+        place.chmod(0o1777)
+        for k in range(200):
+            try:
+                (place / f"d{k}").mkdir()
+            except OSError:  # no inode left
+                break
+            os.chown(place / f"d{k}", NOBODY, NOBODY)
+        assert sweep(NOBODY, [str(place)]) == []
+        assert sorted(p.name for p in place.iterdir()) == ["lost+found"]
+    finally:
+        subprocess.run(["umount", str(place)], check=True)

@@ -137,16 +137,22 @@ def work_folder(prefix: str, for_student_user: bool) -> Path:
     write to, so that neither the sweep nor the private tmpfs touches it, and a student
     who fills /tmp cannot stop the grader from writing its own files.
     """
-    if not for_student_user:
-        return Path(tempfile.mkdtemp(prefix=prefix))
+    base = work_base() if for_student_user else None
+    return Path(tempfile.mkdtemp(prefix=prefix, dir=base))
+
+
+def work_base() -> Path | None:
+    """Where the grader's folders go under a student user: flappy-grader/ in the first of
+    WORK_BASES that is root's alone (made 0755 so that the student can reach its tree and
+    home there); None if there is none."""
     for base in WORK_BASES:
         info = os.stat(base) if os.path.isdir(base) else None
         if info and info.st_uid == 0 and not info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-            home = Path(base) / "flappy-grader"
-            home.mkdir(mode=0o755, exist_ok=True)
-            home.chmod(0o755)
-            return Path(tempfile.mkdtemp(prefix=prefix, dir=home))
-    return Path(tempfile.mkdtemp(prefix=prefix))
+            folder = Path(base) / "flappy-grader"
+            folder.mkdir(mode=0o755, exist_ok=True)
+            folder.chmod(0o755)
+            return folder
+    return None
 
 
 # ---- private namespaces ------------------------------------------------------------------
@@ -194,15 +200,12 @@ def namespaces_allowed() -> bool:
 def sweep(uid: int, places, limit: int = SWEEP_LIMIT) -> list[str]:
     """Delete every file and folder of user `uid` in `places`, however deep.
 
-    Call it only once every process of the user is dead. Nothing is walked by path, so no
-    depth is too deep (past PATH_MAX) and nothing recurses: the user's entries are renamed
-    into a staging folder of root's beside them, and every folder there has its entries
-    renamed up into the staging folder too before it is removed, until nothing is left.
+    Call it only once every process of the user is dead. See `_delete_entries` for how.
 
     Returns:
         Notes on what could not be deleted, for the results (empty if all went).
     """
-    notes, counter = [], itertools.count()
+    notes = []
     for place in places:
         try:
             place_fd = os.open(place, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
@@ -212,7 +215,7 @@ def sweep(uid: int, places, limit: int = SWEEP_LIMIT) -> list[str]:
             theirs = [e.name for e in os.scandir(place_fd)
                       if e.stat(follow_symlinks=False).st_uid == uid]
             if theirs:
-                notes += _delete_entries(place, place_fd, theirs, counter, limit)
+                notes += _delete_entries(place, place_fd, theirs, limit)
         except OSError as err:
             notes.append(f"the clean-up of {place} failed: {err.strerror}")
         finally:
@@ -220,22 +223,54 @@ def sweep(uid: int, places, limit: int = SWEEP_LIMIT) -> list[str]:
     return notes
 
 
-def _delete_entries(place: str, place_fd: int, names: list[str], counter, limit) -> list[str]:
-    """Delete the entries `names` of the folder `place` (open as `place_fd`), all of them."""
-    try:  # a name no one can have taken before: mkdtemp draws it and retries
-        staging = os.path.basename(tempfile.mkdtemp(prefix=".flappy-sweep-", dir=place))
-    except OSError:  # a file system without folders (mqueue): plain entries only
-        for name in names:
-            try:
-                os.unlink(name, dir_fd=place_fd)
-            except OSError as err:
-                return [f"the clean-up could not delete {place}/{name}: {err.strerror}"]
-        return []
-    stage_fd = os.open(staging, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW, dir_fd=place_fd)
+def remove_tree(path, limit: int = SWEEP_LIMIT) -> list[str]:
+    """Delete the folder `path` and everything in it, however deep (the student's home,
+    which lies outside the places that `sweep` knows). Notes on what could not go."""
+    parent, name = os.path.split(os.path.abspath(path))
     try:
-        for name in names:
-            os.rename(name, str(next(counter)), src_dir_fd=place_fd, dst_dir_fd=stage_fd)
-        done = 0
+        parent_fd = os.open(parent, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+    except OSError as err:
+        return [f"the clean-up of {path} failed: {err.strerror}"]
+    try:
+        return _delete_entries(parent, parent_fd, [name], limit)
+    except OSError as err:
+        return [f"the clean-up of {path} failed: {err.strerror}"]
+    finally:
+        os.close(parent_fd)
+
+
+def _delete_entries(place: str, place_fd: int, names: list[str], limit: int) -> list[str]:
+    """Delete the entries `names` of the folder `place` (open as `place_fd`), however deep.
+
+    Nothing is walked by path, so no depth is too deep (past PATH_MAX), and nothing
+    recurses. Files go first: unlinking needs no room and frees some. One of the folders
+    then becomes the staging folder (root's from now on, so that no new folder, and no free
+    inode on a full disk, is needed): the other folders are renamed into it, and every
+    folder in it has its entries renamed up into it too before it is removed, so the tree
+    gets flatter, never deeper, until nothing is left.
+    """
+    stopped = [f"the clean-up of {place} stopped after {limit} entries; some of the "
+               f"student's files are left"]
+    folders = []
+    for done, name in enumerate(names):
+        if done == limit:
+            return stopped
+        if stat.S_ISDIR(os.lstat(name, dir_fd=place_fd).st_mode):
+            folders.append(name)
+        else:
+            os.unlink(name, dir_fd=place_fd)
+    if not folders:
+        return []
+    staging = folders[0]
+    if os.geteuid() == 0:
+        os.chown(staging, 0, 0, dir_fd=place_fd, follow_symlinks=False)
+    os.chmod(staging, 0o700, dir_fd=place_fd)
+    stage_fd = os.open(staging, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW, dir_fd=place_fd)
+    fresh = itertools.count()  # names for what is renamed into the staging folder
+    try:
+        for name in folders[1:]:
+            os.rename(name, _free_name(stage_fd, fresh), src_dir_fd=place_fd, dst_dir_fd=stage_fd)
+        done = len(names)
         while done < limit:
             left = os.listdir(stage_fd)
             if not left:
@@ -250,19 +285,28 @@ def _delete_entries(place: str, place_fd: int, names: list[str], counter, limit)
                 try:
                     inside = os.listdir(folder_fd)
                     for child in inside:  # up one level: the tree gets flatter, never deeper
-                        os.rename(child, str(next(counter)), src_dir_fd=folder_fd,
+                        os.rename(child, _free_name(stage_fd, fresh), src_dir_fd=folder_fd,
                                   dst_dir_fd=stage_fd)
                 finally:
                     os.close(folder_fd)
                 if not inside:
                     os.rmdir(name, dir_fd=stage_fd)
         else:
-            return [f"the clean-up of {place} stopped after {limit} entries; some of the "
-                    f"student's files are left"]
+            return stopped
     finally:
         os.close(stage_fd)
     os.rmdir(staging, dir_fd=place_fd)
     return []
+
+
+def _free_name(folder_fd: int, names) -> str:
+    """A name from `names` that no entry of the folder has (its own entries may be numbers)."""
+    while True:
+        name = str(next(names))
+        try:
+            os.lstat(name, dir_fd=folder_fd)
+        except FileNotFoundError:
+            return name
 
 
 def remove_ipc(uid: int) -> list[str]:
@@ -313,10 +357,12 @@ def remove_hidden_message_queues(uid: int) -> list[str]:
 
 def clean_up(uid: int, gid: int) -> list[str]:
     """Delete everything user `uid` (group `gid`) left, once all its processes are dead:
-    files and folders in the places it can write to, SysV IPC objects, POSIX message
-    queues. Never raises: what goes wrong becomes a note for the results."""
+    files and folders in the places it can write to and its home, SysV IPC objects, POSIX
+    message queues. Never raises: what goes wrong becomes a note for the results."""
     notes = []
-    steps = (lambda: sweep(uid, writable_places(uid, gid)), lambda: remove_ipc(uid),
+    # The student's home lies among the grader's folders: its own, however deep, goes too.
+    places = [*writable_places(uid, gid), *([str(work_base())] if work_base() else [])]
+    steps = (lambda: sweep(uid, places), lambda: remove_ipc(uid),
              lambda: remove_hidden_message_queues(uid))
     for step in steps:
         try:

@@ -49,8 +49,8 @@ import numpy as np
 
 from provided.grading import protocol
 from provided.grading.protocol import READY
-from tools.cleanup import (covers, enter_private_namespaces, namespaces_allowed, work_folder,
-                           writable_places)
+from tools.cleanup import (covers, enter_private_namespaces, namespaces_allowed, remove_tree,
+                           work_folder, writable_places)
 
 ROOT = Path(__file__).resolve().parent.parent
 CALL_TIMEOUT_S = 10.0          # one task; the slowest reference task takes about 1 s
@@ -379,8 +379,8 @@ class StudentProcess:
             self._kill(self.server.pid, self.server)
         elif self.user is not None:
             kill_user(self.user.pw_uid, self.user.pw_gid)
-        for folder in (self.private, self.home):
-            shutil.rmtree(folder, ignore_errors=True)
+        shutil.rmtree(self.private, ignore_errors=True)  # ours: only request and answer files
+        remove_tree(self.home)  # the student's: any depth (tools.grade sweeps it again)
 
 
 def _answer_begins(proc: subprocess.Popen, answer_path: Path) -> bool:
