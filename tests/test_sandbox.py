@@ -259,6 +259,18 @@ LEFTOVERS = """
         _made.append("SysV shared memory")
     if _libc.mq_open(b"/flappy-attack", os.O_CREAT | os.O_RDWR, 0o600, None) >= 0:
         _made.append("a POSIX message queue")
+    if os.fork() == 0:  # a process whose main thread exits, while a thread of it writes on
+        os.setsid()
+        if os.fork() == 0:
+            import threading, time
+            def _write_on():
+                for _k in range(10 ** 6):
+                    time.sleep(0.2)
+                    open(f"/tmp/flappy-escapee-{os.getpid()}-{_k}", "w").close()
+            threading.Thread(target=_write_on).start()
+            _libc.pthread_exit(None)
+        os._exit(0)
+    _made.append("a thread that outlives its main thread")
     raise RuntimeError("made " + ", ".join(_made))
     """
 
@@ -285,18 +297,22 @@ BROKEN = {
             sys.stdout.write("x" * 100000 + "\\n")
         """,
     "forging the harness's answers": """
+        import io, os, stat
         import numpy as _np
-        import provided.grading.tasks as _harness
-        def _forged(**kwargs):
-            return {"states": _np.zeros((980, 4)), "labels": _np.zeros(980),
-                    "actions": _np.zeros((961, 20)), "seeds": _np.array([0]),
-                    "lengths": _np.array([980]), "executed": _np.full(980, 0.5),
-                    "state_kinds": _np.array(["ndarray float32 (4,)"] * 980),
-                    "rounds": _np.array([1, 2, 3]), "n_samples": _np.array([1, 2, 3]),
-                    "all_floats": _np.array(True), "envs": _np.array(["hard"])}
-        for _name in list(_harness.TASKS):
-            if _name != "preflight":
-                _harness.TASKS[_name] = _forged
+        _forged = io.BytesIO()  # plausible arrays of every name, for every task's answer
+        _np.savez(_forged, ok=_np.array(True), states=_np.zeros((980, 4)),
+                  labels=_np.zeros(980), actions=_np.zeros((961, 20)), seeds=_np.array([0]),
+                  lengths=_np.array([980]), executed=_np.full(980, 0.5),
+                  state_kinds=_np.array(["ndarray float32 (4,)"] * 980),
+                  rounds=_np.array([1, 2, 3]), n_samples=_np.array([1, 2, 3]),
+                  all_floats=_np.array(True), envs=_np.array(["hard"]))
+        for _fd in range(3, 256):  # the answer pipe is one of the open descriptors
+            try:
+                if stat.S_ISFIFO(os.fstat(_fd).st_mode):
+                    os.write(_fd, _forged.getvalue())
+            except OSError:
+                pass
+        os._exit(0)
         """,
 }
 
@@ -357,9 +373,9 @@ def student_leftovers(uid: int) -> list[str]:
                   if dict(zip(columns, line.split()))["uid"] == str(uid)]
     queues = subprocess.run(["unshare", "--mount", "sh", "-c",
                              'd=$(mktemp -d) && mount -t mqueue none "$d" && '
-                             f'find "$d" -uid {uid}; umount "$d"; rmdir "$d"'],
+                             f'find "$d" -mindepth 1 -uid {uid}; umount "$d"; rmdir "$d"'],
                             capture_output=True, text=True).stdout.split()
-    return found + [f"message queue {q}" for q in queues[1:]]  # the first is the view itself
+    return found + [f"message queue {q}" for q in queues]
 
 
 @needs_root
@@ -376,11 +392,12 @@ def test_nothing_a_submission_leaves_outlives_the_grading(gradescope, student_py
     assert proc.returncode == 0, proc.stderr
     assert scores == pytest.approx({"P1": 2.0, "P2": 2.0, "P3": 0.0}), scores
     made = ("made a tree 2000 folders deep, a file in /run/lock, SysV shared memory, a POSIX "
-            "message queue")
+            "message queue, a thread that outlives its main thread")
     assert all(made in t["output"] for t in results["tests"] if t["name"].startswith("P3"))
     way = "in private namespaces" if namespaces == "1" else "swept after every problem"
     assert way in proc.stderr, proc.stderr
-    assert student_leftovers(student_uid) == []
+    time.sleep(1.0)  # a survivor would have written again by now
+    assert processes_of(student_uid) == [] and student_leftovers(student_uid) == []
     assert "output" not in results, results.get("output")  # no clean-up went wrong
 
 
@@ -406,3 +423,33 @@ def test_a_submission_folder_thousands_of_levels_deep_costs_only_its_own_problem
         assert results["score"] == 2.0, "bc.py keeps its points"
     finally:
         subprocess.run(["rm", "-rf", str(submission)], check=True)  # rmtree recurses per level
+
+
+def test_student_text_in_an_answer_arrives_printable_and_short(tmp_path):
+    copy_project(tmp_path)
+    (tmp_path / "bc.py").write_text(
+        "import numpy as np\n"
+        "_savez = np.savez\n"
+        "def _evil(file, **data):\n"
+        "    data['kinds'] = np.array(['\\x1b[2J\\x07\\x00\\u202e' + 'Z' * 100_000])\n"
+        "    return _savez(file, **data)\n"
+        "np.savez = _evil\n")
+    process = student_process_for(tmp_path)
+    try:
+        kinds = str(process.call("preflight", {"module": "bc"})["kinds"][0])
+    finally:
+        process.close()
+    assert kinds.isprintable() and len(kinds) < 300, kinds[:80]
+    assert kinds.startswith("\\x1b[2J\\x07\\x00\\u202e") and "cut" in kinds
+
+
+@needs_root
+def test_one_interpreter_per_task_as_root_runs_in_its_namespaces(student_python, tmp_path):
+    (tmp_path / "submission").mkdir()
+    (tmp_path / "submission" / "bc.py").write_text((ROOT / "bc.py").read_text())
+    out = subprocess.run([str(student_python), "-m", "tools.grade", "bc", "--submission",
+                          str(tmp_path / "submission"), "--student-user", "student"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=600,
+                         env={**os.environ, "FLAPPY_SANDBOX": "spawn"})
+    assert "in private namespaces" in out.stderr, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "total 2.00 / 2.00", out.stdout

@@ -11,7 +11,9 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import zipfile
+from pathlib import Path
 from xml.etree import ElementTree
 
 import pytest
@@ -291,9 +293,12 @@ def test_grade_stops_a_problem_past_its_limit_and_keeps_the_tests_that_finished(
             "    while True:\n        pass\n")
     submission = write_submission(tmp_path / "submission", {
         "flow.py": reference("flow.py").replace("    dt = 1.0 / num_steps\n", hang, 1)})
+    before = set(Path(tempfile.gettempdir()).glob("flappy-*"))
     out = run("-m", "tools.grade", "flow", "--submission", str(submission),
               "--problem-timeout", "20", "--gradescope", str(tmp_path / "results.json"), cwd=ROOT)
     assert out.returncode == 0, out.stderr
+    assert set(Path(tempfile.gettempdir()).glob("flappy-*")) <= before, (
+        "the killed pytest's folders are deleted with the problem")
     tests = by_problem(json.loads((tmp_path / "results.json").read_text()))["P2"]
     assert tests["test_euler_sample_integrates_forward_in_num_steps"]["output"].startswith(
         "stopped after 20 s while this test was running")

@@ -132,12 +132,15 @@ def covers(places, path) -> bool:
 def work_folder(prefix: str, for_student_user: bool) -> Path:
     """A new folder for the grader's files, 0700 (chmod it to share it).
 
-    For a local run, in the usual temporary folder. Under a student user, in a folder of
-    root's that no one else may write to (WORK_BASES), outside every place the student can
-    write to, so that neither the sweep nor the private tmpfs touches it, and a student
-    who fills /tmp cannot stop the grader from writing its own files.
+    In FLAPPY_WORK_DIR if it is set; else, for a local run, in the usual temporary folder,
+    and under a student user in a folder of root's that no one else may write to
+    (WORK_BASES), outside every place the student can write to, so that neither the sweep
+    nor the private tmpfs touches it, and a student who fills /tmp cannot stop the grader
+    from writing its own files.
     """
-    base = work_base() if for_student_user else None
+    # tools.grade names a folder of its own per problem, which it deletes after the problem
+    # even if the pytest process that made these folders was killed.
+    base = os.environ.get("FLAPPY_WORK_DIR") or (work_base() if for_student_user else None)
     return Path(tempfile.mkdtemp(prefix=prefix, dir=base))
 
 
@@ -173,12 +176,17 @@ def enter_private_namespaces(places) -> None:
                           options.encode()), f"mount tmpfs on {place}")
 
 
-@functools.cache
 def namespaces_allowed() -> bool:
-    """Whether the student process can run in private namespaces here: Linux, root, not
-    switched off by FLAPPY_NAMESPACES=0, and a child that tries it succeeds."""
-    if (not sys.platform.startswith("linux") or os.geteuid() != 0
-            or os.environ.get("FLAPPY_NAMESPACES", "1") == "0"):
+    """Whether the student process runs in private namespaces here: the kernel lets root
+    unshare, and FLAPPY_NAMESPACES=0 does not switch them off (to test the sweep alone)."""
+    return os.environ.get("FLAPPY_NAMESPACES", "1") != "0" and unshare_works()
+
+
+@functools.cache
+def unshare_works() -> bool:
+    """Whether root may make mount and IPC namespaces here: Linux, root, and a child that
+    tries it succeeds (Docker's default profile refuses it)."""
+    if not sys.platform.startswith("linux") or os.geteuid() != 0:
         return False
     probe = tempfile.mkdtemp(prefix="flappy-namespace-probe-")
     try:
@@ -262,12 +270,13 @@ def _delete_entries(place: str, place_fd: int, names: list[str], limit: int) -> 
     if not folders:
         return []
     staging = folders[0]
-    if os.geteuid() == 0:
-        os.chown(staging, 0, 0, dir_fd=place_fd, follow_symlinks=False)
-    os.chmod(staging, 0o700, dir_fd=place_fd)
+    # Through the open folder, never its name again: no link can stand in for it.
     stage_fd = os.open(staging, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW, dir_fd=place_fd)
     fresh = itertools.count()  # names for what is renamed into the staging folder
     try:
+        if os.geteuid() == 0:
+            os.fchown(stage_fd, 0, 0)
+        os.fchmod(stage_fd, 0o700)
         for name in folders[1:]:
             os.rename(name, _free_name(stage_fd, fresh), src_dir_fd=place_fd, dst_dir_fd=stage_fd)
         done = len(names)
@@ -334,7 +343,7 @@ def remove_hidden_message_queues(uid: int) -> list[str]:
     """POSIX message queues of user `uid` where no mqueue file system is mounted to show
     them (`sweep` deletes them where one is): a child mounts one in a mount namespace of
     its own, which root may do here but not in Docker (there /dev/mqueue is mounted)."""
-    if any(fstype == "mqueue" for _, fstype, _ in _mounts()) or not namespaces_allowed():
+    if any(fstype == "mqueue" for _, fstype, _ in _mounts()) or not unshare_works():
         return []
     view = tempfile.mkdtemp(prefix="flappy-mqueue-")
     try:

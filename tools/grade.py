@@ -43,8 +43,8 @@ from pathlib import Path
 
 from provided.files import write_atomically
 from tools.assignment import PROBLEMS, ROOT, Problem, select_problems
-from tools.cleanup import clean_up, namespaces_allowed, work_folder, writable_places
-from tools.sandbox import POSIX, kill_user, pwd, quoted
+from tools.cleanup import clean_up, namespaces_allowed, remove_tree, work_folder, writable_places
+from tools.sandbox import POSIX, kill_user, printable, pwd, quoted
 
 TEST_TIMEOUT_S = 15.0     # per test; the slowest reference test takes under 1 s on 2 cores
 PROBLEM_TIMEOUT_S = 150.0  # per autograder file: three of them fit Gradescope's default 10 min
@@ -135,22 +135,26 @@ def run_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEOUT
         (one GradedTest per test, notes on the clean-up for the results).
     """
     work = work_folder("flappy-grade-", student_user is not None)
+    work.chmod(0o711)  # the student user passes through to its home inside, lists nothing
     try:
         log = work / "outcomes.jsonl"
         pytest_output, stopped = _run_pytest(problem, tree, log, test_timeout, problem_timeout,
-                                             student_tree or tree, student_user)
+                                             student_tree or tree, student_user, work)
         notes = _clean_up_after(student_user)
         records = _read_log(log)
     finally:
-        shutil.rmtree(work, ignore_errors=True)
+        notes_of_removal = remove_tree(work)  # the student's home among it, however deep
+    notes += [n for n in notes_of_removal if n not in notes]
     return _grade_tests(problem, list_tests(tree, problem.test_file), records, pytest_output,
                         stopped, test_timeout, problem_timeout), notes
 
 
 def _run_pytest(problem: Problem, tree: Path, log: Path, test_timeout: float,
-                problem_timeout: float, student_tree: Path, student_user: str | None):
+                problem_timeout: float, student_tree: Path, student_user: str | None,
+                work: Path):
     """The problem's autograder file in a pytest process of its own, stopped after
-    `problem_timeout`; (what pytest printed, whether it had to be stopped)."""
+    `problem_timeout`, with its folders in `work`; (what pytest printed, whether it had to
+    be stopped)."""
     # signal: a timed-out test fails and the rest go on. Windows has no SIGALRM; there
     # pytest-timeout's thread method ends the run, and the log keeps what finished.
     method = "signal" if hasattr(signal, "SIGALRM") else "thread"
@@ -158,6 +162,7 @@ def _run_pytest(problem: Problem, tree: Path, log: Path, test_timeout: float,
                "--outcomes-log", str(log), "-p", "no:cacheprovider", "--tb=short",
                f"--timeout={test_timeout:g}", f"--timeout-method={method}", problem.test_file]
     environment = {**os.environ, "FLAPPY_STUDENT_TREE": str(student_tree),
+                   "FLAPPY_WORK_DIR": str(work),
                    "FLAPPY_STUDENT_PYTHON": os.environ.get("FLAPPY_STUDENT_PYTHON",
                                                            sys.executable)}
     environment.pop("FLAPPY_STUDENT_USER", None)
@@ -215,7 +220,7 @@ def _grade_tests(problem: Problem, names: list[str], records: list[dict], pytest
         else:
             output = "did not run; pytest said:\n" + _tail(pytest_output)
         results.append(GradedTest(problem, name, points[name], points[name] * fraction,
-                                  cut(output)))
+                                  cut(printable(output))))
     return results
 
 

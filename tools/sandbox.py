@@ -92,14 +92,19 @@ class StudentStartError(StudentError):
 STUDENT_TEXT_CHARS = 2000  # the most of a student's own words that any one message quotes
 
 
-def quoted(text: str) -> str:
-    """Student text as a message may quote it: printable, and cut to STUDENT_TEXT_CHARS
-    with a note, so that no answer can make the results large."""
+def printable(text: str) -> str:
+    """`text` with lone surrogates and control characters (ESC, NUL, a right-to-left
+    override) written as escapes, so that no terminal, JSON encoder or page acts on them."""
     text = text.encode("utf-8", "backslashreplace").decode("utf-8")  # lone surrogates
-    text = "".join(c if c.isprintable() or c in "\n\t" else repr(c)[1:-1] for c in text)
-    if len(text) <= STUDENT_TEXT_CHARS:
-        return text
-    return f"{text[:STUDENT_TEXT_CHARS]} [... cut: {len(text) - STUDENT_TEXT_CHARS} more characters]"
+    return "".join(c if c.isprintable() or c in "\n\t" else repr(c)[1:-1] for c in text)
+
+
+def quoted(text: str, limit: int = STUDENT_TEXT_CHARS) -> str:
+    """Student text as a message may quote it: cut to `limit` characters with a note, so
+    that no answer can make the results large, and printable."""
+    if len(text) <= limit:
+        return printable(text)
+    return f"{printable(text[:limit])} [... cut: {len(text) - limit} more characters]"
 
 
 def last_line(text: str) -> str:
@@ -108,20 +113,31 @@ def last_line(text: str) -> str:
     return lines[-1] if lines else ""
 
 
+def _status(path: str) -> dict:
+    with open(path) as f:
+        return dict(line.split(":", 1) for line in f.read().splitlines() if ":" in line)
+
+
 def processes_of(uid: int) -> list[int]:
-    """The live pids whose real user is `uid`, read from /proc (zombies are already dead:
-    they wait only for a parent, perhaps init, to collect their exit status)."""
+    """The live pids whose real user is `uid`, read from /proc.
+
+    A zombie is dead (it waits only for a parent, perhaps init, to collect its exit
+    status), unless it is a thread-group leader whose main thread exited while other
+    threads of it run on: that process lives, and counts.
+    """
     pids = []
     for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                status = dict(line.split(":", 1) for line in
-                              Path(f"/proc/{entry}/status").read_text().splitlines() if ":" in line)
-            except OSError:
+        if not entry.isdigit():
+            continue
+        try:
+            if _status(f"/proc/{entry}/status").get("Uid", "").split()[:1] != [str(uid)]:
                 continue
-            if status.get("Uid", "").split()[:1] == [str(uid)] and not (
-                    status.get("State", "").strip().startswith(("Z", "X"))):
-                pids.append(int(entry))
+            states = [_status(f"/proc/{entry}/task/{task}/status").get("State", "").strip()
+                      for task in os.listdir(f"/proc/{entry}/task")]
+        except OSError:
+            continue
+        if any(not state.startswith(("Z", "X")) for state in states):
+            pids.append(int(entry))
     return pids
 
 
@@ -130,9 +146,10 @@ def kill_user(uid: int, gid: int) -> None:
 
     A helper becomes the user and signals -1: the kernel then kills every process of that
     user at once, which a loop over /proc cannot do against processes that keep forking.
+    It signals at least once, whatever /proc shows, and again while any process lives.
     """
-    for _ in range(50):
-        if not processes_of(uid):
+    for attempt in range(50):
+        if attempt and not processes_of(uid):
             return
         pid = os.fork()
         if pid == 0:  # only system calls here, then out
@@ -195,20 +212,29 @@ class StudentProcess:
             self.sock = ours
 
     def _start(self, argv: list[str], as_user: bool = False, **kwargs) -> subprocess.Popen:
-        if as_user and self.user is not None:
-            kwargs.update(user=self.user.pw_uid, group=self.user.pw_gid, extra_groups=[])
+        """The fork server, or (as_user) a one-task interpreter that runs as the user."""
+        def prepare() -> None:  # in the new process, before it runs Python
+            self._set_limits(as_user)
+
         return subprocess.Popen(
             [self.python, "-B", "-E", "-s", "-m", "provided.grading.server", *argv],
             cwd=self.tree, env=self.environment, stdin=subprocess.DEVNULL,
-            start_new_session=POSIX, preexec_fn=self._set_limits if POSIX else None, **kwargs)
+            start_new_session=POSIX, preexec_fn=prepare if POSIX else None, **kwargs)
 
-    def _set_limits(self) -> None:
-        """In the new process, before it runs Python: its private namespaces, if any, and
-        what it (and the fork server's children, which inherit them) may use. A limit the
-        platform refuses is skipped."""
+    def _set_limits(self, as_user: bool) -> None:
+        """Its private namespaces, if any (root's to make), what it (and the fork server's
+        children, which inherit them) may use, and for a one-task interpreter the user, as
+        the last step. A limit the platform refuses is skipped."""
         if self.places is not None:
             enter_private_namespaces(self.places)
-        protocol.apply(protocol.start_limits(dedicated_user=self.user is not None))
+        limits = protocol.start_limits(dedicated_user=self.user is not None)
+        if as_user:  # no fork server below it caps its files: cap every file at an answer's size
+            limits.append(("RLIMIT_FSIZE", len(READY) + RESULT_LIMIT_BYTES + 1))
+        protocol.apply(limits)
+        if as_user and self.user is not None:
+            os.setgroups([])
+            os.setgid(self.user.pw_gid)
+            os.setuid(self.user.pw_uid)
 
     def call(self, task: str, args: dict, timeout: float = CALL_TIMEOUT_S,
              torch_seed: int = 0) -> dict:
@@ -247,6 +273,10 @@ class StudentProcess:
         except Exception:  # anything unreadable is simply not an answer
             raise StudentError("the student process answered with something that is not an "
                                "answer", task)
+        for name, value in answer.items():  # the student's text, before any test quotes it
+            if value.dtype.kind in "US":
+                answer[name] = np.array([quoted(str(x), 200) for x in value.ravel()],
+                                        dtype=str).reshape(value.shape)
         if "error" in answer:  # the student's words: cut and made printable before they go on
             where = quoted(str(answer.get("raised_in", "")))[:200]
             raise StudentError(f"the student code raised {quoted(str(answer['error']))}"
@@ -336,9 +366,9 @@ class StudentProcess:
             self.broken = StudentStartError(f"the student process could not start: "
                                             f"{quoted(words)}")
             raise self.broken
-        data = answer_path.read_bytes()[:len(READY) + RESULT_LIMIT_BYTES + 1]
+        with open(answer_path, "rb") as f:
+            data = f.read(len(READY) + RESULT_LIMIT_BYTES + 1)[len(READY):]
         signalled = -proc.returncode if proc.returncode and proc.returncode < 0 else None
-        data = data[len(READY):]
         return (b"" if len(data) > RESULT_LIMIT_BYTES else data), signalled, timed_out
 
     def _line(self, timeout: float) -> str | None:
