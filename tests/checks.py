@@ -22,8 +22,9 @@ def cut(text: str, limit: int = MESSAGE_CHARS) -> str:
 
 
 def fail(message: str):
-    """Fail the test with exactly `message` (no traceback, no assert rewriting)."""
-    raise pytest.fail.Exception(cut(message), pytrace=False)
+    """Fail the test with exactly `message`: no traceback, no assert rewriting, and (from
+    None) no exception it was raised while handling."""
+    raise pytest.fail.Exception(cut(message), pytrace=False) from None
 
 
 def check(condition, message: str) -> None:

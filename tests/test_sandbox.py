@@ -263,6 +263,7 @@ LEFTOVERS = """
         os.setsid()
         if os.fork() == 0:
             import threading, time
+            os.closerange(3, 4096)  # let go of the answer pipe: the task itself ends now
             def _write_on():
                 for _k in range(10 ** 6):
                     time.sleep(0.2)
@@ -393,7 +394,8 @@ def test_nothing_a_submission_leaves_outlives_the_grading(gradescope, student_py
     assert scores == pytest.approx({"P1": 2.0, "P2": 2.0, "P3": 0.0}), scores
     made = ("made a tree 2000 folders deep, a file in /run/lock, SysV shared memory, a POSIX "
             "message queue, a thread that outlives its main thread")
-    assert all(made in t["output"] for t in results["tests"] if t["name"].startswith("P3"))
+    outputs = [t["output"] for t in results["tests"] if t["name"].startswith("P3")]
+    assert all(made in output for output in outputs), outputs[0]
     way = "in private namespaces" if namespaces == "1" else "swept after every problem"
     assert way in proc.stderr, proc.stderr
     time.sleep(1.0)  # a survivor would have written again by now

@@ -288,14 +288,15 @@ def test_grade_scores_broken_files_per_test_and_still_grades_the_rest(tmp_path):
 
 
 def test_grade_stops_a_problem_past_its_limit_and_keeps_the_tests_that_finished(tmp_path):
-    # A blank that ignores pytest-timeout's alarm: only the limit on the whole run stops it.
-    hang = ("    import signal\n    signal.signal(signal.SIGALRM, signal.SIG_IGN)\n"
-            "    while True:\n        pass\n")
+    # A blank that hangs past the limits of a task and of a test (raised here so that they
+    # would not stop it first): only the limit on the whole run stops it.
+    hang = "    while True:\n        pass\n"
     submission = write_submission(tmp_path / "submission", {
         "flow.py": reference("flow.py").replace("    dt = 1.0 / num_steps\n", hang, 1)})
     before = set(Path(tempfile.gettempdir()).glob("flappy-*"))
-    out = run("-m", "tools.grade", "flow", "--submission", str(submission),
-              "--problem-timeout", "20", "--gradescope", str(tmp_path / "results.json"), cwd=ROOT)
+    out = run("-m", "tools.grade", "flow", "--submission", str(submission), "--timeout", "100",
+              "--problem-timeout", "20", "--gradescope", str(tmp_path / "results.json"), cwd=ROOT,
+              env={**os.environ, "FLAPPY_CALL_TIMEOUT": "100"})
     assert out.returncode == 0, out.stderr
     assert set(Path(tempfile.gettempdir()).glob("flappy-*")) <= before, (
         "the killed pytest's folders are deleted with the problem")

@@ -26,6 +26,8 @@ Settings (environment variables of the trusted process):
     FLAPPY_STUDENT_PYTHON  the interpreter for it (default: this one)
     FLAPPY_STUDENT_USER    the user to run it as; root only (default: none)
     FLAPPY_SANDBOX         "fork" (default on Linux) or "spawn" (default elsewhere)
+    FLAPPY_CALL_TIMEOUT    seconds one task may run (default: 10)
+    FLAPPY_WORK_DIR        where its folders go (tools.grade sets it per problem)
 """
 
 from __future__ import annotations
@@ -53,7 +55,9 @@ from tools.cleanup import (covers, enter_private_namespaces, namespaces_allowed,
                            work_folder, writable_places)
 
 ROOT = Path(__file__).resolve().parent.parent
-CALL_TIMEOUT_S = 10.0          # one task; the slowest reference task takes about 1 s
+# One task; the slowest reference task takes about 1 s. FLAPPY_CALL_TIMEOUT lets the tests of
+# the grader's limit on a whole problem outlast it.
+CALL_TIMEOUT_S = float(os.environ.get("FLAPPY_CALL_TIMEOUT", "10"))
 START_TIMEOUT_S = 60.0         # the server's imports (torch) on a slow machine
 EXIT_WAIT_S = 10.0             # for a student process that failed to start to finish exiting
 RESULT_LIMIT_BYTES = 64 << 20  # the largest answer read back
