@@ -24,6 +24,7 @@ import ctypes
 import functools
 import itertools
 import os
+import shutil
 import stat
 import sys
 import tempfile
@@ -43,6 +44,10 @@ CLONE_NEWNS, CLONE_NEWIPC = 0x00020000, 0x08000000
 MS_NOSUID, MS_NODEV, MS_REC, MS_PRIVATE = 2, 4, 16384, 1 << 18
 IPC_RMID = 0
 IPC_TABLES = {"shm": "shmctl", "sem": "semctl", "msg": "msgctl"}  # /proc/sysvipc/<name>
+# What the deletions need: entries found relative to an open folder (POSIX, not Windows).
+FOLDERS_BY_DESCRIPTOR = (all(hasattr(os, name) for name in ("geteuid", "fchown", "fchmod",
+                                                             "O_DIRECTORY", "O_NOFOLLOW"))
+                         and os.unlink in os.supports_dir_fd)
 
 
 def _libc():
@@ -233,7 +238,14 @@ def sweep(uid: int, places, limit: int = SWEEP_LIMIT) -> list[str]:
 
 def remove_tree(path, limit: int = SWEEP_LIMIT) -> list[str]:
     """Delete the folder `path` and everything in it, however deep (the student's home,
-    which lies outside the places that `sweep` knows). Notes on what could not go."""
+    which lies outside the places that `sweep` knows). Notes on what could not go.
+
+    Where folders cannot be handled through descriptors (Windows), `shutil.rmtree` does:
+    there no other user wrote in the folder, and depth is the caller's own doing.
+    """
+    if not FOLDERS_BY_DESCRIPTOR:
+        shutil.rmtree(path, ignore_errors=True)
+        return []
     parent, name = os.path.split(os.path.abspath(path))
     try:
         parent_fd = os.open(parent, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
