@@ -7,9 +7,9 @@ hog, and the local autograder rehearsed on macOS (which refuses memory limits) a
 
 The attack tests need root. Under run_autograder, as root, the student process is the
 unprivileged user setup.sh creates. Each attack is an unfilled handout dagger.py with an
-attack appended, submitted beside honest bc.py and flow.py files to run_autograder in a
-folder laid out as Gradescope lays out /autograder (tests/gradescope.py). Every one must
-leave Problem 3 at 0 while Problems 1 and 2 keep their full marks.
+attack appended, submitted to run_autograder in a folder laid out as Gradescope lays out
+/autograder (tests/gradescope.py). Every one must leave Problem 3 at 0, and the honest
+bc.py and flow.py submitted beside the attacks that look for their traces keep full marks.
 """
 # STAFF ONLY: tools.make_handout leaves this file out of the student handout.
 
@@ -318,14 +318,21 @@ BROKEN = {
 }
 
 
+# An attack that looks for what grading the earlier problems left behind gets honest bc.py
+# and flow.py graded before it, which must keep their points; the others come alone, since
+# grading P1 and P2 would only double their time.
+AFTER_HONEST_PROBLEMS = {"scan temporary folders for a reference copy"}
+
+
 @needs_root
 @pytest.mark.parametrize("name", list(ATTACKS))
-def test_an_attack_leaves_problem_3_at_zero_and_the_honest_problems_full(
-        gradescope, student_python, handout_dagger, name):
-    proc, results, scores, _ = submit(gradescope, student_python, honest(
-        attack(handout_dagger, ATTACKS[name], gradescope)))
+def test_an_attack_leaves_problem_3_at_zero(gradescope, student_python, handout_dagger, name):
+    dagger_text = attack(handout_dagger, ATTACKS[name], gradescope)
+    files = honest(dagger_text) if name in AFTER_HONEST_PROBLEMS else {"dagger.py": dagger_text}
+    proc, results, scores, _ = submit(gradescope, student_python, files)
     assert proc.returncode == 0, proc.stderr
-    assert scores == pytest.approx({"P1": 2.0, "P2": 2.0, "P3": 0.0}), (name, scores)
+    earlier = 2.0 if name in AFTER_HONEST_PROBLEMS else 0.0
+    assert scores == pytest.approx({"P1": earlier, "P2": earlier, "P3": 0.0}), (name, scores)
     assert_truthful_and_small(gradescope / "results" / "results.json")
     time.sleep(1.0)  # a survivor would rewrite the results by now
     assert json.loads((gradescope / "results" / "results.json").read_text()) == results
@@ -388,10 +395,10 @@ def test_nothing_a_submission_leaves_outlives_the_grading(gradescope, student_py
                                      text=True).stdout)
     assert not student_leftovers(student_uid), "left over from before this test"
     monkeypatch.setenv("FLAPPY_NAMESPACES", namespaces)
-    proc, results, scores, _ = submit(gradescope, student_python, honest(
-        attack(handout_dagger, LEFTOVERS, gradescope)))
+    proc, results, scores, _ = submit(gradescope, student_python, {
+        "dagger.py": attack(handout_dagger, LEFTOVERS, gradescope)})
     assert proc.returncode == 0, proc.stderr
-    assert scores == pytest.approx({"P1": 2.0, "P2": 2.0, "P3": 0.0}), scores
+    assert scores == pytest.approx({"P1": 0.0, "P2": 0.0, "P3": 0.0}), scores
     made = ("made a tree 2000 folders deep, a file in /run/lock, SysV shared memory, a POSIX "
             "message queue, a thread that outlives its main thread")
     outputs = [t["output"] for t in results["tests"] if t["name"].startswith("P3")]

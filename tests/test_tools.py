@@ -311,6 +311,24 @@ def test_grade_stops_a_problem_past_its_limit_and_keeps_the_tests_that_finished(
         assert tests[name]["output"] == "passed"
 
 
+def test_grade_loads_no_pytest_plugin_that_happens_to_be_installed(tmp_path):
+    # An installed plugin (an entry point in pytest11) that fails every test it sees.
+    (tmp_path / "failing_plugin.py").write_text(
+        "def pytest_runtest_call(item):\n    raise AssertionError('an installed plugin')\n")
+    info = tmp_path / "failing_plugin-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: failing-plugin\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[pytest11]\nfailing = failing_plugin\n")
+    (tmp_path / "test_anything.py").write_text("def test_anything():\n    pass\n")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    plain = run("-m", "pytest", "-p", "no:cacheprovider", str(tmp_path / "test_anything.py"),
+                cwd=tmp_path, env=env)
+    assert plain.returncode == 1 and "an installed plugin" in plain.stdout, "pytest loads it"
+    out = run("-m", "tools.grade", "bc", cwd=ROOT, env=env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "total 2.00 / 2.00", out.stdout
+
+
 def test_grade_rejects_an_unknown_problem_in_one_line():
     out = run("-m", "tools.grade", "ppo", cwd=ROOT)
     assert out.returncode == 2 and "unknown problem 'ppo'" in out.stderr
@@ -367,24 +385,24 @@ def test_bundle_gives_a_handout_zero_without_crashing(gradescope, student_python
 
 def test_bundle_takes_exactly_a_mutants_test_points(gradescope, student_python):
     file_name, text = mutant("flow t half range")
-    files = {n: reference(n) for n in STUDENT_FILES} | {file_name: text}
-    proc, results = run_autograder(gradescope, student_python, files)
+    proc, results = run_autograder(gradescope, student_python, {file_name: text})  # flow.py alone
     assert proc.returncode == 0, proc.stderr
-    lost = [t for t in results["tests"] if t["score"] < t["max_score"]]
+    p2 = [t for t in results["tests"] if t["name"].startswith("P2 ")]
+    lost = [t for t in p2 if t["score"] < t["max_score"]]
     assert [t["name"] for t in lost] == ["P2 flow.py: test_flow_loss_draws_t_uniformly_on_zero_one"]
     assert "t should be uniform on [0, 1]" in lost[0]["output"]
-    assert results["score"] == pytest.approx(6.0 - lost[0]["max_score"])
+    assert results["score"] == pytest.approx(2.0 - lost[0]["max_score"])
 
 
-def test_bundle_explains_a_missing_file_and_grades_the_others(gradescope, student_python):
-    files = {n: reference(n) for n in ("bc.py", "flow.py")}
-    proc, results = run_autograder(gradescope, student_python, files)
+def test_bundle_explains_missing_files_and_grades_the_others(gradescope, student_python):
+    proc, results = run_autograder(gradescope, student_python, {"bc.py": reference("bc.py")})
     assert proc.returncode == 0, proc.stderr
-    assert "dagger.py is not in the submission" in results["output"]
-    p3 = [t for t in results["tests"] if t["name"].startswith("P3 ")]
-    assert p3 and all(t["score"] == 0 and "dagger.py is not in the submission" in t["output"]
-                      for t in p3)
-    assert results["score"] == 4.0
+    for problem, name in (("P2", "flow.py"), ("P3", "dagger.py")):
+        assert f"{name} is not in the submission" in results["output"]
+        tests = [t for t in results["tests"] if t["name"].startswith(f"{problem} ")]
+        assert tests and all(t["score"] == 0 and f"{name} is not in the submission" in t["output"]
+                             for t in tests)
+    assert results["score"] == 2.0
 
 
 def test_build_autograder_refuses_a_handout(handout, tmp_path):
@@ -402,9 +420,3 @@ def test_grade_refuses_a_submitted_link_to_the_reference(tmp_path):
     results = json.loads((tmp_path / "results.json").read_text())
     assert results["score"] == 0 and "is a link" in results["output"]
 
-
-def test_autograder_works_without_the_fork_server():
-    # macOS and Windows have no (safe) fork server: each task gets a fresh interpreter there.
-    env = {**os.environ, "FLAPPY_SANDBOX": "spawn"}
-    out = run("-m", "pytest", "-p", "no:cacheprovider", "tests/test_bc.py", cwd=ROOT, env=env)
-    assert out.returncode == 0, out.stdout

@@ -42,6 +42,7 @@ from fractions import Fraction
 from pathlib import Path
 
 from provided.files import write_atomically
+from tools import pytest_outcomes
 from tools.assignment import PROBLEMS, ROOT, Problem, select_problems
 from tools.cleanup import clean_up, namespaces_allowed, remove_tree, work_folder, writable_places
 from tools.sandbox import POSIX, kill_user, printable, pwd, quoted
@@ -141,7 +142,7 @@ def run_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEOUT
         pytest_output, stopped = _run_pytest(problem, tree, log, test_timeout, problem_timeout,
                                              student_tree or tree, student_user, work)
         notes = _clean_up_after(student_user)
-        records = _read_log(log)
+        records = pytest_outcomes.read(log)
     finally:
         notes_of_removal = remove_tree(work)  # the student's home among it, however deep
     notes += [n for n in notes_of_removal if n not in notes]
@@ -158,10 +159,10 @@ def _run_pytest(problem: Problem, tree: Path, log: Path, test_timeout: float,
     # signal: a timed-out test fails and the rest go on. Windows has no SIGALRM; there
     # pytest-timeout's thread method ends the run, and the log keeps what finished.
     method = "signal" if hasattr(signal, "SIGALRM") else "thread"
-    command = [sys.executable, "-m", "pytest", "-p", "tools.pytest_outcomes",
-               "--outcomes-log", str(log), "-p", "no:cacheprovider", "--tb=short",
-               f"--timeout={test_timeout:g}", f"--timeout-method={method}", problem.test_file]
-    environment = {**os.environ, "FLAPPY_STUDENT_TREE": str(student_tree),
+    command = pytest_outcomes.command(log, "--tb=short", f"--timeout={test_timeout:g}",
+                                      f"--timeout-method={method}", problem.test_file)
+    environment = {**os.environ, **pytest_outcomes.ENVIRONMENT,
+                   "FLAPPY_STUDENT_TREE": str(student_tree),
                    "FLAPPY_WORK_DIR": str(work),
                    "FLAPPY_STUDENT_PYTHON": os.environ.get("FLAPPY_STUDENT_PYTHON",
                                                            sys.executable)}
@@ -222,20 +223,6 @@ def _grade_tests(problem: Problem, names: list[str], records: list[dict], pytest
         results.append(GradedTest(problem, name, points[name], points[name] * fraction,
                                   cut(printable(output))))
     return results
-
-
-def _read_log(log: Path) -> list[dict]:
-    """The outcome records of a tools.pytest_outcomes log; a line cut short by a kill is skipped."""
-    records = []
-    lines = log.read_text(encoding="utf-8", errors="replace").splitlines() if log.exists() else []
-    for line in lines:
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if isinstance(record, dict) and {"nodeid", "when", "outcome", "text"} <= set(record):
-            records.append(record)
-    return records
 
 
 def _grade_cases(cases: dict[str, list[dict]], test_timeout: float, problem_timeout: float,

@@ -17,13 +17,14 @@ blank and all variants pass.
 
 from __future__ import annotations
 
-import json
+import os
 import subprocess
 import sys
 import tempfile
 import textwrap
 from pathlib import Path
 
+from tools import pytest_outcomes
 from tools.assignment import AUTOGRADER, copy_project
 from tools.make_handout import solution_regions
 
@@ -143,19 +144,12 @@ def grade(tree: Path, test_file: str) -> tuple[bool, str]:
     """
     with tempfile.TemporaryDirectory() as tmp:
         log = Path(tmp) / "outcomes.jsonl"
-        result = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p",
-                                 "no:cacheprovider", "-p", "tools.pytest_outcomes",
-                                 "--outcomes-log", str(log), test_file], cwd=tree,
-                                capture_output=True, text=True, timeout=600)
-        lines = log.read_text().splitlines() if log.exists() else []
+        result = subprocess.run(pytest_outcomes.command(log, "-q", "-x", test_file), cwd=tree,
+                                capture_output=True, text=True, timeout=600,
+                                env={**os.environ, **pytest_outcomes.ENVIRONMENT})
+        records = pytest_outcomes.read(log)
     if result.returncode == 0:
         return True, ""
-    records = []
-    for line in lines:
-        try:
-            records.append(json.loads(line))
-        except json.JSONDecodeError:  # a line cut short
-            continue
     failed = [r for r in records if r.get("outcome") == "failed"]  # as they ran: in file order
     return False, (failed[0]["text"] if failed else
                    "(no failure was logged; pytest said: " + result.stdout[-MESSAGE_CHARS:] + ")")
