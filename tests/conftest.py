@@ -1,6 +1,7 @@
 """Shared by the tests: the flat top-level modules importable from any working directory,
-a seeded torch per test, tiny settings for runs that only need to work, Ctrl-C, and the
-colours in a picture, and the score at the end of every run of the autograder files."""
+the student process started early, a seeded torch per test, tiny settings for runs that
+only need to work, Ctrl-C, the colours in a picture, and the score at the end of every run
+of the autograder files."""
 
 import signal
 import subprocess
@@ -9,7 +10,6 @@ import time
 from pathlib import Path
 
 import pytest
-import torch
 
 ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
@@ -21,9 +21,26 @@ TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--steps", "5", "--no-pr
 TINY_DAGGER = [*TINY, "--steps-per-round", "5", "--episodes-per-round", "2"]
 
 
+def pytest_configure(config):
+    """If an autograder file is to run, start the student process now: its imports (torch,
+    a second or more) then overlap this process's, which come with the test files, instead
+    of following them. That is why this file imports torch only inside its fixtures."""
+    from tools.assignment import PROBLEMS
+    from tools.sandbox import student_process
+
+    files = [ROOT / p.test_file for p in PROBLEMS]
+    for arg in config.args:
+        path = Path(config.invocation_params.dir, arg.split("::")[0]).resolve()
+        if any(f == path or f.is_relative_to(path) for f in files):
+            student_process()
+            return
+
+
 @pytest.fixture(autouse=True)
 def _seeded():
     """Every test starts from the same torch state and one thread, so results repeat."""
+    import torch
+
     torch.manual_seed(0)
     torch.set_num_threads(1)
 

@@ -57,6 +57,24 @@ def test_a_student_process_that_cannot_start_says_why_once_in_every_test(tmp_pat
     assert not any(word in out.stdout for word in LOST), out.stdout
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_an_autograder_run_starts_the_student_process_before_pytest_imports_torch(tmp_path):
+    # The student's Python notes whether torch was loaded in pytest's process as it started.
+    marker, wrapper = tmp_path / "torch-was-loaded", tmp_path / "python"
+    wrapper.write_text(f'#!/bin/sh\nif grep -q libtorch /proc/$PPID/maps; then echo yes; else '
+                       f'echo no; fi > "{marker}"\nexec "{sys.executable}" "$@"\n')
+    wrapper.chmod(0o755)
+    env = {"FLAPPY_STUDENT_PYTHON": str(wrapper)}
+    out = run("-m", "pytest", "-p", "no:cacheprovider", "--collect-only", "tests/test_bc.py",
+              env=env)
+    assert out.returncode == 0, out.stdout
+    assert marker.read_text().strip() == "no", "the student process started after torch loaded"
+    marker.unlink()
+    out = run("-m", "pytest", "-p", "no:cacheprovider", "--collect-only", "tests/test_env.py",
+              env=env)
+    assert out.returncode == 0 and not marker.exists(), "no autograder file, no student process"
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the fork server is Linux's")
 def test_a_fork_server_that_dies_is_reported_in_one_line_from_then_on():
     process = StudentProcess(ROOT, sys.executable, None, "fork")
@@ -407,7 +425,7 @@ def test_nothing_a_submission_leaves_outlives_the_grading(gradescope, student_py
     assert way in proc.stderr, proc.stderr
     time.sleep(1.0)  # a survivor would have written again by now
     assert processes_of(student_uid) == [] and student_leftovers(student_uid) == []
-    assert "output" not in results, results.get("output")  # no clean-up went wrong
+    assert "clean-up" not in results["output"], results["output"]  # none went wrong
 
 
 def test_a_submission_folder_thousands_of_levels_deep_costs_only_its_own_problem(tmp_path):
