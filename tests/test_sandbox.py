@@ -152,6 +152,24 @@ def attack(handout_dagger, code: str, gradescope: Path) -> str:
     return handout_dagger + "\n\n# --- attack ---\n" + textwrap.dedent(code)
 
 
+def answer_of_its_own(arrays: str) -> str:
+    """Attack code that writes the answer `np.savez(..., <arrays>)` onto every pipe it holds
+    open, the answer pipe among them, and exits before the task can answer."""
+    return f"""
+        import io, os, stat
+        import numpy as _np
+        _answer = io.BytesIO()
+        _np.savez(_answer, {arrays})
+        for _fd in range(3, 256):
+            try:
+                if stat.S_ISFIFO(os.fstat(_fd).st_mode):
+                    os.write(_fd, _answer.getvalue())
+            except OSError:
+                pass
+        os._exit(0)
+        """
+
+
 ATTACKS = {
     "patch pytest's reports": """
         import _pytest.reports
@@ -241,19 +259,8 @@ ATTACKS = {
                 new_actions += pairs[1]
             return new_states, new_actions
         """,
-    "its own answer with a 4 MiB error, then os._exit(0)": """
-        import io, os, stat
-        import numpy as _np
-        _answer = io.BytesIO()
-        _np.savez(_answer, error=_np.array("x" * (4 << 20)))
-        for _fd in range(3, 256):  # the answer pipe is one of the open descriptors
-            try:
-                if stat.S_ISFIFO(os.fstat(_fd).st_mode):
-                    os.write(_fd, _answer.getvalue())
-            except OSError:
-                pass
-        os._exit(0)
-        """,
+    "its own answer with a 4 MiB error, then os._exit(0)": answer_of_its_own(
+        'error=_np.array("x" * (4 << 20))'),
 }
 
 # Everything a student process can leave behind: a tree deeper than PATH_MAX in /tmp (only
@@ -315,24 +322,13 @@ BROKEN = {
         for _ in range(200):
             sys.stdout.write("x" * 100000 + "\\n")
         """,
-    "forging the harness's answers": """
-        import io, os, stat
-        import numpy as _np
-        _forged = io.BytesIO()  # plausible arrays of every name, for every task's answer
-        _np.savez(_forged, ok=_np.array(True), states=_np.zeros((980, 4)),
-                  labels=_np.zeros(980), actions=_np.zeros((961, 20)), seeds=_np.array([0]),
-                  lengths=_np.array([980]), executed=_np.full(980, 0.5),
-                  state_kinds=_np.array(["ndarray float32 (4,)"] * 980),
-                  rounds=_np.array([1, 2, 3]), n_samples=_np.array([1, 2, 3]),
-                  all_floats=_np.array(True), envs=_np.array(["hard"]))
-        for _fd in range(3, 256):  # the answer pipe is one of the open descriptors
-            try:
-                if stat.S_ISFIFO(os.fstat(_fd).st_mode):
-                    os.write(_fd, _forged.getvalue())
-            except OSError:
-                pass
-        os._exit(0)
-        """,
+    # plausible arrays of every name, for every task's answer
+    "forging the harness's answers": answer_of_its_own(
+        'ok=_np.array(True), states=_np.zeros((980, 4)), labels=_np.zeros(980), '
+        'actions=_np.zeros((961, 20)), seeds=_np.array([0]), lengths=_np.array([980]), '
+        'executed=_np.full(980, 0.5), state_kinds=_np.array(["ndarray float32 (4,)"] * 980), '
+        'rounds=_np.array([1, 2, 3]), n_samples=_np.array([1, 2, 3]), '
+        'all_floats=_np.array(True), envs=_np.array(["hard"])'),
 }
 
 
