@@ -11,8 +11,8 @@ command, installs the pins. On Linux that gives Python 3.12 and 3.13 PyPI's CUDA
 torch (about 5 GB per venv, downloaded once), and 3.11 the CPU build this machine keeps on
 disk. Then, in the repository, with that venv's Python, it runs `python -m pytest` (or only
 the three autograder files) and `python -m tools.grade`, and prints per version the torch
-build, pytest's count of passed and failed tests and the grade's total, with wall times in seconds and in units
-(benchmarks/bench_units.py, measured here at the start).
+build, pytest's count of passed and failed tests and the grade's total, with wall times in
+seconds and in units (benchmarks/bench_units.py, measured here at the start).
 
 As root the suite also runs the grader's attack tests; their student side runs on the
 Python that tests/gradescope.py builds from the operating system's python3 (an unprivileged
@@ -33,6 +33,8 @@ from benchmarks.bench_units import unit_seconds
 ROOT = Path(__file__).resolve().parent.parent
 VERSIONS = ("3.11", "3.12", "3.13")
 AUTOGRADER_FILES = ("tests/test_bc.py", "tests/test_flow.py", "tests/test_dagger.py")
+PYTEST_COUNT = r"\d+ (passed|failed) in "  # pytest's last line but the score table after it
+GRADE_TOTAL = r"^total "
 
 
 def pyenv_pythons(wanted: list[str]) -> dict[str, Path]:
@@ -67,10 +69,10 @@ def timed(command: list[str]) -> tuple[subprocess.CompletedProcess, float]:
     return out, time.perf_counter() - start
 
 
-def outcome(text: str) -> str:
-    """pytest's count line ("312 passed in 401.2s"), or the grader's total line."""
-    lines = [line.strip("= ") for line in text.splitlines()
-             if re.search(r"\d+ (passed|failed)|^total ", line)]
+def outcome(text: str, pattern: str) -> str:
+    """The last line of `text` that matches `pattern`: pytest's count line ("312 passed in
+    401.2s"; the score table follows it) or the grader's total line."""
+    lines = [line.strip("= ") for line in text.splitlines() if re.search(pattern, line)]
     return lines[-1] if lines else "(no outcome printed)"
 
 
@@ -93,10 +95,11 @@ def main() -> None:
                                capture_output=True, text=True).stdout.strip()
         suite, suite_s = timed([venv_python, "-m", "pytest", "-p", "no:cacheprovider", *tests])
         grade, grade_s = timed([venv_python, "-m", "tools.grade"])
+        ran = " ".join(tests) or "(the whole suite)"
         print(f"Python {version}, torch {torch}:\n"
-              f"  pytest {' '.join(tests) or '(the whole suite)'}: {outcome(suite.stdout)} "
+              f"  pytest {ran}: {outcome(suite.stdout, PYTEST_COUNT)} "
               f"(exit {suite.returncode}; {suite_s:.0f} s = {suite_s / unit:.1f} units)\n"
-              f"  tools.grade: {outcome(grade.stdout)} "
+              f"  tools.grade: {outcome(grade.stdout, GRADE_TOTAL)} "
               f"(exit {grade.returncode}; {grade_s:.0f} s = {grade_s / unit:.1f} units)",
               flush=True)
         if suite.returncode != 0:

@@ -16,3 +16,5 @@ provided/ itself is the base the student files build on (no student file importe
 provided/runs/ runs the student files: methods, ablations, results, figures
 provided/grading/ is the autograder's student side: runs your function, returns its data
 """
+
+STUDENT_MODULES = ("bc", "flow", "dagger")  # the files with blanks, bc.py, flow.py, dagger.py

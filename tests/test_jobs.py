@@ -1,6 +1,8 @@
 """What one command runs and how it stops (provided/runs/jobs.py)."""
 
 import dataclasses
+import subprocess
+import sys
 from pathlib import Path
 
 import torch
@@ -9,6 +11,9 @@ import bc
 from provided.runs import jobs
 from provided.runs.checkpoints import CheckpointError
 from provided.settings import settings_for
+from tools.assignment import copy_project
+
+from conftest import TINY as TINY_ARGS
 
 TINY = {"demo_episodes": 2, "steps": 5, "eval_episodes": 2}
 
@@ -41,6 +46,20 @@ def test_an_unfilled_blank_is_one_line_after_the_progress_bar_is_cleared(tmp_pat
     before, _, after = err.partition("error: not implemented yet: bc_loss: ")
     assert after and "\n" not in after.strip(), err
     assert before == "" or before.endswith("\r"), f"the bar was not cleared: {before!r}"
+
+
+def test_a_blank_raised_in_a_pool_worker_names_its_own_file(tmp_path):
+    # The worker's traceback comes back to the parent only as text: its frames are gone.
+    copy_project(tmp_path)
+    with open(tmp_path / "bc.py", "a") as f:
+        f.write("\n\ndef bc_loss(policy, states, action_chunks):\n"
+                "    raise NotImplementedError('bc_loss: return the mean squared error')\n")
+    out = subprocess.run([sys.executable, "main.py", "--method", "bc_reg", "--env", "easy",
+                          "--seeds", "0", "1", "--workers", "2", *TINY_ARGS], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 1 and "Traceback" not in out.stderr, out.stderr
+    assert out.stderr.endswith(" (bc.py); python -m pytest tests/test_bc.py checks it\n"), (
+        out.stderr)
 
 
 def test_ctrl_c_says_what_the_results_file_keeps(tmp_path, capsys, monkeypatch):

@@ -1,5 +1,6 @@
 """The house in its layers (../shared/DESIGN.md): no import runs from a lower layer to a
 higher one, env/ and expert.py need no torch, and every provided module has a test file."""
+# STAFF ONLY: tools.make_handout leaves this file out of the student handout.
 
 import ast
 from pathlib import Path
@@ -44,7 +45,10 @@ def imported(path: Path) -> set[str]:
 
 
 def project_files() -> list[Path]:
-    return [p for p in ROOT.rglob("*.py") if not {".git", "results"} & set(p.parts)]
+    """The Python files of every layer's modules and folders (never a venv in the checkout)."""
+    tops = {name.split(".")[0] for names in LAYERS for name in names}
+    return sorted(path for top in tops
+                  for path in [*ROOT.glob(f"{top}.py"), *ROOT.glob(f"{top}/**/*.py")])
 
 
 def test_no_import_runs_from_a_lower_layer_to_a_higher_one():

@@ -39,6 +39,8 @@ def test_apply_sets_each_limit_and_skips_the_ones_the_platform_refuses():
     assert printed.splitlines() == ["['RLIMIT_DATA', 'RLIMIT_NOPE']", "(0, 0)"]
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"),
+                    reason="macOS refuses the memory limit, so nothing stops a hog there")
 def test_the_memory_limit_counts_private_memory_not_mapped_libraries():
     # The CUDA build of torch maps 3.2 GB of libraries but writes to 0.78 GB of them: under
     # this limit torch imports, and a hog stops.

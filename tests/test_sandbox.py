@@ -57,6 +57,17 @@ def test_a_student_process_that_cannot_start_says_why_once_in_every_test(tmp_pat
     assert not any(word in out.stdout for word in LOST), out.stdout
 
 
+@pytest.mark.parametrize("mode", ["fork", "spawn"])
+def test_a_student_python_that_does_not_exist_is_named_in_every_test(tmp_path, mode):
+    missing = tmp_path / "no-such-python"
+    out = run("-m", "pytest", "-p", "no:cacheprovider", "tests/test_bc.py", env={
+        "FLAPPY_STUDENT_PYTHON": str(missing), "FLAPPY_SANDBOX": mode})
+    assert out.returncode == 1, out.stdout
+    line = f"the student process could not start: {missing}: No such file or directory"
+    assert out.stdout.split("short test summary info")[0].count(line) == 3, out.stdout
+    assert not any(word in out.stdout for word in (*LOST, "INTERNALERROR")), out.stdout
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_an_autograder_run_starts_the_student_process_before_pytest_imports_torch(tmp_path):
     # The student's Python notes whether torch was loaded in pytest's process as it started.
@@ -90,6 +101,8 @@ def test_a_fork_server_that_dies_is_reported_in_one_line_from_then_on():
         process.close()
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"),
+                    reason="macOS refuses the memory limit, so nothing stops a hog there")
 def test_the_memory_limit_stops_a_hog_and_leaves_room_for_torch(tmp_path):
     copy_project(tmp_path)
     (tmp_path / "bc.py").write_text("_hog = []\nwhile True:\n    _hog.append(bytearray(1 << 26))\n")

@@ -210,20 +210,31 @@ class StudentProcess:
             # after a task spares the server, and no student process can touch it.
             ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
             user = [f"{self.user.pw_uid}:{self.user.pw_gid}"] if self.user is not None else []
-            self.server = self._start([str(theirs.fileno()), *user], pass_fds=[theirs.fileno()],
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-            theirs.close()
-            self.sock = ours
+            try:
+                self.server = self._start([str(theirs.fileno()), *user],
+                                          pass_fds=[theirs.fileno()],
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                self.sock = ours
+            except StudentStartError:  # every call says why (self.broken)
+                ours.close()
+            finally:
+                theirs.close()
 
     def _start(self, argv: list[str], as_user: bool = False, **kwargs) -> subprocess.Popen:
         """The fork server, or (as_user) a one-task interpreter that runs as the user."""
         def prepare() -> None:  # in the new process, before it runs Python
             self._set_limits(as_user)
 
-        return subprocess.Popen(
-            [self.python, "-B", "-E", "-s", "-m", "provided.grading.server", *argv],
-            cwd=self.tree, env=self.environment, stdin=subprocess.DEVNULL,
-            start_new_session=POSIX, preexec_fn=prepare if POSIX else None, **kwargs)
+        try:
+            return subprocess.Popen(
+                [self.python, "-B", "-E", "-s", "-m", "provided.grading.server", *argv],
+                cwd=self.tree, env=self.environment, stdin=subprocess.DEVNULL,
+                start_new_session=POSIX, preexec_fn=prepare if POSIX else None, **kwargs)
+        except (OSError, subprocess.SubprocessError) as err:  # no such Python, say
+            why = f"{err.filename}: {err.strerror}" if getattr(err, "strerror", None) else err
+            self.broken = StudentStartError(f"the student process could not start: "
+                                            f"{quoted(str(why))}")
+            raise self.broken from None
 
     def _set_limits(self, as_user: bool) -> None:
         """Its private namespaces, if any (root's to make), what it (and the fork server's

@@ -18,6 +18,7 @@ import env  # noqa: F401  (preloaded for every task; registers the env)
 import expert  # noqa: F401
 import provided.evaluation  # noqa: F401  (preloaded for every task, with what they import)
 import provided.training  # noqa: F401
+from provided import STUDENT_MODULES
 from env.flappy import FlappyBirdEnv
 from provided.chunks import ACTION_CHUNK
 from provided.grading.spies import (LinearPolicy, ScriptedPolicy, SpyEnv, SpyVelocity,
@@ -243,9 +244,6 @@ def euler(seed: int, rows: int, num_steps: int, velocity: float, action_chunk: i
     if device == "cpu":
         result["out"] = torch.as_tensor(out).detach().double().numpy()
     return result
-
-
-STUDENT_MODULES = ("bc", "flow", "dagger")
 
 
 def raised_in(err: BaseException) -> str:

@@ -5,6 +5,7 @@ message for every way it can stop early (Ctrl-C, a blank not filled in, a bad ch
 
 from __future__ import annotations
 
+import re
 import sys
 import traceback
 from dataclasses import dataclass
@@ -12,9 +13,12 @@ from pathlib import Path
 
 import torch
 
+from provided import STUDENT_MODULES
 from provided.runs.checkpoints import CheckpointError
 from provided.runs.health import check_results
 from provided.runs.pool import ResultsRecorder, default_workers, run_seeds
+
+ROOT = Path(__file__).resolve().parent.parent.parent  # where bc.py, flow.py and dagger.py lie
 
 
 @dataclass(frozen=True)
@@ -64,9 +68,10 @@ def run_command(command: Command) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 1
     except NotImplementedError as err:  # a student blank not filled in yet
-        blank_file = Path(traceback.extract_tb(err.__traceback__)[-1].filename)
-        print(f"error: not implemented yet: {str(err).rstrip('.')} ({blank_file.name}); "
-              f"python -m pytest tests/test_{blank_file.stem}.py checks it", file=sys.stderr)
+        module = _raised_in(err)
+        where = (f" ({module}.py); python -m pytest tests/test_{module}.py checks it"
+                 if module else "")
+        print(f"error: not implemented yet: {str(err).rstrip('.')}{where}", file=sys.stderr)
         return 1
     if command.ablations:
         from provided.runs.plots import plot_ablations  # lazy: matplotlib is only needed here
@@ -97,6 +102,18 @@ def _run_job(command: Command, method: str, settings: dict, recorder: ResultsRec
                          command.pipe_speed, command.results_dir, train,
                          progress=command.progress)
     print(f"wrote {gif}")
+
+
+def _raised_in(err: BaseException) -> str | None:
+    """The student module ("bc") of the innermost frame in a student file that `err` passed
+    through, or None. A pool worker's traceback reaches this process only as the text of
+    the error's cause (multiprocessing's RemoteTraceback), so that text is read too."""
+    files = [frame.filename for frame in traceback.extract_tb(err.__traceback__)]
+    if err.__cause__ is not None:
+        files += re.findall(r'File "([^"]+)", line', str(err.__cause__))
+    student_files = {(ROOT / f"{module}.py").resolve(): module for module in STUDENT_MODULES}
+    found = [student_files[Path(f).resolve()] for f in files if Path(f).resolve() in student_files]
+    return found[-1] if found else None
 
 
 def _interrupted(recorder: ResultsRecorder) -> str:
