@@ -33,7 +33,8 @@ def test_seed_ranges_name_every_range_a_run_uses():
 
 
 def test_seed_everything_repeats_torch_and_sets_the_thread_count():
-    seed_everything(3)
+    seed_everything(3, num_threads=2)  # not the count conftest sets for every test
     first = torch.rand(3)
-    seed_everything(3, num_threads=DEFAULT_THREADS)
+    assert torch.get_num_threads() == 2
+    seed_everything(3)
     assert torch.equal(first, torch.rand(3)) and torch.get_num_threads() == DEFAULT_THREADS

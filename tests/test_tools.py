@@ -22,7 +22,8 @@ from conftest import TINY
 from tools.assignment import PROBLEMS, ROOT, STAFF_ONLY, project_files
 from tools.build_autograder import BundleError, build_autograder, pinned_requirements
 from tools.grade import list_tests
-from tools.make_handout import BEGIN, END, HandoutError, placeholder, solution_regions
+from tools.make_handout import (BEGIN, END, HandoutError, Region, placeholder,
+                                solution_regions)
 from tools.mutation_check import MUTANTS
 
 from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
@@ -122,6 +123,16 @@ def test_every_student_file_has_a_blank_whose_hint_is_its_docstrings_to_do():
             next(n for n in STUDENT_FILES if region in solution_regions(reference(n), n)))
         message = " ".join(part.strip().strip('"()') for part in placeholder(region)[1:])
         assert " ".join(message.split()).endswith(" ".join(words)), (message, region.hint)
+
+
+@pytest.mark.parametrize("hint", ['return "ok" or a \\ path', " ".join(['a "quoted" word'] * 12)])
+def test_a_hint_with_quotes_or_backslashes_is_valid_python_that_says_it(hint):
+    lines = placeholder(Region("f", 0, 1, "    ", hint))
+    namespace = {}
+    exec("def f():\n" + "\n".join(lines) + "\n", namespace)
+    with pytest.raises(NotImplementedError) as err:
+        namespace["f"]()
+    assert str(err.value) == f"f: {hint}"
 
 
 def test_a_blank_in_a_function_without_a_to_do_paragraph_is_an_error():

@@ -378,11 +378,11 @@ def remove_hidden_message_queues(uid: int) -> list[str]:
 
 def clean_up(uid: int, gid: int) -> list[str]:
     """Delete everything user `uid` (group `gid`) left, once all its processes are dead:
-    files and folders in the places it can write to and its home, SysV IPC objects, POSIX
-    message queues. Never raises: what goes wrong becomes a note for the results."""
+    files and folders in the places it can write to, SysV IPC objects, POSIX message
+    queues. Its home, among the grader's folders, goes with them (tools.grade removes the
+    problem's folder). Never raises: what goes wrong becomes a note for the results."""
     notes = []
-    # The student's home lies among the grader's folders: its own, however deep, goes too.
-    places = [*writable_places(uid, gid), *([str(work_base())] if work_base() else [])]
+    places = writable_places(uid, gid)
     steps = (lambda: sweep(uid, places), lambda: remove_ipc(uid),
              lambda: remove_hidden_message_queues(uid))
     for step in steps:

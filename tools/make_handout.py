@@ -144,12 +144,14 @@ def solution_regions(text: str, filename: str) -> list[Region]:
 
 def placeholder(region: Region) -> list[str]:
     """The lines that replace `region` in the handout."""
-    message = f"{region.function}: {region.hint}"
+    # Inside "..." in the handout: a docstring's quote or backslash must stay text.
+    message = f"{region.function}: {region.hint}".replace("\\", "\\\\").replace('"', '\\"')
     lines = [region.indent + PLACEHOLDER]
     one_line = f'{region.indent}raise NotImplementedError("{message}")'
     if len(one_line) <= MAX_LINE:
         return lines + [one_line]
-    parts = textwrap.wrap(message, MAX_LINE - len(region.indent) - 8)
+    parts = textwrap.wrap(message, MAX_LINE - len(region.indent) - 8,
+                          break_long_words=False)  # never between \ and what it escapes
     lines.append(f"{region.indent}raise NotImplementedError(")
     for k, part in enumerate(parts):
         last = k == len(parts) - 1

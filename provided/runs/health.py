@@ -4,15 +4,15 @@ turns them off), from what the run just wrote: its results file and, for DAgger,
 it aggregated (results/checkpoints/<run>_<env>_seed<k>_data.npz).
 
 Two kinds of check:
-- figures against what a method reaches with its default settings (EXPECTED, measured in
-  benchmarks/README.md). With other settings those figures do not apply, and the checks
+- figures against what a method reaches with its default settings (EXPECTED, the
+  README's table, measured by benchmarks/bench_bands.py). With other settings those figures do not apply, and the checks
   say so rather than calling a weak run broken.
 - facts that hold with any settings: every DAgger round adds pairs, and the
   DeterministicExpert's labels at a double-gap pipe, once it has committed, head for the
   upper gap.
 
 A line that starts with "likely bug:" names the blank to look at. A healthy run never
-gets one (tests/test_health.py checks the measured runs of benchmarks/README.md).
+gets one (tests/test_health.py checks runs measured by the benchmarks).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from provided.settings import DAGGER_VARIANTS, defaults
 # (method, env): (lowest, highest) mean episode length with the default settings; None is
 # no bound. DAgger's band is its final round's, and round 1 is BC on its demonstrations.
 EXPECTED = {("bc_reg", "easy"): (950, None), ("bc_reg", "hard"): (150, 450),
-            ("bc_flow", "hard"): (700, None), ("dagger", "hard"): (980, None)}
+            ("bc_flow", "hard"): (950, None), ("dagger", "hard"): (980, None)}
 DAGGER_ROUND_1 = (150, 450)  # hard mode: BC on 20 demonstrations, averaging into the wall
 STUCK_BELOW = 500            # a final DAgger round under this: the data is still multimodal
 COMMIT_DIST = GapTrackingExpert().commit_dist
