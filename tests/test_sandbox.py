@@ -68,6 +68,15 @@ def test_a_student_python_that_does_not_exist_is_named_in_every_test(tmp_path, m
     assert not any(word in out.stdout for word in (*LOST, "INTERNALERROR")), out.stdout
 
 
+def test_an_unknown_sandbox_mode_is_named_in_every_test():
+    out = run("-m", "pytest", "-p", "no:cacheprovider", "tests/test_bc.py",
+              env={"FLAPPY_SANDBOX": "forkserver"})
+    assert out.returncode == 1, out.stdout
+    line = "the student process could not start: FLAPPY_SANDBOX=forkserver is not one of "
+    assert out.stdout.split("short test summary info")[0].count(line) == 3, out.stdout
+    assert not any(word in out.stdout for word in (*LOST, "INTERNALERROR")), out.stdout
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_an_autograder_run_starts_the_student_process_before_pytest_imports_torch(tmp_path):
     # The student's Python notes whether torch was loaded in pytest's process as it started.

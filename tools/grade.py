@@ -441,6 +441,8 @@ def main(argv=None) -> int:
     if args.student_user is not None:
         if not POSIX or os.geteuid() != 0:
             parser.error("--student-user: only root can run code as another user")
+        if not sys.platform.startswith("linux"):  # its processes and files are found in /proc
+            parser.error("--student-user: the clean-up after another user works on Linux only")
         try:
             pwd.getpwnam(args.student_user)
         except KeyError:

@@ -25,7 +25,7 @@ Settings (environment variables of the trusted process):
     FLAPPY_STUDENT_TREE    the folder the student code runs in (default: this project)
     FLAPPY_STUDENT_PYTHON  the interpreter for it (default: this one)
     FLAPPY_STUDENT_USER    the user to run it as; root only (default: none)
-    FLAPPY_SANDBOX         "fork" (default on Linux) or "spawn" (default elsewhere)
+    FLAPPY_SANDBOX         "fork" (Linux only; its default) or "spawn" (default elsewhere)
     FLAPPY_CALL_TIMEOUT    seconds one task may run (default: 10)
     FLAPPY_WORK_DIR        where its folders go (tools.grade sets it per problem)
 """
@@ -203,7 +203,12 @@ class StudentProcess:
         self.server = self.sock = None
         self.ready = False  # the fork server has said READY
         self.replies = b""
-        if mode == "fork":
+        modes = ("fork", "spawn") if sys.platform.startswith("linux") else ("spawn",)
+        if mode not in modes:
+            self.broken = StudentStartError(f"the student process could not start: "
+                                            f"FLAPPY_SANDBOX={quoted(mode)} is not one of "
+                                            f"{', '.join(modes)} (the ways it runs here)")
+        elif mode == "fork":
             # The server runs no student code: it only imports torch and the provided code,
             # then forks. Under a dedicated user it stays root and each child becomes the
             # user before it reads its task, so that killing all of the user's processes
