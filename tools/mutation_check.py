@@ -170,8 +170,10 @@ def blank_of(text: str, file_name: str, old: str) -> str:
 
 
 def names(message: str, blank: str) -> bool:
-    """Whether a failure message names the blank: "DeterministicExpert.act", "rollout_episode"."""
-    return blank in message
+    """Whether a failure message is about the blank: it starts with its name and a colon
+    ("rollout_episode: ..."), as tests/checks.py words every message; a message about
+    another blank that only mentions this one does not count."""
+    return message.startswith(f"{blank}:")
 
 
 def apply_each(tree: Path, changes: list):
