@@ -3,10 +3,12 @@ student code runs, and the one-task form writes it ahead of its answer."""
 
 import io
 import json
+import socket
 import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from provided.grading.protocol import READY
 from tools.assignment import ROOT
@@ -22,3 +24,19 @@ def test_a_one_task_interpreter_writes_ready_then_its_answer(tmp_path):
     assert data.startswith(READY)
     with np.load(io.BytesIO(data[len(READY):]), allow_pickle=False) as npz:
         assert bool(npz["ok"])
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the fork server is Linux's")
+def test_the_fork_server_says_ready_on_its_socket():
+    ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+    server = subprocess.Popen([sys.executable, "-m", "provided.grading.server",
+                               str(theirs.fileno())], cwd=ROOT, pass_fds=[theirs.fileno()],
+                              stderr=subprocess.PIPE)
+    theirs.close()
+    try:
+        ours.settimeout(60)
+        assert ours.makefile("rb").readline() == READY
+    finally:
+        ours.close()
+        server.kill()
+        server.wait()
