@@ -93,9 +93,6 @@ class StudentStartError(StudentError):
     to blame (a missing torch, a wrong FLAPPY_STUDENT_PYTHON)."""
 
 
-STUDENT_TEXT_CHARS = 2000  # the most of a student's own words that any one message quotes
-
-
 def printable(text: str) -> str:
     """`text` with lone surrogates and control characters (ESC, NUL, a right-to-left
     override) written as escapes, so that no terminal, JSON encoder or page acts on them."""
@@ -103,7 +100,7 @@ def printable(text: str) -> str:
     return "".join(c if c.isprintable() or c in "\n\t" else repr(c)[1:-1] for c in text)
 
 
-def quoted(text: str, limit: int = STUDENT_TEXT_CHARS) -> str:
+def quoted(text: str, limit: int = protocol.STUDENT_TEXT_CHARS) -> str:
     """Student text as a message may quote it: cut to `limit` characters with a note, so
     that no answer can make the results large, and printable."""
     if len(text) <= limit:
@@ -295,10 +292,11 @@ class StudentProcess:
                                "answer", task)
         for name, value in answer.items():  # the student's text, before any test quotes it
             if value.dtype.kind in "US":
-                answer[name] = np.array([quoted(str(x), 200) for x in value.ravel()],
+                answer[name] = np.array([quoted(str(x), protocol.STUDENT_NAME_CHARS)
+                                         for x in value.ravel()],
                                         dtype=str).reshape(value.shape)
         if "error" in answer:  # the student's words: cut and made printable before they go on
-            where = quoted(str(answer.get("raised_in", "")))[:200]
+            where = quoted(str(answer.get("raised_in", "")), protocol.STUDENT_NAME_CHARS)
             raise StudentError(f"the student code raised {quoted(str(answer['error']))}"
                                + (f" (in {where})" if where else ""), task, where)
         return answer

@@ -14,6 +14,11 @@ from __future__ import annotations
 MEMORY_LIMIT_BYTES = 3 << 30
 PROCESS_LIMIT = 64           # processes and threads of a dedicated student user
 OUTPUT_LIMIT_BYTES = 1 << 20  # what one task may print; more gets it killed (SIGXFSZ)
+# The most of the student's own text that crosses over: an error's words (each side cuts
+# them, the trusted side again in case the student side was tampered with), and a name or
+# one string of an answer.
+STUDENT_TEXT_CHARS = 2000
+STUDENT_NAME_CHARS = 200
 # Said once the student process's imports are done, before any student code runs (on the
 # fork server's socket, or first in a one-task interpreter's answer file), so that a process
 # that could not start (no torch there, say) is told apart from student code that exits.

@@ -18,9 +18,10 @@ import env  # noqa: F401  (preloaded for every task; registers the env)
 import expert  # noqa: F401
 import provided.evaluation  # noqa: F401  (preloaded for every task, with what they import)
 import provided.training  # noqa: F401
-from provided import STUDENT_MODULES
 from env.flappy import FlappyBirdEnv
+from provided import STUDENT_MODULES
 from provided.chunks import ACTION_CHUNK
+from provided.grading import protocol
 from provided.grading.spies import (LinearPolicy, ScriptedPolicy, SpyEnv, SpyVelocity,
                                     log_arrays, new_log, spy_env_factory, stand_in_loss,
                                     tensor)
@@ -265,8 +266,8 @@ def answer(request: dict) -> bytes:
         data = TASKS[request["task"]](**request["args"])
     except BaseException as err:  # everything the student's code raises goes home as words
         lines = traceback.format_exception_only(type(err), err)
-        data = {"error": np.array("".join(lines).strip()[-2000:]),
-                "raised_in": np.array(raised_in(err)[:200])}
+        data = {"error": np.array("".join(lines).strip()[-protocol.STUDENT_TEXT_CHARS:]),
+                "raised_in": np.array(raised_in(err)[:protocol.STUDENT_NAME_CHARS])}
     buffer = io.BytesIO()
     np.savez(buffer, **data)
     return buffer.getvalue()
