@@ -233,9 +233,11 @@ class StudentProcess:
                 cwd=self.tree, env=self.environment, stdin=subprocess.DEVNULL,
                 start_new_session=POSIX, preexec_fn=prepare if POSIX else None, **kwargs)
         except (OSError, subprocess.SubprocessError) as err:  # no such Python, say
-            why = f"{err.filename}: {err.strerror}" if getattr(err, "strerror", None) else err
+            why = str(err)
+            if isinstance(err, OSError) and err.strerror:
+                why = f"{err.filename}: {err.strerror}" if err.filename else err.strerror
             self.broken = StudentStartError(f"the student process could not start: "
-                                            f"{quoted(str(why))}")
+                                            f"{quoted(why)}")
             raise self.broken from None
 
     def _set_limits(self, as_user: bool) -> None:

@@ -5,8 +5,8 @@ it aggregated (results/checkpoints/<run>_<env>_seed<k>_data.npz).
 
 Two kinds of check:
 - figures against what a method reaches with its default settings (EXPECTED, the
-  README's table, measured by benchmarks/bench_bands.py). With other settings those figures do not apply, and the checks
-  say so rather than calling a weak run broken.
+  README's table, measured by benchmarks/bench_bands.py). With other settings those
+  figures do not apply, and the checks say so rather than calling a weak run broken.
 - facts that hold with any settings: every DAgger round adds pairs, and the
   DeterministicExpert's labels at a double-gap pipe, once it has committed, head for the
   upper gap.
