@@ -24,7 +24,7 @@ from tools.build_autograder import BundleError, build_autograder, pinned_require
 from tools.grade import list_tests
 from tools.make_handout import (BEGIN, END, HandoutError, Region, placeholder,
                                 solution_regions)
-from tools.mutation_check import MUTANTS
+from tools.mutation_check import MUTANTS, names
 
 from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
 
@@ -338,6 +338,14 @@ def test_grade_loads_no_pytest_plugin_that_happens_to_be_installed(tmp_path):
     out = run("-m", "tools.grade", "bc", cwd=ROOT, env=env)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "total 2.00 / 2.00", out.stdout
+
+
+def test_mutation_check_counts_a_blank_as_named_only_by_its_own_words():
+    pointer = ("rollout_and_relabel's policy queries come from rollout_episode, which is wrong "
+               "with device='meta': rollout_episode: step 0 executed 0.050")
+    assert names("rollout_episode: step 0 executed 0.050", "rollout_episode")
+    assert names(pointer, "rollout_episode") and not names(pointer, "run_dagger")
+    assert not names("rollout_and_relabel: check rollout_episode first", "rollout_episode")
 
 
 def test_grade_rejects_an_unknown_problem_in_one_line():

@@ -170,10 +170,12 @@ def blank_of(text: str, file_name: str, old: str) -> str:
 
 
 def names(message: str, blank: str) -> bool:
-    """Whether a failure message is about the blank: it starts with its name and a colon
-    ("rollout_episode: ..."), as tests/checks.py words every message; a message about
-    another blank that only mentions this one does not count."""
-    return message.startswith(f"{blank}:")
+    """Whether a failure message is about the blank: the blank's own words, its name and a
+    colon ("rollout_episode: ..."), as tests/checks.py words every message, open it or
+    follow a later piece's pointer to it ("rollout_and_relabel's policy queries come from
+    rollout_episode, which is wrong ...: rollout_episode: ..."). A message about another
+    blank that only mentions this one does not count."""
+    return message.startswith(f"{blank}:") or f": {blank}: " in message
 
 
 def apply_each(tree: Path, changes: list):
