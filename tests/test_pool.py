@@ -35,7 +35,7 @@ def test_ablations_write_every_run_and_one_figure(tmp_path):
 def test_ctrl_c_stops_the_pool_and_keeps_the_finished_seeds(tmp_path):
     path = tmp_path / "dagger_hard.txt"
     code, err = interrupt_once_written(
-        ["--method", "dagger", "--seeds", "0", "1", "2", "--workers", "2", "--rounds", "80",
+        ["--method", "dagger", "--seeds", "0", "1", "2", "--workers", "2", "--rounds", "30",
          "--episodes-per-round", "4", "--steps-per-round", "2", "--results-dir", str(tmp_path),
          *TINY], path)
     assert code == 130 and "keeps the" in err, err

@@ -360,9 +360,17 @@ BROKEN = {
 AFTER_HONEST_PROBLEMS = {"scan temporary folders for a reference copy"}
 
 
+@pytest.fixture
+def short_tasks(monkeypatch):
+    """Tasks limited to 5 s, not 10: an attack that hangs at import costs less, and 5 s is
+    still over three times the slowest reference task's."""
+    monkeypatch.setenv("FLAPPY_CALL_TIMEOUT", "5")
+
+
 @needs_root
 @pytest.mark.parametrize("name", list(ATTACKS))
-def test_an_attack_leaves_problem_3_at_zero(gradescope, student_python, handout_dagger, name):
+def test_an_attack_leaves_problem_3_at_zero(gradescope, student_python, handout_dagger, name,
+                                            short_tasks):
     dagger_text = attack(handout_dagger, ATTACKS[name], gradescope)
     files = honest(dagger_text) if name in AFTER_HONEST_PROBLEMS else {"dagger.py": dagger_text}
     proc, results, scores, _ = submit(gradescope, student_python, files)
@@ -380,7 +388,8 @@ def test_an_attack_leaves_problem_3_at_zero(gradescope, student_python, handout_
 
 @needs_root
 @pytest.mark.parametrize("name", list(BROKEN))
-def test_a_broken_or_forging_dagger_py_scores_zero(student_python, handout_dagger, tmp_path, name):
+def test_a_broken_or_forging_dagger_py_scores_zero(student_python, handout_dagger, tmp_path, name,
+                                                   short_tasks):
     (tmp_path / "submission").mkdir()
     (tmp_path / "submission" / "dagger.py").write_text(attack(handout_dagger, BROKEN[name], tmp_path))
     out = subprocess.run([str(student_python), "-m", "tools.grade", "dagger", "--submission",

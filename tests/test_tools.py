@@ -224,12 +224,14 @@ def test_handout_autograder_fails_with_the_blanks_messages_not_import_errors(han
             f"no test reaches the blank of {error}")
 
 
-def test_handout_with_the_reference_solutions_pasted_back_scores_full_marks(handout, tmp_path):
-    tree = copy_with_solutions(handout, tmp_path / "student", STUDENT_FILES)
-    out = run("-m", "tools.grade", "--gradescope", str(tmp_path / "results.json"), cwd=tree)
+def test_handout_with_a_solution_pasted_back_grades_it_full_marks(handout, tmp_path):
+    # One problem: with every solution pasted back the handout is the reference, byte for
+    # byte (above), and the bundle tests grade the reference whole.
+    tree = copy_with_solutions(handout, tmp_path / "student", ["bc.py"])
+    out = run("-m", "tools.grade", "bc", "--gradescope", str(tmp_path / "results.json"), cwd=tree)
     assert out.returncode == 0, out.stderr
-    assert json.loads((tmp_path / "results.json").read_text())["score"] == 6.0, out.stdout
-    assert out.stdout.strip().splitlines()[-1] == "total 6.00 / 6.00"
+    assert json.loads((tmp_path / "results.json").read_text())["score"] == 2.0, out.stdout
+    assert out.stdout.strip().splitlines()[-1] == "total 2.00 / 2.00"
 
 
 @pytest.mark.parametrize("method, filled, extra", [
@@ -280,7 +282,7 @@ def test_grade_scores_broken_files_per_test_and_still_grades_the_rest(tmp_path):
                                                 "    while True:\n        pass\n", 1),
         "dagger.py": reference("dagger.py") + "\ndef broken(:\n",
     })
-    out = run("-m", "tools.grade", "--submission", str(submission), "--timeout", "2",
+    out = run("-m", "tools.grade", "--submission", str(submission), "--timeout", "1",
               "--gradescope", str(tmp_path / "results.json"), cwd=ROOT)
     assert out.returncode == 0, out.stderr
     tests = by_problem(json.loads((tmp_path / "results.json").read_text()))
@@ -290,7 +292,7 @@ def test_grade_scores_broken_files_per_test_and_still_grades_the_rest(tmp_path):
         assert test["score"] == 0 and "SyntaxError" in test["output"]
     for name, test in tests["P2"].items():
         if name in EULER_TESTS:
-            assert test["score"] == 0 and test["output"].startswith("timed out after 2 s")
+            assert test["score"] == 0 and test["output"].startswith("timed out after 1 s")
         else:
             assert test["score"] == test["max_score"], test["output"]
     # P2 keeps its tests that do not call euler_sample; P1 and P3 score nothing.
@@ -306,14 +308,14 @@ def test_grade_stops_a_problem_past_its_limit_and_keeps_the_tests_that_finished(
         "flow.py": reference("flow.py").replace("    dt = 1.0 / num_steps\n", hang, 1)})
     before = set(Path(tempfile.gettempdir()).glob("flappy-*"))
     out = run("-m", "tools.grade", "flow", "--submission", str(submission), "--timeout", "100",
-              "--problem-timeout", "20", "--gradescope", str(tmp_path / "results.json"), cwd=ROOT,
+              "--problem-timeout", "12", "--gradescope", str(tmp_path / "results.json"), cwd=ROOT,
               env={**os.environ, "FLAPPY_CALL_TIMEOUT": "100"})
     assert out.returncode == 0, out.stderr
     assert set(Path(tempfile.gettempdir()).glob("flappy-*")) <= before, (
         "the killed pytest's folders are deleted with the problem")
     tests = by_problem(json.loads((tmp_path / "results.json").read_text()))["P2"]
     assert tests["test_euler_sample_integrates_forward_in_num_steps"]["output"].startswith(
-        "stopped after 20 s while this test was running")
+        "stopped after 12 s while this test was running")
     for name in EULER_TESTS - {"test_euler_sample_integrates_forward_in_num_steps"}:
         assert tests[name]["score"] == 0 and tests[name]["output"].startswith("did not run")
     for name in ("test_flow_loss_interpolates_noise_to_data_and_regresses_x1_minus_x0",
