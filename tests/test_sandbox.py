@@ -41,40 +41,38 @@ def run(*args, env=None, timeout=300):
 
 # ---- the student process on the machines students have ---------------------------------
 
+def assert_said_in_each_test(env: dict, line: str) -> None:
+    """tests/test_bc.py run under `env` fails each of its three tests with `line`, and
+    nothing else: no traceback, no socket error, no pytest internal error."""
+    out = run("-m", "pytest", "-p", "no:cacheprovider", "tests/test_bc.py", env=env)
+    assert out.returncode == 1, out.stdout
+    assert out.stdout.split("short test summary info")[0].count(line) == 3, out.stdout
+    assert not any(word in out.stdout for word in (*LOST, "INTERNALERROR")), out.stdout
+
+
 @pytest.mark.parametrize("mode", ["fork", "spawn"])
 def test_a_student_process_that_cannot_start_says_why_once_in_every_test(tmp_path, mode):
     # A Python without torch, as a student gets who installed it for another interpreter.
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(tmp_path / "venv")],
                    check=True)
-    out = run("-m", "pytest", "-p", "no:cacheprovider", "tests/test_bc.py", env={
-        "FLAPPY_STUDENT_PYTHON": str(tmp_path / "venv" / "bin" / "python"),
-        "FLAPPY_SANDBOX": mode})
-    assert out.returncode == 1, out.stdout
-    line = ("the student process could not start: ModuleNotFoundError: No module named "
-            "'torch'")
-    failures = out.stdout.split("short test summary info")[0]
-    assert failures.count(line) == 3, out.stdout  # once in each of the three tests
-    assert not any(word in out.stdout for word in LOST), out.stdout
+    assert_said_in_each_test(
+        {"FLAPPY_STUDENT_PYTHON": str(tmp_path / "venv" / "bin" / "python"),
+         "FLAPPY_SANDBOX": mode},
+        "the student process could not start: ModuleNotFoundError: No module named 'torch'")
 
 
 @pytest.mark.parametrize("mode", ["fork", "spawn"])
 def test_a_student_python_that_does_not_exist_is_named_in_every_test(tmp_path, mode):
     missing = tmp_path / "no-such-python"
-    out = run("-m", "pytest", "-p", "no:cacheprovider", "tests/test_bc.py", env={
-        "FLAPPY_STUDENT_PYTHON": str(missing), "FLAPPY_SANDBOX": mode})
-    assert out.returncode == 1, out.stdout
-    line = f"the student process could not start: {missing}: No such file or directory"
-    assert out.stdout.split("short test summary info")[0].count(line) == 3, out.stdout
-    assert not any(word in out.stdout for word in (*LOST, "INTERNALERROR")), out.stdout
+    assert_said_in_each_test(
+        {"FLAPPY_STUDENT_PYTHON": str(missing), "FLAPPY_SANDBOX": mode},
+        f"the student process could not start: {missing}: No such file or directory")
 
 
 def test_an_unknown_sandbox_mode_is_named_in_every_test():
-    out = run("-m", "pytest", "-p", "no:cacheprovider", "tests/test_bc.py",
-              env={"FLAPPY_SANDBOX": "forkserver"})
-    assert out.returncode == 1, out.stdout
-    line = "the student process could not start: FLAPPY_SANDBOX=forkserver is not one of "
-    assert out.stdout.split("short test summary info")[0].count(line) == 3, out.stdout
-    assert not any(word in out.stdout for word in (*LOST, "INTERNALERROR")), out.stdout
+    assert_said_in_each_test(
+        {"FLAPPY_SANDBOX": "forkserver"},
+        "the student process could not start: FLAPPY_SANDBOX=forkserver is not one of ")
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
