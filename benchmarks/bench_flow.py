@@ -1,0 +1,186 @@
+"""Where a bc_flow run's time goes: imports, demonstrations, training and evaluation, in units.
+
+    python -m benchmarks.bench_flow                  # one bc_flow hard run, seed 0 (~1 minute)
+    python -m benchmarks.bench_flow --ops            # and torch.profiler's top operators
+    python -m benchmarks.bench_flow --changes        # and what each change of issue #23 bought
+
+The run is `provided.runs.methods.run_method("bc_flow", "hard", 0, ...)` with default
+settings on one torch thread, the way `main.py --method bc_flow --env hard` runs it, split
+into its phases in a fresh child process (so that the imports are counted as a student pays
+them). The unit is benchmarks/bench_units' (2000 Adam steps of the BC MLP on 2 threads),
+measured before and after the child; the smaller is used. With `--ops`, a second child
+profiles 50 training steps and 20 evaluation queries of 100 states with torch.profiler and
+prints the operators that take the most self CPU time. With `--changes`, a third child
+times a training step (batch 256) and a query (20 Euler steps, 100 states) of the U-Net as
+it was before issue #23 (Mish, down_dims (32, 64)), with SiLU, and as it is, interleaved and
+in CPU time (the child is single-threaded, so a neighbour's load does not count), and prices
+each at its step count. Prints the figures; asserts nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def phases() -> dict:
+    """Seconds per phase of one default bc_flow hard run, seed 0, in this (fresh) process."""
+    start = time.perf_counter()
+    import torch
+
+    from expert import collect_expert_data
+    from flow import FlowMatchingPolicy, train_flow
+    from provided.evaluation import evaluate_policy
+    from provided.seeds import demo_seed, eval_seeds, seed_everything
+    from provided.settings import settings_for
+    seconds = {"imports": time.perf_counter() - start}
+
+    settings = settings_for("bc_flow", {}, "hard")
+    seed_everything(0)
+    clock = time.perf_counter()
+    states, actions = collect_expert_data("hard", settings["demo_episodes"], demo_seed(0))
+    seconds["demonstrations"] = time.perf_counter() - clock
+    clock = time.perf_counter()
+    policy = FlowMatchingPolicy()
+    train_flow(policy, states, actions, steps=settings["steps"],
+               batch_size=settings["batch_size"], lr=settings["lr"], seed=0)
+    seconds["training"] = time.perf_counter() - clock
+
+    queries = []
+    predict = policy.predict
+
+    def counted(batch_states):
+        queries.append(len(batch_states))
+        return predict(batch_states)
+
+    policy.predict = counted
+    clock = time.perf_counter()
+    result = evaluate_policy(policy, "hard", eval_seeds(0, settings["eval_episodes"]))
+    seconds["evaluation"] = time.perf_counter() - clock
+    return {"seconds": seconds, "mean": result["mean"], "steps": settings["steps"],
+            "queries": len(queries), "queried_states": sum(queries),
+            "parameters": sum(p.numel() for p in policy.parameters())}
+
+
+def ops() -> None:
+    """torch.profiler's table of 50 training steps and of 20 evaluation queries."""
+    import torch
+    from torch.profiler import ProfilerActivity, profile
+
+    from flow import FlowMatchingPolicy, train_flow
+
+    torch.manual_seed(0)
+    torch.set_num_threads(1)
+    policy = FlowMatchingPolicy()
+    states, actions = torch.rand(20_000, 4).numpy(), torch.rand(20_000, 20).numpy()
+    train_flow(policy, states, actions, steps=5)  # warm up
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        train_flow(policy, states, actions, steps=50)
+    print("training, 50 steps at batch 256:")
+    print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=15))
+    query = torch.rand(100, 4)
+    policy.predict(query)
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(20):
+            policy.predict(query)
+    print("evaluation, 20 queries of 100 states:")
+    print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=15))
+
+
+def with_mish(model):
+    """`model` with every SiLU replaced by Mish, the activation of the U-Net before #23."""
+    import torch
+
+    for name, child in model.named_children():
+        if isinstance(child, torch.nn.SiLU):
+            setattr(model, name, torch.nn.Mish())
+        else:
+            with_mish(child)
+    return model
+
+
+def changes() -> None:
+    """CPU milliseconds per training step and per query of the U-Net before and after #23."""
+    import torch
+
+    from flow import FlowMatchingPolicy, flow_matching_loss
+    from provided.settings import FLOW
+
+    torch.set_num_threads(1)
+    variants = {"before (Mish, (32, 64))": lambda: with_mish(FlowMatchingPolicy(down_dims=(32, 64))),
+                "SiLU, (32, 64)": lambda: FlowMatchingPolicy(down_dims=(32, 64)),
+                "SiLU, (16, 32) (now)": FlowMatchingPolicy}
+    states, actions = torch.rand(256, 4), torch.rand(256, 20)
+    step_ms, query_ms = {}, {}
+    for _ in range(3):  # interleaved, and the best of three, against a neighbour's bursts
+        for name, make in variants.items():
+            torch.manual_seed(0)
+            policy = make()
+            optimizer = torch.optim.Adam(policy.parameters(), lr=1e-3)
+            for i in range(23):
+                if i == 3:  # after a warm-up
+                    start = time.process_time()
+                loss = flow_matching_loss(policy, states, actions)
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+            step = 1000 * (time.process_time() - start) / 20
+            policy.eval()
+            policy.predict(states[:100])
+            start = time.process_time()
+            for _ in range(5):
+                policy.predict(states[:100])
+            query = 1000 * (time.process_time() - start) / 5
+            step_ms[name] = min(step_ms.get(name, step), step)
+            query_ms[name] = min(query_ms.get(name, query), query)
+    print("CPU time per training step (batch 256) and per query (20 Euler steps, 100 states):")
+    for name in variants:
+        print(f"  {name:24s} step {step_ms[name]:6.1f} ms  query {query_ms[name]:6.1f} ms; "
+              f"1100 steps {1.1 * step_ms[name]:5.1f} s, {FLOW.steps} steps "
+              f"{FLOW.steps * step_ms[name] / 1000:5.1f} s, 100 queries {query_ms[name] / 10:5.1f} s")
+
+
+def main(args: list[str]) -> None:
+    if "--child" in args:
+        print(json.dumps(phases()))
+        return
+    if "--ops-child" in args:
+        ops()
+        return
+    if "--changes-child" in args:
+        changes()
+        return
+    from benchmarks.bench_units import unit_seconds
+
+    before = unit_seconds()
+    load = os.getloadavg()[0]
+    out = subprocess.run([sys.executable, "-m", "benchmarks.bench_flow", "--child"], cwd=ROOT,
+                         check=True, capture_output=True, text=True).stdout
+    after = unit_seconds()
+    unit = min(before, after)
+    run = json.loads(out.splitlines()[-1])
+    isa = os.environ.get("MKL_ENABLE_INSTRUCTIONS", "unset")
+    print(f"MKL_ENABLE_INSTRUCTIONS={isa}; load average {load:.1f} before, "
+          f"{os.getloadavg()[0]:.1f} after; unit {before:.2f} s / {after:.2f} s, used {unit:.2f} s")
+    print(f"bc_flow hard seed 0: mean {run['mean']:.1f}; {run['parameters']} parameters; "
+          f"{run['steps']} steps; {run['queries']} queries of {run['queried_states']} states")
+    total = sum(run["seconds"].values())
+    for phase, seconds in run["seconds"].items():
+        print(f"  {phase:15s} {seconds:6.1f} s  {seconds / unit:5.2f} units")
+    print(f"  {'total':15s} {total:6.1f} s  {total / unit:5.2f} units")
+    print(f"  per training step {1000 * run['seconds']['training'] / run['steps']:.1f} ms; "
+          f"per query {1000 * run['seconds']['evaluation'] / run['queries']:.1f} ms")
+    for option in ("--ops", "--changes"):
+        if option in args:
+            subprocess.run([sys.executable, "-m", "benchmarks.bench_flow", f"{option}-child"],
+                           cwd=ROOT, check=True)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
