@@ -30,6 +30,10 @@ from provided.training import fit
 TIME_EMBED_SCALE = 100.0  # flow time t in [0, 1] is embedded as t * 100, as diffusion steps
 STATE_OCTAVES = 6         # the state enters as Fourier features at frequencies pi * 2^0..2^5
 EULER_STEPS = 20          # Euler steps per sampled chunk (model calls per policy query)
+# U-Net channels per resolution (Diffusion Policy's default is (256, 512, 1024)). (16, 32)
+# holds hard mode's band as (32, 64) did, at about half the time per training step and
+# 0.7x per query (benchmarks/README.md, "Flow matching in half the time").
+DOWN_DIMS = (16, 32)
 
 
 def to_flow_space(actions: torch.Tensor) -> torch.Tensor:
@@ -57,14 +61,19 @@ class SinusoidalTimeEmbedding(nn.Module):
 
 
 class Conv1dBlock(nn.Module):
-    """Conv1d -> GroupNorm -> Mish, keeping the length."""
+    """Conv1d -> GroupNorm -> SiLU, keeping the length.
+
+    SiLU where Diffusion Policy has Mish, here and in every block: the two curves are
+    alike, and torch's CPU Mish took 6x as long as SiLU, a quarter of the training time
+    and a third of the evaluation time in the profile (benchmarks/README.md).
+    """
 
     def __init__(self, in_channels: int, out_channels: int, kernel_size: int, n_groups: int = 8):
         super().__init__()
         self.block = nn.Sequential(
             nn.Conv1d(in_channels, out_channels, kernel_size, padding=kernel_size // 2),
             nn.GroupNorm(n_groups, out_channels),
-            nn.Mish(),
+            nn.SiLU(),
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -81,7 +90,7 @@ class ConditionalResidualBlock1D(nn.Module):
         super().__init__()
         self.conv1 = Conv1dBlock(in_channels, out_channels, kernel_size)
         self.conv2 = Conv1dBlock(out_channels, out_channels, kernel_size)
-        self.film = nn.Sequential(nn.Mish(), nn.Linear(cond_dim, 2 * out_channels))
+        self.film = nn.Sequential(nn.SiLU(), nn.Linear(cond_dim, 2 * out_channels))
         self.residual = (nn.Conv1d(in_channels, out_channels, 1)
                          if in_channels != out_channels else nn.Identity())
 
@@ -102,7 +111,7 @@ class ConditionalUnet1D(nn.Module):
         time_dim: size of the sinusoidal embedding of the flow time.
     """
 
-    def __init__(self, state_dim: int = 4, down_dims=(32, 64), kernel_size: int = 5,
+    def __init__(self, state_dim: int = 4, down_dims=DOWN_DIMS, kernel_size: int = 5,
                  time_dim: int = 32):
         super().__init__()
         cond_dim = 2 * time_dim
@@ -111,9 +120,9 @@ class ConditionalUnet1D(nn.Module):
         # in tuning runs, hard-mode means of ~840 with raw states and ~970 with these).
         self.register_buffer("state_freqs", math.pi * 2.0 ** torch.arange(STATE_OCTAVES))
         self.state_embed = nn.Sequential(nn.Linear(2 * STATE_OCTAVES * state_dim, 4 * time_dim),
-                                         nn.Mish(), nn.Linear(4 * time_dim, time_dim))
+                                         nn.SiLU(), nn.Linear(4 * time_dim, time_dim))
         self.time_embed = nn.Sequential(SinusoidalTimeEmbedding(time_dim),
-                                        nn.Linear(time_dim, 4 * time_dim), nn.Mish(),
+                                        nn.Linear(time_dim, 4 * time_dim), nn.SiLU(),
                                         nn.Linear(4 * time_dim, time_dim))
         dims = [1, *down_dims]
         in_out = list(zip(dims[:-1], dims[1:]))
@@ -169,7 +178,7 @@ class FlowMatchingPolicy(ChunkPolicy):
         num_steps: Euler steps used by `predict`.
     """
 
-    def __init__(self, state_dim: int = 4, action_chunk: int = ACTION_CHUNK, down_dims=(32, 64),
+    def __init__(self, state_dim: int = 4, action_chunk: int = ACTION_CHUNK, down_dims=DOWN_DIMS,
                  num_steps: int = EULER_STEPS):
         super().__init__()
         self.state_dim = state_dim

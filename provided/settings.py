@@ -33,9 +33,11 @@ class FlowSettings:
     """Flow matching (bc_flow)."""
 
     demo_episodes: int = 100  # the flow needs more data than the MLP to place both modes
-    steps: int = 1100         # about 3 passes over 100 episodes
+    # 700 steps at 3e-3 hold hard mode's band as 1100 at 2e-3 do, in 0.64x the training
+    # time (issue #23, benchmarks/README.md).
+    steps: int = 700          # about 2 passes over 100 episodes
     batch_size: int = 256
-    lr: float = 2e-3
+    lr: float = 3e-3
     eval_episodes: int = EVAL_EPISODES
 
 

@@ -17,7 +17,7 @@ def test_help_documents_every_option_with_its_default():
     for option in options:
         assert option in out.stdout, f"--help does not mention {option}"
     text = " ".join(out.stdout.split())  # argparse wraps its lines
-    assert "1500 for bc_reg, bc_det" in text and "1100 for bc_flow" in text
+    assert "1500 for bc_reg, bc_det" in text and "700 for bc_flow" in text
     assert "2000 for the DAgger methods on --env drift" in text
 
 
