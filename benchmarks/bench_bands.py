@@ -15,7 +15,7 @@ Every number is a mean episode length over 100 held-out evaluation episodes.
 |---------------|-------|-------------------------------------------------------------------|
 | bc_reg hard   | 0-9   | 150-450 (it fails)                                                |
 | bc_reg easy   | 0-4   | >= 950                                                            |
-| bc_flow hard  | 0-2   | >= 950 (native and AVX2 only: the U-Net is slow on SSE4_2)        |
+| bc_flow hard  | 0-4   | >= 950                                                            |
 | dagger hard   | 0-9   | round 1 <= 450, round 5 >= 980, no round more than 50 below the last |
 
 Prints the matrix and each run's verdict; asserts nothing.
@@ -37,7 +37,7 @@ ISAS = ("native", "AVX2", "SSE4_2")
 RUNS = [("bc_reg_hard", "bc_reg", "hard", range(10), ISAS),
         ("bc_reg_easy", "bc_reg", "easy", range(5), ISAS),
         ("dagger_hard", "dagger", "hard", range(10), ISAS),
-        ("bc_flow_hard", "bc_flow", "hard", range(3), ("native", "AVX2"))]
+        ("bc_flow_hard", "bc_flow", "hard", range(5), ISAS)]
 
 
 def verdict(name: str, means: list[list[float]]) -> str:

@@ -9,7 +9,7 @@ The unit is 2000 Adam steps of the BC MLP (4-256-256-20) at batch 256 on 2 torch
 the core of a BC run. The unit is measured before and after the methods and the smaller of the
 two is used, so a neighbour's load during one of them does not inflate it. A method's time
 is `python main.py --method M --env hard` with default settings, imports and evaluation
-included. Targets (issue #11): bc_reg <= 2.5, dagger <= 3.0, bc_flow <= 26 units.
+included. Targets: bc_reg <= 2.5 and dagger <= 3.0 units (issue #11), bc_flow <= 11 (issue #23).
 The load average is printed too: two threads slow down badly when another process holds a
 core, and then the unit is inflated. Prints the figures; asserts nothing.
 """
@@ -27,7 +27,7 @@ import torch
 
 ROOT = Path(__file__).resolve().parent.parent
 METHODS = ("bc_reg", "dagger", "bc_flow")
-TARGETS = {"bc_reg": 2.5, "dagger": 3.0, "bc_flow": 26.0}
+TARGETS = {"bc_reg": 2.5, "dagger": 3.0, "bc_flow": 11.0}
 
 
 def unit_seconds() -> float:
