@@ -14,11 +14,28 @@ from __future__ import annotations
 MEMORY_LIMIT_BYTES = 3 << 30
 PROCESS_LIMIT = 64           # processes and threads of a dedicated student user
 OUTPUT_LIMIT_BYTES = 1 << 20  # what one task may print; more gets it killed (SIGXFSZ)
-# The most of the student's own text that crosses over: an error's words (each side cuts
-# them, the trusted side again in case the student side was tampered with), and a name or
-# one string of an answer.
+# How much of each kind of text the grader shows, in characters: one table, stated in
+# tools/README.md. tools/quoting.py cuts and quotes with it on the trusted side; the student
+# side (tasks.answer) cuts an error's words and a name too, before they cross, and the
+# trusted side cuts them again.
 STUDENT_TEXT_CHARS = 2000
 STUDENT_NAME_CHARS = 200
+TEXT_LIMITS = {
+    "error": STUDENT_TEXT_CHARS,  # the words of an exception the student code raised
+    "name": STUDENT_NAME_CHARS,   # a student function's name, a submitted file's path, and
+                                  # every other string of an answer (a state's kind, say)
+    "record": 20_000,             # what one test's report says, as tools/pytest_outcomes
+                                  # logs it
+    "output": 4000,               # one test's output in results.json, and the notes
+    "summary": 300,               # a failed test's line in tools.grade's printed table
+}
+# What an answer may hold, checked before any of it is decoded (tools/sandbox.py). The
+# largest reference answers (flow_loss's) hold 180,000 numbers in 10 arrays, 1.4 MB, and
+# at most 1,001 strings (rollout_episode's state kinds).
+ANSWER_BYTES = 64 << 20     # its size as sent, and its arrays' size once unpacked
+ANSWER_ARRAYS = 64          # how many arrays
+ANSWER_ENTRIES = 4_000_000  # how many numbers or strings in all its arrays
+ANSWER_STRINGS = 100_000    # how many of those are strings
 # Said once the student process's imports are done, before any student code runs (on the
 # fork server's socket, or first in a one-task interpreter's answer file), so that a process
 # that could not start (no torch there, say) is told apart from student code that exits.
