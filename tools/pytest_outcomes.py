@@ -10,17 +10,25 @@ setup/call/teardown report of a test, and one with "when": "collect" for a file 
 fails to collect (a syntax error, a missing function). "text" is what a failure says: the
 test's own message, or a collection error's traceback. Each line is flushed at once, so
 a run killed for taking too long still leaves the outcomes of the tests that finished.
+
+The log decides the grade, so only the grader may write it: it is made 0600 (whatever the
+umask), and `read` refuses a log that is not the reader's, that others may write, or
+that holds a line the plugin did not write (UntrustedLog).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import re
+import stat
 import sys
 from pathlib import Path
 
-TEXT_CHARS = 20_000  # per report: what tools.grade cuts to a few KiB anyway
+from tools.quoting import cut
+
 _log = None  # the open LOG of this pytest process, if --outcomes-log was given
+LOG_MODE = 0o600
 
 # Graded runs load no pytest plugin that happens to be installed, only those named in
 # `command`: the grade must not depend on the machine (pytest-randomly would reorder the
@@ -35,19 +43,72 @@ def command(log: Path, *args: str) -> list[str]:
             "-p", "tools.pytest_outcomes", "--outcomes-log", str(log), *args]
 
 
+class UntrustedLog(Exception):
+    """The outcomes log may have been written by someone other than the grader; the
+    message says why, in words."""
+
+
+def create(log: Path) -> Path:
+    """Make the empty log, the caller's alone (LOG_MODE, whatever the umask); `log`."""
+    os.close(_open(log, os.O_CREAT | os.O_EXCL))
+    return log
+
+
+def _open(log, flags: int) -> int:
+    fd = os.open(log, os.O_WRONLY | os.O_APPEND | getattr(os, "O_NOFOLLOW", 0) | flags, LOG_MODE)
+    if hasattr(os, "fchmod"):
+        os.fchmod(fd, LOG_MODE)
+    return fd
+
+
 def read(log: Path) -> list[dict]:
-    """The outcome records in `log`, in the order the tests ran; a line cut short by a kill
-    is skipped, and so is anything that is not a record."""
-    records = []
-    lines = log.read_text(encoding="utf-8", errors="replace").splitlines() if log.exists() else []
-    for line in lines:
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError:
+    """The outcome records in `log`, in the order the tests ran (none if there is no log);
+    a last line cut short by a kill is skipped.
+
+    Raises:
+        UntrustedLog: the log is not the reader's own regular file, others may write it,
+            or a line other than the last is not a record, or a report comes twice: it was
+            changed by someone else (a student process, say) and says nothing reliable.
+    """
+    try:
+        fd = os.open(log, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    except FileNotFoundError:
+        return []
+    except OSError as err:
+        raise UntrustedLog(f"its outcomes log cannot be opened ({err.strerror})")
+    with open(fd, encoding="utf-8", errors="replace") as f:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode) or info.st_nlink != 1:
+            raise UntrustedLog("its outcomes log is not a plain file of the grader's")
+        if hasattr(os, "geteuid"):  # POSIX: Windows has neither owners nor these modes
+            if info.st_uid != os.geteuid():
+                raise UntrustedLog("its outcomes log belongs to another user")
+            if info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+                raise UntrustedLog("its outcomes log could be written by others")
+        *complete, last = f.read().split("\n")  # `last`: "" or a line cut short by a kill
+    records, seen = [], set()
+    for number, line in enumerate([*complete, last], 1):
+        record = _record(line)
+        if record is None:
+            if number <= len(complete):
+                raise UntrustedLog(f"line {number} of its outcomes log is not the grader's")
             continue
-        if isinstance(record, dict) and {"nodeid", "when", "outcome", "text"} <= set(record):
-            records.append(record)
+        key = (record["nodeid"], record["when"])
+        if key in seen and record["when"] != "collect":
+            raise UntrustedLog(f"line {number} of its outcomes log repeats a report")
+        seen.add(key)
+        records.append(record)
     return records
+
+
+def _record(line: str) -> dict | None:
+    """The record a line holds, or None if it holds none."""
+    try:
+        record = json.loads(line)
+    except json.JSONDecodeError:
+        return None
+    keys = {"nodeid", "when", "outcome", "text"}
+    return record if isinstance(record, dict) and keys <= set(record) else None
 
 
 def pytest_addoption(parser):
@@ -58,8 +119,8 @@ def pytest_addoption(parser):
 def pytest_configure(config):
     global _log
     path = config.getoption("outcomes_log")
-    if path:
-        _log = open(path, "a", buffering=1, encoding="utf-8")  # line-buffered: flushed per report
+    if path:  # line-buffered: flushed per report
+        _log = open(_open(path, os.O_CREAT), "a", buffering=1, encoding="utf-8")
 
 
 def pytest_unconfigure(config):
@@ -80,7 +141,7 @@ def _message(report) -> str:
 
 def record(report, when: str) -> dict:
     """A report as one outcome record: {"nodeid", "when", "outcome", "text"}."""
-    text = "" if report.outcome == "passed" else _message(report)[:TEXT_CHARS]
+    text = "" if report.outcome == "passed" else cut(_message(report), "record")
     return {"nodeid": report.nodeid, "when": when, "outcome": report.outcome, "text": text}
 
 
