@@ -1,13 +1,16 @@
 """What a student user leaves behind, found and deleted (tools/cleanup.py). The sweep's
 tests need root, to own files as another user."""
 
+import ctypes
 import os
 import subprocess
 import sys
 
 import pytest
 
-from tools.cleanup import covers, outermost, remove_tree, sweep, work_folder, writable_places
+from tools.assignment import ROOT
+from tools.cleanup import (KEY_SYSCALLS, Budget, covers, keys_of, outermost, remove_keys,
+                           remove_tree, survivors, sweep, work_folder, writable_places)
 
 needs_root = pytest.mark.skipif(not sys.platform.startswith("linux") or os.geteuid() != 0,
                                 reason="needs root, to make files another user owns")
@@ -38,20 +41,117 @@ def test_the_sweep_deletes_a_users_tree_past_path_max_and_nothing_else(tmp_path)
     os.symlink("/etc/passwd", place / "link")  # the user's link goes, what it names stays
     os.lchown(place / "link", NOBODY, NOBODY)
     (place / "mine.txt").write_text("root's")
-    assert sweep(NOBODY, [str(place)]) == []
+    assert sweep(NOBODY, [str(place)], Budget(600)) == []  # this disk: 400 folders a second
     assert sorted(p.name for p in place.iterdir()) == ["mine.txt"]
     assert os.path.exists("/etc/passwd")
 
 
+def owned_by(uid: int, top) -> list[str]:
+    """Every path under `top` (any depth) that user `uid` owns."""
+    found = subprocess.run(["find", str(top), "-uid", str(uid)], capture_output=True, text=True)
+    return found.stdout.split()
+
+
+def only_root_may_open(path: str, top) -> bool:
+    """Whether a folder between `top` and `path` is root's and 0700."""
+    parent = os.path.dirname(path)
+    while parent != str(top) and len(parent) > len(str(top)):
+        info = os.lstat(parent)
+        if info.st_uid == 0 and info.st_mode & 0o777 == 0o700:
+            return True
+        parent = os.path.dirname(parent)
+    return False
+
+
 @needs_root
-def test_the_sweep_says_when_it_stops_at_its_limit(tmp_path):
+def test_a_sweep_out_of_time_leaves_nothing_in_reach_and_the_next_one_finishes(tmp_path):
+    # A million hard links and a folder beside them, at test size: whatever the budget, the
+    # links go and the folder is out of the student's reach; a later sweep deletes it.
     place = tmp_path / "place"
     place.mkdir(mode=0o1777)
-    for name in range(30):
-        (place / str(name)).write_text("x")
-        os.chown(place / str(name), NOBODY, NOBODY)
-    notes = sweep(NOBODY, [str(place)], limit=10)
-    assert notes and "stopped after 10 entries" in notes[0]
+    (place / "file").write_text("x")
+    os.chown(place / "file", NOBODY, NOBODY)
+    for k in range(300):
+        os.link(place / "file", place / f"link{k}")
+    for folder in ("folder", "other"):
+        (place / folder).mkdir()
+        (place / folder / "inside").write_text("the student's")
+        for path in (place / folder, place / folder / "inside"):
+            os.chown(path, NOBODY, NOBODY)
+    deep_tree(str(place / "folder"), 50, NOBODY)
+    (place / "mine.txt").write_text("root's")
+    notes = sweep(NOBODY, [str(place)], Budget(0))
+    assert len(notes) == 1 and "ran out of its 0 s" in notes[0], notes
+    left = owned_by(NOBODY, place)
+    assert left and all(only_root_may_open(path, place) for path in left), left
+    assert [p.name for p in place.iterdir() if p.name != "mine.txt"] == [
+        notes[0].split(f"{place}/")[1].split(",")[0]]
+    assert sweep(NOBODY, [str(place)], Budget(600)) == []
+    assert [p.name for p in place.iterdir()] == ["mine.txt"]
+
+
+@needs_root
+def test_survivors_of_a_sweep_are_noted(tmp_path):
+    place = tmp_path / "place"
+    place.mkdir(mode=0o1777)
+    (place / "left").write_text("x")
+    os.chown(place / "left", NOBODY, NOBODY)
+    assert survivors(NOBODY, [str(place)]) == [f"entries of the student's left in {place}: 1"]
+
+
+@needs_root
+def test_remove_tree_out_of_time_leaves_the_rest_out_of_reach_in_its_parent(tmp_path):
+    work = tmp_path / "work"
+    (work / "home").mkdir(parents=True)
+    os.chown(work / "home", NOBODY, NOBODY)
+    deep_tree(str(work / "home"), 30, NOBODY)
+    notes = remove_tree(work, Budget(0))
+    assert not work.exists() and len(notes) == 1, notes
+    (leftover,) = tmp_path.iterdir()
+    assert leftover.name.startswith(".flappy-leftovers-") and str(leftover) in notes[0]
+    assert oct(leftover.stat().st_mode & 0o777) == "0o700" and leftover.stat().st_uid == 0
+    assert sweep(NOBODY, [], Budget(600), also=[str(tmp_path)]) == []
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_key_calls_are_refused_in_the_student_process():
+    if not sys.platform.startswith("linux") or os.uname().machine not in KEY_SYSCALLS:
+        pytest.skip("a seccomp filter for Linux on x86_64 and aarch64")
+    code = ("import ctypes, os, subprocess\n"
+            "from tools.cleanup import KEY_SYSCALLS, refuse_key_calls\n"
+            "print(refuse_key_calls())\n"
+            "libc = ctypes.CDLL(None, use_errno=True)\n"
+            "add_key = KEY_SYSCALLS[os.uname().machine][0][1][0]\n"
+            "print(libc.syscall(add_key, b'user', b'k', b'v', ctypes.c_size_t(1),\n"
+            "                   ctypes.c_long(-4)), os.strerror(ctypes.get_errno()))\n"
+            "print(subprocess.run(['true']).returncode)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=ROOT).stdout.split("\n")
+    assert out[:3] == ["True", "-1 Operation not permitted", "0"], out
+
+
+@needs_root
+def test_the_clean_up_removes_a_users_kernel_keys(tmp_path):
+    if not os.path.exists("/proc/key-users") or os.uname().machine not in KEY_SYSCALLS:
+        pytest.skip("no kernel keys here")
+    made = os.fork()
+    if made == 0:  # as the user, without the filter: a user and a persistent keyring's key
+        try:
+            os.setgroups([])
+            os.setgid(NOBODY)
+            os.setuid(NOBODY)
+            libc = ctypes.CDLL(None, use_errno=True)
+            add_key, _, keyctl = KEY_SYSCALLS[os.uname().machine][0][1]
+            persistent = libc.syscall(keyctl, ctypes.c_long(22), ctypes.c_long(NOBODY),
+                                      ctypes.c_long(-2))
+            for ring in (-4, persistent):
+                libc.syscall(add_key, b"user", b"flappy-test", b"v", ctypes.c_size_t(1),
+                             ctypes.c_long(ring))
+        finally:
+            os._exit(0)
+    os.waitpid(made, 0)
+    assert keys_of(NOBODY) >= 3, "the keys were never made"
+    assert remove_keys(NOBODY, NOBODY) == [] and keys_of(NOBODY) == 0
 
 
 @needs_root
@@ -103,8 +203,9 @@ def test_remove_tree_deletes_a_folder_deeper_than_path_max(tmp_path):
 
 
 @needs_root
-def test_the_sweep_deletes_from_a_full_file_system(tmp_path):
-    # No free inode: the sweep must need none (it stages in one of the user's own folders).
+def test_the_sweep_deletes_from_a_full_file_system_whatever_its_budget(tmp_path):
+    # No free inode: the sweep must need none (it stages in one of the user's own folders),
+    # and it deletes all, out of time or not: the grader's next files need the room.
     image, place = tmp_path / "fs.img", tmp_path / "place"
     subprocess.run(["mkfs.ext4", "-q", "-N", "64", str(image), "4M"], check=True)
     place.mkdir()
@@ -117,7 +218,7 @@ def test_the_sweep_deletes_from_a_full_file_system(tmp_path):
             except OSError:  # no inode left
                 break
             os.chown(place / f"d{k}", NOBODY, NOBODY)
-        assert sweep(NOBODY, [str(place)]) == []
+        assert sweep(NOBODY, [str(place)], Budget(0)) == []
         assert sorted(p.name for p in place.iterdir()) == ["lost+found"]
     finally:
         subprocess.run(["umount", str(place)], check=True)

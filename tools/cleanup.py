@@ -1,21 +1,27 @@
-"""Nothing a student user makes outlives its problem: files, folders, IPC objects.
+"""Nothing a student user makes outlives its problem: files, folders, IPC objects, keys.
 
 A student process may write only where its user may: the world-writable folders (/tmp,
-/var/tmp, /dev/shm, /run/lock, ... found by a scan, not by a list) and what it makes in
-them. Two ways make sure that nothing stays, chosen at run time:
+/var/tmp, /dev/shm, /run/lock, ... found by a scan, not by a list), what it makes in
+them, and its home. Two ways make sure that nothing stays, chosen at run time:
 
 - **Private namespaces**, where the kernel lets root unshare (Linux as root with
   CAP_SYS_ADMIN; Docker's default profile refuses it, so assume Gradescope does not):
   the student process runs in a mount and an IPC namespace of its own, in which every
-  such folder is a fresh tmpfs capped at TMPFS_BYTES and TMPFS_INODES. What it writes
-  there, its SysV IPC objects and its POSIX message queues vanish with its last process.
-- **The owner sweep**, everywhere else: after every problem, once every process of the
-  user is dead, every file and folder the user owns in those folders is deleted however
-  deep it lies, and so are its SysV IPC objects and message queues.
+  such folder, its home included, is a fresh tmpfs capped at TMPFS_BYTES and
+  TMPFS_INODES. What it writes there, its SysV IPC objects and its POSIX message queues
+  vanish with its last process.
+- **The owner sweep**, always, and alone where unsharing is refused: after every problem,
+  once every process of the user is dead, everything the user owns in those folders, and
+  the grader's folder that holds its home, is put out of its reach at once and then
+  deleted however deep it lies, for as long as the clean-up's budget (CLEANUP_SECONDS)
+  lasts; what is left waits, out of reach, for the next clean-up. Its SysV IPC objects and
+  message queues go too.
 
-The grader's own folders (the student tree, the student's home, the trusted side's files)
-lie outside those folders (`work_folder`), so that neither way touches them.
-FLAPPY_NAMESPACES=0 switches the namespaces off, to test the sweep where they would run.
+Its kernel keys cannot be made (a seccomp filter in the student process), and those made
+anyway go after every problem. The grader's own folders (the student tree, the student's
+home, the trusted side's files) lie outside those folders (`work_folder`), so that neither
+way touches them but on purpose. FLAPPY_NAMESPACES=0 switches the namespaces off, to test
+the sweep where they would run; FLAPPY_CLEANUP_SECONDS sets the budget.
 """
 
 from __future__ import annotations
@@ -23,12 +29,18 @@ from __future__ import annotations
 import ctypes
 import functools
 import itertools
+import math
 import os
+import platform
+import secrets
 import shutil
 import stat
 import sys
 import tempfile
+import time
 from pathlib import Path
+
+from tools.quoting import quoted
 
 # Pseudo file systems that hold no files a user can leave behind.
 PSEUDO_FILE_SYSTEMS = {"proc", "sysfs", "cgroup", "cgroup2", "devpts", "debugfs", "tracefs",
@@ -36,7 +48,13 @@ PSEUDO_FILE_SYSTEMS = {"proc", "sysfs", "cgroup", "cgroup2", "devpts", "debugfs"
                        "autofs", "hugetlbfs", "nsfs", "rpc_pipefs", "selinuxfs", "efivarfs"}
 TMPFS_BYTES = 64 << 20     # per private tmpfs: more than a task needs, less than a full disk
 TMPFS_INODES = 20_000      # per private tmpfs: files and folders
-SWEEP_LIMIT = 1_000_000    # entries one sweep deletes at most, so that it always ends
+# Seconds one clean-up may spend deleting what it has put out of the student's reach; the
+# rest waits for the next clean-up (Budget). Three problems' clean-ups then cost a grading
+# under 10 s more than an honest one, however much the student made (benchmarks/README.md).
+CLEANUP_SECONDS = float(os.environ.get("FLAPPY_CLEANUP_SECONDS", "2"))
+LEFTOVERS = ".flappy-leftovers-"  # the name of a folder of what a clean-up did not finish
+# Below this much free room on their file system, leftovers are deleted whatever the budget.
+ROOM_INODES, ROOM_BYTES = 10_000, 256 << 20
 # Folders that are root's, not writable by anyone else, and that every user may pass
 # through: where the grader's folders go under a student user (the first that exists).
 WORK_BASES = ("/var/lib", "/run", "/var/cache", "/opt")
@@ -210,35 +228,81 @@ def unshare_works() -> bool:
 
 # ---- the owner sweep ---------------------------------------------------------------------
 
-def sweep(uid: int, places, limit: int = SWEEP_LIMIT) -> list[str]:
-    """Delete every file and folder of user `uid` in `places`, however deep.
+class Budget:
+    """The time one clean-up may spend deleting the trees it has put out of the student's
+    reach (CLEANUP_SECONDS; FLAPPY_CLEANUP_SECONDS sets it, to test what happens when it
+    runs out). Putting them out of reach is not counted: it must always finish."""
 
-    Call it only once every process of the user is dead. See `_delete_entries` for how.
+    def __init__(self, seconds: float | None = None):
+        self.seconds = CLEANUP_SECONDS if seconds is None else seconds
+        self.deadline = time.monotonic() + self.seconds
+
+    def left(self) -> bool:
+        return time.monotonic() < self.deadline
+
+
+def sweep(uid: int, places, budget: Budget | None = None, trees=(), also=()) -> list[str]:
+    """Delete every file and folder of user `uid` in `places`, however deep, and the
+    folders `trees` whole (the grader's, which hold the student's home), within `budget`
+    (default: CLEANUP_SECONDS). Earlier clean-ups' leftovers in `also` go too.
+
+    Call it only once every process of the user is dead. First everything is put out of
+    the student's reach, however much there is: its files in the places are unlinked, and
+    its folders there, and each tree, renamed into a folder that only root may open
+    (`_out_of_reach`). Then those folders, and any that earlier clean-ups left, are
+    deleted until the budget is spent (`_delete_tree`); what is left waits, out of reach,
+    for the next clean-up.
 
     Returns:
-        Notes on what could not be deleted, for the results (empty if all went).
+        Notes on what could not be deleted or is left for later, for the results.
     """
+    budget = budget or Budget()
+    notes = []
+
+    def hide(names_of):
+        def act(fd: int) -> list[str]:
+            _out_of_reach(fd, names_of(fd))
+            return []
+        return act
+
+    for place in places:
+        notes += _in_folder(place, hide(lambda fd: _entries_of(fd, uid)))
+    parents = []
+    for tree in trees:
+        parent, name = os.path.split(os.path.abspath(tree))
+        notes += _in_folder(parent, hide(lambda fd: [name] if _exists(fd, name) else []))
+        parents.append(parent)
+    for folder in dict.fromkeys([*places, *parents, *also]):
+        notes += _in_folder(folder, lambda fd: _delete_leftovers(folder, fd, budget))
+    return notes + survivors(uid, places)
+
+
+def _exists(folder_fd: int, name: str) -> bool:
+    try:
+        os.lstat(name, dir_fd=folder_fd)
+        return True
+    except FileNotFoundError:
+        return False
+
+
+def survivors(uid: int, places) -> list[str]:
+    """Notes on the entries of user `uid` still in `places` (none, once a sweep is done)."""
     notes = []
     for place in places:
-        try:
-            place_fd = os.open(place, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
-        except OSError:
-            continue
-        try:
-            theirs = [e.name for e in os.scandir(place_fd)
-                      if e.stat(follow_symlinks=False).st_uid == uid]
-            if theirs:
-                notes += _delete_entries(place, place_fd, theirs, limit)
-        except OSError as err:
-            notes.append(f"the clean-up of {place} failed: {err.strerror}")
-        finally:
-            os.close(place_fd)
+        def count(fd: int) -> list[str]:
+            left = len(_entries_of(fd, uid))
+            return [f"entries of the student's left in {quoted(place, 'name')}: {left}"] if left else []
+        notes += _in_folder(place, count)
     return notes
 
 
-def remove_tree(path, limit: int = SWEEP_LIMIT) -> list[str]:
+def remove_tree(path, budget: Budget | None = None) -> list[str]:
     """Delete the folder `path` and everything in it, however deep (the student's home,
-    which lies outside the places that `sweep` knows). Notes on what could not go.
+    which lies outside the places that `sweep` knows). With a `budget` (under a student
+    user) it is first put out of the student's reach, and what the budget leaves stays so,
+    in `path`'s parent, for the next clean-up; without one (a local run: the caller's own
+    folder, never a LEFTOVERS one that a student user's clean-up would take up) it is all
+    deleted. Notes on what could not go.
 
     Where folders cannot be handled through descriptors (Windows), `shutil.rmtree` does:
     there no other user wrote in the folder, and depth is the caller's own doing.
@@ -247,77 +311,149 @@ def remove_tree(path, limit: int = SWEEP_LIMIT) -> list[str]:
         shutil.rmtree(path, ignore_errors=True)
         return []
     parent, name = os.path.split(os.path.abspath(path))
+
+    def remove(parent_fd: int) -> list[str]:
+        if not _exists(parent_fd, name):
+            return []
+        if budget is None:
+            if stat.S_ISDIR(os.lstat(name, dir_fd=parent_fd).st_mode):
+                _delete_tree(parent_fd, name, Budget(math.inf))
+            else:
+                os.unlink(name, dir_fd=parent_fd)
+            return []
+        leftover = _out_of_reach(parent_fd, [name])
+        if leftover is None or _delete_tree(parent_fd, leftover, budget):
+            return []
+        return [_left_for_later(os.path.join(parent, leftover), budget)]
+
+    return _in_folder(parent, remove)
+
+
+def _in_folder(folder: str, act) -> list[str]:
+    """act(descriptor of `folder`), which returns notes; an error becomes a note too."""
     try:
-        parent_fd = os.open(parent, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+    except FileNotFoundError:
+        return []
     except OSError as err:
-        return [f"the clean-up of {path} failed: {err.strerror}"]
+        return [f"the clean-up of {quoted(folder, 'name')} failed: {err.strerror}"]
     try:
-        return _delete_entries(parent, parent_fd, [name], limit)
+        return act(fd) or []
     except OSError as err:
-        return [f"the clean-up of {path} failed: {err.strerror}"]
+        return [f"the clean-up of {quoted(folder, 'name')} failed: {err.strerror}"]
     finally:
-        os.close(parent_fd)
+        os.close(fd)
 
 
-def _delete_entries(place: str, place_fd: int, names: list[str], limit: int) -> list[str]:
-    """Delete the entries `names` of the folder `place` (open as `place_fd`), however deep.
+def _entries_of(folder_fd: int, uid: int) -> list[str]:
+    return [e.name for e in os.scandir(folder_fd) if e.stat(follow_symlinks=False).st_uid == uid]
 
-    Nothing is walked by path, so no depth is too deep (past PATH_MAX), and nothing
-    recurses. Files go first: unlinking needs no room and frees some. One of the folders
-    then becomes the staging folder (root's from now on, so that no new folder, and no free
-    inode on a full disk, is needed): the other folders are renamed into it, and every
-    folder in it has its entries renamed up into it too before it is removed, so the tree
-    gets flatter, never deeper, until nothing is left.
+
+def _out_of_reach(folder_fd: int, names: list[str]) -> str | None:
+    """Put the entries `names` of the open folder out of the student's reach; the name of
+    the folder that now holds what is left of them (LEFTOVERS...), or None if none does.
+
+    Files are unlinked: that needs no room and frees some. One of the folders becomes the
+    holding folder: root's and 0700 from now on, through its descriptor (no link can stand
+    in for it), so that no new folder, and no free inode on a full disk, is needed. The
+    other folders are renamed into it, and it is renamed to a LEFTOVERS name, which the
+    next clean-up recognises should this one not finish. One call per entry, whatever lies
+    below it: about what it cost the student to make them.
     """
-    stopped = [f"the clean-up of {place} stopped after {limit} entries; some of the "
-               f"student's files are left"]
     folders = []
-    for done, name in enumerate(names):
-        if done == limit:
-            return stopped
-        if stat.S_ISDIR(os.lstat(name, dir_fd=place_fd).st_mode):
+    for name in names:
+        if stat.S_ISDIR(os.lstat(name, dir_fd=folder_fd).st_mode):
             folders.append(name)
         else:
-            os.unlink(name, dir_fd=place_fd)
+            os.unlink(name, dir_fd=folder_fd)
     if not folders:
-        return []
-    staging = folders[0]
-    # Through the open folder, never its name again: no link can stand in for it.
-    stage_fd = os.open(staging, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW, dir_fd=place_fd)
-    fresh = itertools.count()  # names for what is renamed into the staging folder
+        return None
+    holder = os.open(folders[0], os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW, dir_fd=folder_fd)
     try:
         if os.geteuid() == 0:
-            os.fchown(stage_fd, 0, 0)
-        os.fchmod(stage_fd, 0o700)
+            os.fchown(holder, 0, 0)
+        os.fchmod(holder, 0o700)
+        fresh = itertools.count()
         for name in folders[1:]:
-            os.rename(name, _free_name(stage_fd, fresh), src_dir_fd=place_fd, dst_dir_fd=stage_fd)
-        done = len(names)
-        while done < limit:
-            left = os.listdir(stage_fd)
-            if not left:
-                break
-            for name in left:
-                done += 1
-                if not stat.S_ISDIR(os.lstat(name, dir_fd=stage_fd).st_mode):
-                    os.unlink(name, dir_fd=stage_fd)
-                    continue
-                folder_fd = os.open(name, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW,
-                                    dir_fd=stage_fd)
-                try:
-                    inside = os.listdir(folder_fd)
-                    for child in inside:  # up one level: the tree gets flatter, never deeper
-                        os.rename(child, _free_name(stage_fd, fresh), src_dir_fd=folder_fd,
-                                  dst_dir_fd=stage_fd)
-                finally:
-                    os.close(folder_fd)
-                if not inside:
-                    os.rmdir(name, dir_fd=stage_fd)
-        else:
-            return stopped
+            os.rename(name, _free_name(holder, fresh), src_dir_fd=folder_fd, dst_dir_fd=holder)
     finally:
-        os.close(stage_fd)
-    os.rmdir(staging, dir_fd=place_fd)
-    return []
+        os.close(holder)
+    if folders[0].startswith(LEFTOVERS):
+        return folders[0]
+    while True:
+        leftover = f"{LEFTOVERS}{secrets.token_hex(6)}"
+        try:
+            os.lstat(leftover, dir_fd=folder_fd)
+        except FileNotFoundError:
+            os.rename(folders[0], leftover, src_dir_fd=folder_fd, dst_dir_fd=folder_fd)
+            return leftover
+
+
+def _delete_leftovers(place: str, place_fd: int, budget: Budget) -> list[str]:
+    """Delete the LEFTOVERS folders in a place (root's: the grader's own), within `budget`,
+    or all of them, whatever the budget, while their file system is short of room: the
+    grader's next files (a problem's log, results.json) may need it."""
+    notes = []
+    for entry in os.scandir(place_fd):
+        if (entry.name.startswith(LEFTOVERS) and entry.is_dir(follow_symlinks=False)
+                and entry.stat(follow_symlinks=False).st_uid == os.geteuid()):
+            limit = Budget(math.inf) if short_of_room(place_fd) else budget
+            if not _delete_tree(place_fd, entry.name, limit):
+                notes.append(_left_for_later(os.path.join(place, entry.name), budget))
+    return notes
+
+
+def short_of_room(folder_fd: int) -> bool:
+    """Whether the file system of the open folder has less than ROOM_INODES free inodes
+    or ROOM_BYTES free bytes."""
+    try:
+        fs = os.fstatvfs(folder_fd)
+    except OSError:
+        return False
+    return (fs.f_files > 0 and fs.f_favail < ROOM_INODES) or fs.f_bavail * fs.f_frsize < ROOM_BYTES
+
+
+def _left_for_later(path: str, budget: Budget) -> str:
+    return (f"the clean-up ran out of its {budget.seconds:g} s: what it had not deleted of "
+            f"the student's is in {quoted(path, 'name')}, which only root may open, for a "
+            f"later clean-up")
+
+
+def _delete_tree(parent_fd: int, name: str, budget: Budget) -> bool:
+    """Delete the folder `name` of the open folder (root's and 0700: see `_out_of_reach`)
+    and all it holds, however deep, until `budget` is spent; whether it is gone.
+
+    Nothing is walked by path, so no depth is too deep (past PATH_MAX), and nothing
+    recurses: every folder in it has its entries renamed up into it before it is removed,
+    so the tree gets flatter, never deeper, until nothing is left. Stopped at any point,
+    what is left is still one tree in this folder.
+    """
+    top = os.open(name, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW, dir_fd=parent_fd)
+    fresh = itertools.count()  # names for what is renamed into the top folder
+    try:
+        while left := os.listdir(top):  # an empty one goes whatever the budget
+            for entry in left:
+                if not budget.left():
+                    return False
+                if not stat.S_ISDIR(os.lstat(entry, dir_fd=top).st_mode):
+                    os.unlink(entry, dir_fd=top)
+                    continue
+                folder = os.open(entry, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW, dir_fd=top)
+                try:
+                    inside = os.listdir(folder)
+                    for child in inside:  # up one level: the tree gets flatter, never deeper
+                        if not budget.left():
+                            return False
+                        os.rename(child, _free_name(top, fresh), src_dir_fd=folder,
+                                  dst_dir_fd=top)
+                finally:
+                    os.close(folder)
+                if not inside:
+                    os.rmdir(entry, dir_fd=top)
+    finally:
+        os.close(top)
+    os.rmdir(name, dir_fd=parent_fd)
+    return True
 
 
 def _free_name(folder_fd: int, names) -> str:
@@ -376,18 +512,149 @@ def remove_hidden_message_queues(uid: int) -> list[str]:
     return [] if ok else ["the clean-up could not remove the student's POSIX message queues"]
 
 
-def clean_up(uid: int, gid: int) -> list[str]:
+# ---- kernel keys ---------------------------------------------------------------------------
+# A key the student adds to its user keyring, its user session keyring or its persistent
+# keyring outlives its processes (a persistent keyring by up to 3 days). The student
+# process cannot make any (`refuse_key_calls`), and what it made anyway goes after every
+# problem (`remove_keys`).
+KEY_SYSCALLS = {  # machine: [(audit architecture, (add_key, request_key, keyctl)), ...]
+    "x86_64": [(0xC000003E, (248, 249, 250)),   # and x32 code: these with X32_BIT set
+               (0x40000003, (286, 287, 288))],  # 32-bit code on a 64-bit kernel
+    "aarch64": [(0xC00000B7, (217, 218, 219))],
+}
+X32_BIT = 0x40000000
+SECCOMP_RET_ALLOW, SECCOMP_RET_EPERM = 0x7FFF0000, 0x00050000 | 1  # ERRNO | EPERM
+PR_SET_NO_NEW_PRIVS, PR_SET_SECCOMP, SECCOMP_MODE_FILTER = 38, 22, 2
+KEYCTL_GET_KEYRING_ID, KEYCTL_CLEAR, KEYCTL_INVALIDATE, KEYCTL_GET_PERSISTENT = 0, 7, 21, 22
+KEY_SPEC_PROCESS_KEYRING, KEY_SPEC_USER_KEYRING, KEY_SPEC_USER_SESSION_KEYRING = -2, -4, -5
+
+
+def key_filter(machine: str) -> list[tuple[int, int, int, int]]:
+    """The seccomp program that refuses the key calls on `machine`, as classic BPF
+    instructions (code, jump if true, jump if false, k). For each architecture the
+    kernel may be called with: load it; if it matches, load the call's number and refuse
+    the three key calls; allow everything else."""
+    ld_abs, jeq, ret, and_k = 0x20, 0x15, 0x06, 0x54
+    source = []  # (code, k, label to jump to if true, if false), or a label
+    for n, (arch, numbers) in enumerate(KEY_SYSCALLS[machine]):
+        source += [(ld_abs, 4, None, None), (jeq, arch, None, f"next{n}"),  # seccomp_data.arch
+                   (ld_abs, 0, None, None)]                                 # seccomp_data.nr
+        if arch == 0xC000003E:
+            source.append((and_k, 0xFFFFFFFF & ~X32_BIT, None, None))
+        source += [(jeq, nr, "refuse", None) for nr in numbers]
+        source += [(ret, SECCOMP_RET_ALLOW, None, None), f"next{n}"]
+    source += [(ret, SECCOMP_RET_ALLOW, None, None), "refuse", (ret, SECCOMP_RET_EPERM, None, None)]
+    at, index = {}, 0
+    for item in source:
+        if isinstance(item, str):
+            at[item] = index
+        else:
+            index += 1
+    program = []
+    for item in source:
+        if not isinstance(item, str):
+            code, k, true, false = item
+            here = len(program) + 1  # jumps count from the next instruction
+            program.append((code, at[true] - here if true else 0,
+                            at[false] - here if false else 0, k))
+    return program
+
+
+def refuse_key_calls() -> bool:
+    """In a child before it runs the student process: make add_key, request_key and keyctl
+    fail with EPERM in it and in everything it starts (a seccomp filter, as in Docker's
+    default profile), and let nothing it runs gain privileges (no_new_privs: no setuid
+    program). Whether the filter is in place (not on other systems and machines)."""
+    if not sys.platform.startswith("linux") or platform.machine() not in KEY_SYSCALLS:
+        return False
+
+    class Instruction(ctypes.Structure):
+        _fields_ = [("code", ctypes.c_ushort), ("jt", ctypes.c_ubyte), ("jf", ctypes.c_ubyte),
+                    ("k", ctypes.c_uint32)]
+
+    class Program(ctypes.Structure):
+        _fields_ = [("len", ctypes.c_ushort), ("filter", ctypes.POINTER(Instruction))]
+
+    instructions = key_filter(platform.machine())
+    table = (Instruction * len(instructions))(*[Instruction(*i) for i in instructions])
+    program = Program(len(instructions), table)
+    libc, ulong = _libc(), ctypes.c_ulong
+    return (libc.prctl(PR_SET_NO_NEW_PRIVS, ulong(1), ulong(0), ulong(0), ulong(0)) == 0 and
+            libc.prctl(PR_SET_SECCOMP, ulong(SECCOMP_MODE_FILTER), ctypes.byref(program),
+                       ulong(0), ulong(0)) == 0)
+
+
+def _keyctl(libc, *args: int) -> int:
+    number = KEY_SYSCALLS.get(platform.machine(), [(0, (0, 0, -1))])[0][1][2]
+    return libc.syscall(ctypes.c_long(number), *(ctypes.c_long(a) for a in args))
+
+
+def remove_keys(uid: int, gid: int) -> list[str]:
+    """Remove the kernel keys of user `uid`: a child becomes the user, empties its user,
+    user session and persistent keyrings and invalidates them, so that nothing in them
+    outlives the problem (where the student process could make keys at all). Linux only."""
+    if not sys.platform.startswith("linux") or platform.machine() not in KEY_SYSCALLS \
+            or not os.path.exists("/proc/key-users"):
+        return []
+    pid = os.fork()
+    if pid == 0:  # only system calls here, then out
+        try:
+            os.setgroups([])
+            os.setgid(gid)
+            os.setuid(uid)
+            libc = _libc()
+            # Found without being made: a keyring that does not exist stays so.
+            rings = [_keyctl(libc, KEYCTL_GET_KEYRING_ID, spec, 0)
+                     for spec in (KEY_SPEC_USER_KEYRING, KEY_SPEC_USER_SESSION_KEYRING)]
+            with open("/proc/keys") as keys:
+                if f"_persistent.{uid}:" in keys.read():
+                    rings.append(_keyctl(libc, KEYCTL_GET_PERSISTENT, uid,
+                                         KEY_SPEC_PROCESS_KEYRING))
+            for ring in (r for r in rings if r > 0):
+                _keyctl(libc, KEYCTL_CLEAR, ring)
+                _keyctl(libc, KEYCTL_INVALIDATE, ring)
+        finally:
+            os._exit(0)
+    os.waitpid(pid, 0)
+    for _ in range(100):  # the kernel collects invalidated keys a moment later
+        left = keys_of(uid)
+        if not left:
+            return []
+        time.sleep(0.01)
+    return [f"the clean-up could not remove {left} kernel keys of the student's"]
+
+
+def keys_of(uid: int) -> int:
+    """How many kernel keys user `uid` owns (/proc/key-users; 0 where there is none)."""
+    try:
+        with open("/proc/key-users") as users:
+            for line in users:
+                owner, _, rest = line.partition(":")
+                if owner.strip() == str(uid):
+                    return int(rest.split()[1].split("/")[0])
+    except OSError:
+        pass
+    return 0
+
+
+def clean_up(uid: int, gid: int, trees=(), budget: Budget | None = None) -> list[str]:
     """Delete everything user `uid` (group `gid`) left, once all its processes are dead:
-    files and folders in the places it can write to, SysV IPC objects, POSIX message
-    queues. Its home, among the grader's folders, goes with them (tools.grade removes the
-    problem's folder). Never raises: what goes wrong becomes a note for the results."""
+    files and folders in the places it can write to, the folders `trees` (the grader's,
+    which hold its home) whole, SysV IPC objects, POSIX message queues, kernel keys.
+    Deleting trees stops when `budget` (CLEANUP_SECONDS) is spent; what is left is out
+    of the student's reach, and the next clean-up goes on with it. Never raises: what goes
+    wrong becomes a note for the results."""
     notes = []
     places = writable_places(uid, gid)
-    steps = (lambda: sweep(uid, places), lambda: remove_ipc(uid),
-             lambda: remove_hidden_message_queues(uid))
+    budget = budget or Budget()
+    base = work_base() if os.geteuid() == 0 else None
+    steps = (lambda: sweep(uid, places, budget, trees, [str(base)] if base else []),
+             lambda: remove_ipc(uid), lambda: remove_hidden_message_queues(uid),
+             lambda: remove_keys(uid, gid))
     for step in steps:
         try:
             notes += step()
         except Exception as err:  # the results must be written whatever happened here
-            notes.append(f"the clean-up failed ({type(err).__name__}: {err}); grading went on")
+            notes.append(f"the clean-up failed ({type(err).__name__}: "
+                         f"{quoted(str(err), 'error')}); grading went on")
     return notes
