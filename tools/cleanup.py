@@ -27,6 +27,7 @@ the sweep where they would run; FLAPPY_CLEANUP_SECONDS sets the budget.
 from __future__ import annotations
 
 import ctypes
+import errno
 import functools
 import itertools
 import math
@@ -424,9 +425,10 @@ def _delete_tree(parent_fd: int, name: str, budget: Budget) -> bool:
     and all it holds, however deep, until `budget` is spent; whether it is gone.
 
     Nothing is walked by path, so no depth is too deep (past PATH_MAX), and nothing
-    recurses: every folder in it has its entries renamed up into it before it is removed,
-    so the tree gets flatter, never deeper, until nothing is left. Stopped at any point,
-    what is left is still one tree in this folder.
+    recurses: files and empty folders go where they are, and every other folder in it has
+    its entries renamed up into it before it is removed, so the tree gets flatter, never
+    deeper, until nothing is left. Stopped at any point, what is left is still one tree in
+    this folder.
     """
     top = os.open(name, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW, dir_fd=parent_fd)
     fresh = itertools.count()  # names for what is renamed into the top folder
@@ -435,25 +437,38 @@ def _delete_tree(parent_fd: int, name: str, budget: Budget) -> bool:
             for entry in left:
                 if not budget.left():
                     return False
-                if not stat.S_ISDIR(os.lstat(entry, dir_fd=top).st_mode):
-                    os.unlink(entry, dir_fd=top)
+                if _removed_in_place(top, entry):
                     continue
                 folder = os.open(entry, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW, dir_fd=top)
                 try:
-                    inside = os.listdir(folder)
-                    for child in inside:  # up one level: the tree gets flatter, never deeper
+                    for child in os.listdir(folder):
                         if not budget.left():
                             return False
-                        os.rename(child, _free_name(top, fresh), src_dir_fd=folder,
-                                  dst_dir_fd=top)
+                        if not _removed_in_place(folder, child):  # a folder with entries:
+                            os.rename(child, _free_name(top, fresh), src_dir_fd=folder,
+                                      dst_dir_fd=top)  # up one level, flatter, never deeper
                 finally:
                     os.close(folder)
-                if not inside:
-                    os.rmdir(entry, dir_fd=top)
+                os.rmdir(entry, dir_fd=top)
     finally:
         os.close(top)
     os.rmdir(name, dir_fd=parent_fd)
     return True
+
+
+def _removed_in_place(folder_fd: int, name: str) -> bool:
+    """Unlink the entry `name` of the open folder, or remove it if it is an empty folder;
+    whether it is gone (False: a folder that holds entries)."""
+    if not stat.S_ISDIR(os.lstat(name, dir_fd=folder_fd).st_mode):
+        os.unlink(name, dir_fd=folder_fd)
+        return True
+    try:
+        os.rmdir(name, dir_fd=folder_fd)
+        return True
+    except OSError as err:
+        if err.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+            raise
+        return False
 
 
 def _free_name(folder_fd: int, names) -> str:
