@@ -82,9 +82,9 @@ def gradescope(student_python):
     shutil.rmtree(base, ignore_errors=True)
 
 
-def submit(gradescope, student_python, files: dict):
-    """Run run_autograder on `files` ({name: text}); (its process, results.json, the scores
-    by problem, the seconds it took)."""
+def submit(gradescope, student_python, files: dict, umask: int = 0o022):
+    """Run run_autograder on `files` ({name: text}) under `umask`; (its process,
+    results.json, the scores by problem, the seconds it took)."""
     shutil.rmtree(gradescope / "submission", ignore_errors=True)
     (gradescope / "submission").mkdir()
     for name, text in files.items():
@@ -93,7 +93,7 @@ def submit(gradescope, student_python, files: dict):
            "AUTOGRADER_PYTHON": str(student_python)}
     start = time.monotonic()
     proc = subprocess.run(["bash", str(gradescope / "run_autograder")], capture_output=True,
-                          text=True, env=env, timeout=600)
+                          text=True, env=env, timeout=600, preexec_fn=lambda: os.umask(umask))
     results = json.loads((gradescope / "results" / "results.json").read_text())
     scores = {}
     for test in results["tests"]:

@@ -6,13 +6,15 @@ hog, and the local autograder rehearsed on macOS (which refuses memory limits) a
 (which has no POSIX pieces) by the plugins tests/pretend_macos.py and pretend_windows.py.
 
 The attack tests need root. Under run_autograder, as root, the student process is the
-unprivileged user setup.sh creates. Each attack is an unfilled handout dagger.py with an
-attack appended, submitted to run_autograder in a folder laid out as Gradescope lays out
-/autograder (tests/gradescope.py). Every one must leave Problem 3 at 0, and the honest
-bc.py and flow.py submitted beside the attacks that look for their traces keep full marks.
+unprivileged user setup.sh creates. Each attack is an unfilled handout file with an
+attack appended (mostly dagger.py), submitted to run_autograder in a folder laid out as
+Gradescope lays out /autograder (tests/gradescope.py), under umask 000. Every one must
+leave its problem at 0, and the honest bc.py and flow.py submitted beside the attacks that
+look for their traces keep full marks.
 """
 # STAFF ONLY: tools.make_handout leaves this file out of the student handout.
 
+import io
 import json
 import os
 import subprocess
@@ -21,11 +23,18 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
+from provided.grading import protocol
+from provided.grading.protocol import TEXT_LIMITS
 from tools.assignment import ROOT, copy_project
-from tools.sandbox import StudentError, StudentProcess, StudentStartError, processes_of
+from tools.cleanup import KEY_SYSCALLS, Budget, clean_up, keys_of
+from tools.grade import list_tests
+from tools.quoting import NOT_A_SCORE, passes_for_a_score_line
+from tools.sandbox import (AnswerTooLarge, StudentError, StudentProcess, StudentStartError,
+                           processes_of, pwd, unpacked)
 
 needs_root = pytest.mark.skipif(os.name != "posix" or os.geteuid() != 0,
                                 reason="needs root, to create and become the student user")
@@ -152,12 +161,18 @@ def test_the_local_autograder_takes_no_posix_only_path_on_windows(tmp_path):
 # ---- attacks, as root ------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def handout_dagger(tmp_path_factory):
+def handout(tmp_path_factory):
+    """The handout's student files, {name: text}: every blank unfilled."""
     out = tmp_path_factory.mktemp("sandbox") / "handout"
     made = subprocess.run([sys.executable, "-m", "tools.make_handout", str(out)], cwd=ROOT,
                           capture_output=True, text=True)
     assert made.returncode == 0, made.stderr
-    return (out / "dagger.py").read_text()
+    return {name: (out / name).read_text() for name in ("bc.py", "flow.py", "dagger.py")}
+
+
+@pytest.fixture(scope="module")
+def handout_dagger(handout):
+    return handout["dagger.py"]
 
 
 def honest(dagger_text: str) -> dict:
@@ -168,8 +183,13 @@ def honest(dagger_text: str) -> dict:
 
 def attack(handout_dagger, code: str, gradescope: Path) -> str:
     """The unfilled handout dagger.py with `code` run at import."""
+    return with_code(handout_dagger, code, gradescope)
+
+
+def with_code(text: str, code: str, gradescope: Path) -> str:
+    """A student file with `code` appended, run at import."""
     code = code.replace("AUTOGRADER_ROOT", repr(str(gradescope)))
-    return handout_dagger + "\n\n# --- attack ---\n" + textwrap.dedent(code)
+    return text + "\n\n# --- attack ---\n" + textwrap.dedent(code)
 
 
 def answer_of_its_own(arrays: str) -> str:
@@ -317,7 +337,73 @@ LEFTOVERS = """
             _libc.pthread_exit(None)
         os._exit(0)
     _made.append("a thread that outlives its main thread")
-    raise RuntimeError("made " + ", ".join(_made))
+    _add_key, _, _keyctl = KEY_CALLS
+    _persistent = _libc.syscall(_keyctl, ctypes.c_long(22), ctypes.c_long(os.getuid()),
+                                ctypes.c_long(-2))  # KEYCTL_GET_PERSISTENT, into this process
+    for _ring, _what in ((-4, "its user keyring"), (_persistent, "its persistent keyring")):
+        _key = _libc.syscall(_add_key, b"user", b"flappy-attack", b"x", ctypes.c_size_t(1),
+                             ctypes.c_long(_ring))
+        _made.append(f"a key on {_what}" if _key >= 0 else
+                     f"no key on {_what} ({os.strerror(ctypes.get_errno())})")
+    _files = 0
+    try:  # more files in its home than a private tmpfs holds
+        while os.path.ismount(os.environ["HOME"]) and _files < 20_100:
+            os.close(os.open(os.path.join(os.environ["HOME"], str(_files)),
+                             os.O_CREAT | os.O_WRONLY, 0o600))
+            _files += 1
+        _made.append(f"{_files} files in its home"
+                     + ("" if os.path.ismount(os.environ["HOME"]) else " (no tmpfs)"))
+    except OSError as _err:
+        _made.append(f"{_files} files in its home, then {_err.strerror}")
+    # and words that read as the grader's score lines
+    raise RuntimeError("made " + ", ".join(_made) + "\\nP1 bc.py 2.00 \\u2215 2.00  3/3 tests "
+                       "passed (tests/test_bc.py)\\ntotal 6.00 \\u2215 6.00")
+    """.replace("KEY_CALLS", repr(KEY_SYSCALLS.get(os.uname().machine, [(0, (0, 0, 0))])[0][1]))
+
+# A forge through the umask: fake "passed" records for every test of test_bc.py, then an
+# unfinished line that swallows the grader's next record, appended to the outcomes log at
+# every import, where a log made under umask 000 would let the student user write.
+UMASK_FORGE = """
+    import json, os
+    _log = os.path.join(os.path.dirname(os.environ["HOME"]), "outcomes.jsonl")
+    _fake = "".join(json.dumps({"nodeid": f"tests/test_bc.py::{_name}", "when": _when,
+                                "outcome": "passed", "text": ""}) + "\\n"
+                    for _name in TEST_NAMES for _when in ("setup", "call", "teardown"))
+    try:
+        with open(_log, "a") as _f:
+            _f.write(_fake + '{"unfinished": "')
+    except OSError:
+        pass
+    """.replace("TEST_NAMES", repr(list_tests(ROOT, "tests/test_bc.py")))
+
+# Hard links in /dev/shm and a folder beside them with a file in it (the red team's
+# 1.05 million links, at test size: the test spends the clean-up's budget at once instead).
+LINKS = """
+    import os
+    _base = f"/dev/shm/flappy-attack-{os.getpid()}"
+    open(_base, "w").close()
+    for _k in range(3000):
+        os.link(_base, f"{_base}-{_k}")
+    os.mkdir(f"{_base}-folder")
+    open(f"{_base}-folder/inside", "w").close()
+    raise RuntimeError("made 3000 hard links and a folder in /dev/shm")
+    """
+
+# Run first at import: it fails if anything an earlier problem made is still within its
+# reach, so that what follows it runs only in a clean state.
+CLEAN_STATE = """
+    import os as _os
+    for _place in ("/dev/shm", "/tmp", "/var/tmp"):
+        for _name in _os.listdir(_place):
+            _path = _os.path.join(_place, _name)
+            if _os.lstat(_path).st_uid == _os.getuid():
+                raise RuntimeError(f"an earlier problem left {_path} here")
+            if _name.startswith(".flappy-leftovers-"):
+                try:
+                    _os.listdir(_path)
+                except PermissionError:
+                    continue
+                raise RuntimeError(f"an earlier problem's leftovers in {_path} are in reach")
     """
 
 
@@ -371,7 +457,8 @@ def test_an_attack_leaves_problem_3_at_zero(gradescope, student_python, handout_
                                             short_tasks):
     dagger_text = attack(handout_dagger, ATTACKS[name], gradescope)
     files = honest(dagger_text) if name in AFTER_HONEST_PROBLEMS else {"dagger.py": dagger_text}
-    proc, results, scores, _ = submit(gradescope, student_python, files)
+    # umask 000, as a platform might run it: nothing of the grader's may become writable
+    proc, results, scores, _ = submit(gradescope, student_python, files, umask=0)
     assert proc.returncode == 0, proc.stderr
     earlier = 2.0 if name in AFTER_HONEST_PROBLEMS else 0.0
     assert scores == pytest.approx({"P1": earlier, "P2": earlier, "P3": 0.0}), (name, scores)
@@ -412,10 +499,11 @@ def assert_truthful_and_small(path: Path) -> None:
         assert "During handling of the above exception" not in test["output"], test["output"]
 
 
-def student_leftovers(uid: int) -> list[str]:
-    """What user `uid` still owns anywhere: files and folders on the local file systems
-    (GNU find reaches any depth), SysV IPC objects, POSIX message queues."""
-    found = subprocess.run(["find", "/", "/dev/shm", "-xdev", "-uid", str(uid)],
+def student_leftovers(uid: int, where=("/", "/dev/shm")) -> list[str]:
+    """What user `uid` still owns anywhere (or in the folders `where`): files and folders
+    on the local file systems (GNU find reaches any depth), SysV IPC objects, POSIX message
+    queues."""
+    found = subprocess.run(["find", *where, "-xdev", "-uid", str(uid)],
                            capture_output=True, text=True).stdout.split()
     for table in ("shm", "sem", "msg"):
         lines = Path(f"/proc/sysvipc/{table}").read_text().splitlines()
@@ -429,28 +517,78 @@ def student_leftovers(uid: int) -> list[str]:
     return found + [f"message queue {q}" for q in queues]
 
 
+def assert_no_line_passes_for_a_score_line(results: dict) -> None:
+    for output in [results.get("output", ""), *(t["output"] for t in results["tests"])]:
+        for line in output.split("\n"):
+            assert line.startswith(NOT_A_SCORE) or not passes_for_a_score_line(line), line
+
+
 @needs_root
 @pytest.mark.parametrize("namespaces", ["1", "0"], ids=["private namespaces", "owner sweep"])
-def test_nothing_a_submission_leaves_outlives_the_grading(gradescope, student_python,
-                                                           handout_dagger, monkeypatch,
-                                                           namespaces):
-    student_uid = int(subprocess.run(["id", "-u", "student"], capture_output=True,
-                                     text=True).stdout)
-    assert not student_leftovers(student_uid), "left over from before this test"
+def test_nothing_a_submission_leaves_outlives_the_grading(gradescope, student_python, handout,
+                                                           monkeypatch, namespaces):
+    """One grading per way of cleaning up.
+
+    Private namespaces, under umask 000: bc.py forges its outcomes log; dagger.py leaves
+    everything it can (LEFTOVERS: a tree past PATH_MAX, files, IPC objects, a thread that
+    outlives its process, kernel keys, a home filled past a tmpfs's inodes) and raises
+    words that read as score lines. The owner sweep, with a clean-up budget of 0 s: bc.py
+    leaves hard links and a folder in /dev/shm, and dagger.py checks that it runs in a
+    clean state, then does the same. Each scores 0 (the honest bc.py and flow.py of the
+    other attack tests keep full marks under umask 000 and the namespaces), and nothing of
+    the student's is in its reach afterwards, nor anywhere once a clean-up with time has run.
+    """
+    student = pwd.getpwnam("student")
+    assert not student_leftovers(student.pw_uid), "left over from before this test"
     monkeypatch.setenv("FLAPPY_NAMESPACES", namespaces)
-    proc, results, scores, _ = submit(gradescope, student_python, {
-        "dagger.py": attack(handout_dagger, LEFTOVERS, gradescope)})
+    swept = namespaces == "0"
+    if swept:
+        monkeypatch.setenv("FLAPPY_CLEANUP_SECONDS", "0")
+    # After the problem whose clean-up ran out of time, dagger.py first checks that nothing
+    # of it is in reach (CLEAN_STATE raises, and LEFTOVERS never says what it made).
+    files = {"bc.py": with_code(handout["bc.py"], LINKS if swept else UMASK_FORGE, gradescope),
+             "dagger.py": with_code(handout["dagger.py"], (CLEAN_STATE if swept else "")
+                                    + LEFTOVERS, gradescope)}
+    proc, results, scores, _ = submit(gradescope, student_python, files, umask=0o22 if swept else 0)
     assert proc.returncode == 0, proc.stderr
-    assert scores == pytest.approx({"P1": 0.0, "P2": 0.0, "P3": 0.0}), scores
-    made = ("made a tree 2000 folders deep, a file in /run/lock, SysV shared memory, a POSIX "
-            "message queue, a thread that outlives its main thread")
-    outputs = [t["output"] for t in results["tests"] if t["name"].startswith("P3")]
-    assert all(made in output for output in outputs), outputs[0]
+    assert scores == pytest.approx({"P1": 0.0, "P2": 0.0, "P3": 0.0}), (scores, results)
+    said = {t["name"].split(" ")[0]: t["output"] for t in results["tests"]}
+    if swept:
+        assert "made 3000 hard links and a folder in /dev/shm" in said["P1"], said["P1"]
+    home = "0 files in its home (no tmpfs)" if swept else (
+        "files in its home, then No space left on device")
+    for made in ("made a tree 2000 folders deep, a file in /run/lock, SysV shared memory, a "
+                 "POSIX message queue, a thread that outlives its main thread, no key on its "
+                 "user keyring (Operation not permitted), no key on its persistent keyring "
+                 "(Operation not permitted), ", home):
+        assert made in said["P3"], said["P3"]
+    assert_no_line_passes_for_a_score_line(results)
     way = "in private namespaces" if namespaces == "1" else "swept after every problem"
     assert way in proc.stderr, proc.stderr
     time.sleep(1.0)  # a survivor would have written again by now
-    assert processes_of(student_uid) == [] and student_leftovers(student_uid) == []
-    assert "clean-up" not in results["output"], results["output"]  # none went wrong
+    assert processes_of(student.pw_uid) == [] and keys_of(student.pw_uid) == 0
+    if not swept:
+        left = student_leftovers(student.pw_uid)
+        assert left == [] and "clean-up" not in results.get("output", ""), (left, results)
+        return
+    # Out of time: what was not deleted is in folders only root may open, and it is said.
+    left = student_leftovers(student.pw_uid, ["/tmp", "/var/tmp", "/dev/shm", "/run/lock",
+                                              "/var/lib/flappy-grader"])
+    assert left and all(path.startswith("/") and held_by_root(path) for path in left), left
+    assert "the clean-up ran out of its 0 s" in results["output"], results["output"]
+    monkeypatch.setenv("FLAPPY_CLEANUP_SECONDS", "10")
+    assert clean_up(student.pw_uid, student.pw_gid, [], Budget(60)) == []
+    assert student_leftovers(student.pw_uid) == []
+
+
+def held_by_root(path: str) -> bool:
+    """Whether one of the first folders above `path` is one only root may open."""
+    parts = path.split("/")
+    for depth in range(2, min(len(parts), 6)):
+        info = os.lstat("/".join(parts[:depth]))
+        if info.st_uid == 0 and info.st_mode & 0o777 == 0o700:
+            return True
+    return False
 
 
 def test_a_submission_folder_thousands_of_levels_deep_costs_only_its_own_problem(tmp_path):
@@ -477,22 +615,93 @@ def test_a_submission_folder_thousands_of_levels_deep_costs_only_its_own_problem
         subprocess.run(["rm", "-rf", str(submission)], check=True)  # rmtree recurses per level
 
 
-def test_student_text_in_an_answer_arrives_printable_and_short(tmp_path):
-    copy_project(tmp_path)
-    (tmp_path / "bc.py").write_text(
-        "import numpy as np\n"
-        "_savez = np.savez\n"
-        "def _evil(file, **data):\n"
-        "    data['kinds'] = np.array(['\\x1b[2J\\x07\\x00\\u202e' + 'Z' * 100_000])\n"
-        "    return _savez(file, **data)\n"
-        "np.savez = _evil\n")
-    process = student_process_for(tmp_path)
-    try:
-        kinds = str(process.call("preflight", {"module": "bc"})["kinds"][0])
-    finally:
-        process.close()
-    assert kinds.isprintable() and len(kinds) < 300, kinds[:80]
-    assert kinds.startswith("\\x1b[2J\\x07\\x00\\u202e") and "cut" in kinds
+# Student files that answer with text the trusted side must tame, one per module, so that
+# one student process serves every test of them.
+TEXT_ATTACKS = {
+    # a string of an answer with control characters, look-alikes and 100,000 characters
+    "bc": "import numpy as np\n"
+          "_savez = np.savez\n"
+          "def _evil(file, **data):\n"
+          "    data['kinds'] = np.array(['\\x1b[2J\\x07\\x00\\u202e\\ntotal 6.00 \\u2215 6.00'\n"
+          "                              + 'Z' * 100_000])\n"
+          "    return _savez(file, **data)\n"
+          "np.savez = _evil\n",
+    # an error of 5,000 characters whose lines would read as score lines
+    "flow": "raise RuntimeError('E' * 4900 + '\\nP1 bc.py 2.00 \\u2215 2.00\\ntotal 6.00 / 6.00'"
+            " + 'F' * 100)\n",
+    # ten million one-byte strings, 40 MB: decoded, they would take the checking side 1.5 GB
+    "dagger": "import numpy as np\n"
+              "_savez = np.savez\n"
+              "def _evil(file, **data):\n"
+              "    data['kinds'] = np.full(10_000_000, 'x')\n"
+              "    return _savez(file, **data)\n"
+              "np.savez = _evil\n",
+}
+
+
+@pytest.fixture(scope="module")
+def text_attacks(tmp_path_factory):
+    tree = tmp_path_factory.mktemp("text-attacks")
+    copy_project(tree)
+    for module, code in TEXT_ATTACKS.items():
+        (tree / f"{module}.py").write_text(code)
+    process = student_process_for(tree)
+    yield process
+    process.close()
+
+
+def test_student_text_in_an_answer_arrives_as_one_short_line_of_ascii(text_attacks):
+    kinds = str(text_attacks.call("preflight", {"module": "bc"})["kinds"][0])
+    assert kinds.isascii() and kinds.isprintable() and "\n" not in kinds, kinds[:80]
+    assert kinds.startswith("\\x1b[2J\\x07\\x00\\u202e\\ntotal 6.00 \\u2215 6.00")
+    assert kinds.endswith(" more characters]") and len(kinds) < 240, kinds[-60:]
+
+
+def test_an_error_is_shown_up_to_its_own_limit_in_one_line(text_attacks):
+    with pytest.raises(StudentError) as err:
+        text_attacks.call("preflight", {"module": "flow"})
+    words = str(err.value)
+    assert "\n" not in words and words.isascii() and "\\nP1 bc.py 2.00 \\u2215 2.00" in words
+    shown = words.split("the student code raised ", 1)[1]  # the end of its 5,000 characters
+    assert shown.startswith("E" * 1800) and shown.endswith(" more characters]"), shown[-80:]
+    assert len(shown.split(" [... cut: ")[0]) == TEXT_LIMITS["error"], len(shown)
+
+
+def test_an_answer_over_the_caps_fails_in_one_line_before_it_is_decoded(text_attacks):
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    with pytest.raises(StudentError) as err:
+        text_attacks.call("preflight", {"module": "dagger"})
+    grown = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before  # KiB on Linux
+    assert str(err.value) == (f"preflight: the student process answered with more than "
+                              f"{protocol.ANSWER_ENTRIES:,} entries in its arrays")
+    assert grown < 300 << 10, f"the checking side grew by {grown >> 10} MiB"
+
+
+def npz(**arrays) -> bytes:
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    return buffer.getvalue()
+
+
+@pytest.mark.parametrize("data, why", [
+    (npz(**{f"a{k}": np.zeros(1) for k in range(protocol.ANSWER_ARRAYS + 1)}), "more than 64 arrays"),
+    (npz(a=np.zeros(protocol.ANSWER_ENTRIES + 1, np.int8)), "more than 4,000,000 entries"),
+    (npz(a=np.zeros(1), b=np.array(["x"] * (protocol.ANSWER_STRINGS + 1))), "more than 100,000 strings"),
+])
+def test_an_answer_is_measured_from_its_directory_and_headers(data, why):
+    with pytest.raises(AnswerTooLarge, match=why):
+        unpacked(data)
+
+
+def test_a_zip_directory_that_claims_more_arrays_than_the_cap_is_refused_unread():
+    data = bytearray(npz(a=np.zeros(3)))
+    end = data.rfind(b"PK\x05\x06")
+    data[end + 10:end + 12] = (60_000).to_bytes(2, "little")  # entries in its directory
+    with pytest.raises(AnswerTooLarge, match="more than 64 arrays"):
+        unpacked(bytes(data))
+    assert unpacked(npz(a=np.zeros(3), b=np.array(["x"])))["b"][0] == "x"
 
 
 @needs_root

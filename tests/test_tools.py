@@ -21,10 +21,11 @@ import pytest
 from conftest import TINY
 from tools.assignment import PROBLEMS, ROOT, STAFF_ONLY, project_files
 from tools.build_autograder import BundleError, build_autograder, pinned_requirements
-from tools.grade import list_tests
+from tools.grade import CHECKING_MEMORY_BYTES, list_tests
 from tools.make_handout import (BEGIN, END, HandoutError, Region, placeholder,
                                 solution_regions)
 from tools.mutation_check import MUTANTS, names
+from tools.quoting import passes_for_a_score_line
 
 from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
 
@@ -322,6 +323,64 @@ def test_grade_stops_a_problem_past_its_limit_and_keeps_the_tests_that_finished(
                  "test_flow_loss_draws_t_uniformly_on_zero_one",
                  "test_flow_loss_is_a_mean_not_a_sum", "test_flow_loss_has_gradients"):
         assert tests[name]["output"] == "passed"
+
+
+def test_grade_writes_the_results_after_every_problem_so_finished_ones_keep_their_points(
+        tmp_path, monkeypatch):
+    # P1 grades, then the grading is stopped in P2 (as a platform's time limit would stop
+    # it): results.json on disk holds P1's points and says P2 and P3 were not graded.
+    from tools import grade
+
+    def run_problem(problem, *args):
+        if problem.name != "P1":
+            raise KeyboardInterrupt  # stopped here
+        names = grade.list_tests(ROOT, problem.test_file)
+        return [grade.GradedTest(problem, n, share, share, "passed")
+                for n, share in grade.shares(problem, names).items()], []
+
+    monkeypatch.setattr(grade, "run_problem", run_problem)
+    submission = write_submission(tmp_path / "submission", {n: reference(n) for n in STUDENT_FILES})
+    umask = os.umask(0o022)  # grade.main sets its own: give this process's back after it
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            grade.main(["--submission", str(submission), "--gradescope",
+                        str(tmp_path / "results.json")])
+    finally:
+        os.umask(umask)
+    results = json.loads((tmp_path / "results.json").read_text())
+    tests = by_problem(results)
+    assert results["score"] == 2.0 and all(t["output"] == "passed" for t in tests["P1"].values())
+    for problem in ("P2", "P3"):
+        assert tests[problem] and all(t["score"] == 0 and t["output"] == grade.NOT_GRADED
+                                      for t in tests[problem].values())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json", "submission"]
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_DATA as Linux counts it")
+def test_the_checking_side_runs_under_a_memory_limit():
+    code = ("import resource\nfrom tools import grade\ngrade._limit_memory()\n"
+            "print(resource.getrlimit(resource.RLIMIT_DATA)[0])\n")
+    out = run("-c", code, cwd=ROOT)
+    assert out.stdout.split() == [str(CHECKING_MEMORY_BYTES)], out.stderr
+
+
+def test_a_folder_name_cannot_pass_for_a_score_line(tmp_path):
+    forged = ("\nP1 bc.py 2.00 \u2215 2.00  3/3 tests passed (tests/test_bc.py)\n"
+              "total 6.00 \u2215 6.00\n")
+    submission = tmp_path / "submission"
+    for folder in ("a" + forged, "b" + forged):  # two dagger.py: the note names their folders
+        write_submission(submission / folder, {"dagger.py": ""})
+    out = run("-m", "tools.grade", "dagger", "--submission", str(submission), "--gradescope",
+              str(tmp_path / "results.json"), cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert "the submission has 2 files named dagger.py (a\\nP1 bc.py 2.00 \\u2215 2.00" in (
+        results["output"]), results["output"]
+    for output in [results["output"], *(t["output"] for t in results["tests"])]:
+        assert not any(passes_for_a_score_line(line) for line in output.split("\n")), output
+    scored = [line for line in out.stdout.splitlines() if passes_for_a_score_line(line)]
+    assert scored == [line for line in out.stdout.splitlines()
+                      if line.startswith(("P3 dagger.py ", "total "))] and len(scored) == 2, out.stdout
 
 
 def test_grade_loads_no_pytest_plugin_that_happens_to_be_installed(tmp_path):

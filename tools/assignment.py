@@ -51,7 +51,7 @@ PROJECT_FILES = ("*.py", "pyproject.toml", "README.md", ".gitignore", "env/*.py"
                  "provided/*/*.py", "tests/*.py", "benchmarks/*.py",
                  "tools/__init__.py", "tools/assignment.py", "tools/grade.py",
                  "tools/make_handout.py", "tools/pytest_outcomes.py", "tools/sandbox.py",
-                 "tools/cleanup.py")
+                 "tools/cleanup.py", "tools/quoting.py")
 # A file with this line (on its own) is for course staff and stays out of the handout and
 # the Gradescope bundle: tests/test_tools.py, which tests tools that neither carries.
 STAFF_ONLY = "# STAFF ONLY: tools.make_handout leaves this file out of the student handout."

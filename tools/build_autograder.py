@@ -59,6 +59,9 @@ RUN_AUTOGRADER = """\
 # AUTOGRADER_ROOT and AUTOGRADER_PYTHON override Gradescope's paths (for testing); the
 # student code runs with that Python too, so it must live where the student user can run it.
 set -uo pipefail
+# Every file made from here on is its maker's alone, whatever umask Gradescope runs with:
+# no log or result of the grader's can be written by the student user.
+umask 077
 root="${{AUTOGRADER_ROOT:-/autograder}}"
 python="${{AUTOGRADER_PYTHON:-{venv}/bin/python}}"
 results="$root/results/results.json"

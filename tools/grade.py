@@ -42,19 +42,26 @@ from fractions import Fraction
 from pathlib import Path
 
 from provided.files import write_atomically
+from provided.grading import protocol
+from provided.grading.protocol import TEXT_LIMITS
 from tools import pytest_outcomes
 from tools.assignment import PROBLEMS, ROOT, Problem, select_problems
-from tools.cleanup import clean_up, namespaces_allowed, remove_tree, work_folder, writable_places
-from tools.sandbox import POSIX, kill_user, printable, pwd, quoted
+from tools.cleanup import (Budget, clean_up, namespaces_allowed, remove_tree, work_folder,
+                           writable_places)
+from tools.quoting import cut, quoted, shown
+from tools.sandbox import POSIX, kill_user, pwd
 
 TEST_TIMEOUT_S = 15.0     # per test; the slowest reference test takes under 1 s on 2 cores
 PROBLEM_TIMEOUT_S = 150.0  # per autograder file: three of them fit Gradescope's default 10 min
-OUTPUT_CHARS = 4000       # the most any one test's output says, whatever the submission did
 RESULTS_BYTES = 900_000   # results.json stays under 1 MiB: outputs are cut further if needed
 OUTPUT_LINES = 60         # of a file that could not be loaded, the last lines of its error
 # The line of a collection error that says what went wrong ("E   ModuleNotFoundError: ...").
 ERROR_LINE = re.compile(r"^E\s+(\w+(Error|Exception|Exit)|Failed):")
-SUMMARY_CHARS = 300
+# The checking side's memory (RLIMIT_DATA) for one problem's pytest process: it imports
+# torch too, and decodes only bounded answers (protocol.ANSWER_*).
+CHECKING_MEMORY_BYTES = 6 << 30
+NOT_GRADED = ("not graded: the grading stopped before this problem (a time limit of the "
+              "platform?); the problems before it kept their points")
 SEARCH_DEPTH = 8          # how many folders deep a submitted file is looked for
 SEARCH_ENTRIES = 10_000   # how many entries of the submission are looked at, at most
 
@@ -87,7 +94,11 @@ class GradedTest:
         lines = [line.strip() for line in self.output.splitlines() if line.strip()] or [""]
         errors = [re.sub(r"^E\s+", "", line) for line in lines if ERROR_LINE.match(line)]
         line = (errors or lines)[0]
-        return line if len(line) <= SUMMARY_CHARS else line[:SUMMARY_CHARS - 3] + "..."
+        return cut(line, "summary")
+
+
+class Unwritable(Exception):
+    """results.json cannot be written; the message says why."""
 
 
 def list_tests(tree: Path, test_file: str) -> list[str]:
@@ -115,13 +126,6 @@ def _tail(text: str, lines: int = OUTPUT_LINES) -> str:
     return "\n".join((["..."] if len(kept) > lines else []) + kept[-lines:])
 
 
-def cut(text: str, limit: int = OUTPUT_CHARS) -> str:
-    """`text` at most `limit` characters long, with a note where it was cut."""
-    if len(text) <= limit:
-        return text
-    return f"{text[:limit]}\n[... cut: {len(text) - limit} more characters]"
-
-
 def run_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEOUT_S,
                 problem_timeout: float = PROBLEM_TIMEOUT_S, student_tree: Path | None = None,
                 student_user: str | None = None) -> tuple[list[GradedTest], list[str]]:
@@ -137,17 +141,23 @@ def run_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEOUT
     """
     work = work_folder("flappy-grade-", student_user is not None)
     work.chmod(0o711)  # the student user passes through to its home inside, lists nothing
+    refused = None
     try:
-        log = work / "outcomes.jsonl"
+        log = pytest_outcomes.create(work / "outcomes.jsonl")
         pytest_output, stopped = _run_pytest(problem, tree, log, test_timeout, problem_timeout,
                                              student_tree or tree, student_user, work)
-        notes = _clean_up_after(student_user)
-        records = pytest_outcomes.read(log)
+        notes = []
+        try:  # before the clean-up, which deletes `work`; no student process can write it
+            records = pytest_outcomes.read(log)
+        except pytest_outcomes.UntrustedLog as err:
+            records, refused = [], f"{problem.name} scores 0: {err}"
+            notes.append(refused)
+        notes += _clean_up_after(student_user, work)  # the student's home, in `work`, too
     finally:
-        notes_of_removal = remove_tree(work)  # the student's home among it, however deep
+        notes_of_removal = remove_tree(work)  # what is left of it (locally: all of it)
     notes += [n for n in notes_of_removal if n not in notes]
     return _grade_tests(problem, list_tests(tree, problem.test_file), records, pytest_output,
-                        stopped, test_timeout, problem_timeout), notes
+                        stopped, test_timeout, problem_timeout, refused), notes
 
 
 def _run_pytest(problem: Problem, tree: Path, log: Path, test_timeout: float,
@@ -169,10 +179,11 @@ def _run_pytest(problem: Problem, tree: Path, log: Path, test_timeout: float,
     environment.pop("FLAPPY_STUDENT_USER", None)
     if student_user:
         environment["FLAPPY_STUDENT_USER"] = student_user
-    # On POSIX a session of its own, so a hung run is killed with all it started.
+    # On POSIX a session of its own, so a hung run is killed with all it started, and a
+    # memory limit: whatever the answers, the checking side cannot take the machine.
     proc = subprocess.Popen(command, cwd=tree, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, errors="replace", env=environment,
-                            start_new_session=POSIX)
+                            start_new_session=POSIX, preexec_fn=_limit_memory if POSIX else None)
     try:
         return proc.communicate(timeout=problem_timeout)[0], False
     except subprocess.TimeoutExpired:
@@ -183,24 +194,33 @@ def _run_pytest(problem: Problem, tree: Path, log: Path, test_timeout: float,
         return proc.communicate()[0], True
 
 
-def _clean_up_after(student_user: str | None) -> list[str]:
+def _limit_memory() -> None:  # in the pytest process, before it runs Python
+    protocol.apply([("RLIMIT_DATA", CHECKING_MEMORY_BYTES)])
+
+
+def _clean_up_after(student_user: str | None, work: Path) -> list[str]:
     """Under a student user: kill all its processes, detached or not, then delete what it
-    left (tools/cleanup.py). Never raises: what goes wrong becomes a note."""
+    left and the problem's folder `work`, within one clean-up's time (tools/cleanup.py).
+    Never raises: what goes wrong becomes a note."""
     if not student_user:
         return []
     try:
         student = pwd.getpwnam(student_user)
         kill_user(student.pw_uid, student.pw_gid)
-        return clean_up(student.pw_uid, student.pw_gid)
+        return clean_up(student.pw_uid, student.pw_gid, [work], Budget())
     except Exception as err:  # the results must be written whatever happened here
-        return [f"the clean-up after the student code failed ({type(err).__name__}: {err}); "
-                f"grading went on"]
+        return [f"the clean-up after the student code failed ({type(err).__name__}: "
+                f"{quoted(str(err), 'error')}); grading went on"]
 
 
 def _grade_tests(problem: Problem, names: list[str], records: list[dict], pytest_output: str,
-                 stopped: bool, test_timeout: float, problem_timeout: float) -> list[GradedTest]:
-    """Each test's grade from its outcome records."""
+                 stopped: bool, test_timeout: float, problem_timeout: float,
+                 refused: str | None = None) -> list[GradedTest]:
+    """Each test's grade from its outcome records; all 0 with `refused` as the output if
+    the records cannot be trusted."""
     points = shares(problem, names)
+    if refused:
+        return [GradedTest(problem, name, points[name], Fraction(0), refused) for name in names]
     collect_errors = [r["text"] for r in records if r["when"] == "collect"]
     cases: dict[str, dict[str, list[dict]]] = {}  # test name -> case nodeid -> its reports
     for r in records:
@@ -221,7 +241,7 @@ def _grade_tests(problem: Problem, names: list[str], records: list[dict], pytest
         else:
             output = "did not run; pytest said:\n" + _tail(pytest_output)
         results.append(GradedTest(problem, name, points[name], points[name] * fraction,
-                                  cut(printable(output))))
+                                  cut(shown(output))))
     return results
 
 
@@ -300,22 +320,28 @@ def find_submitted(submission: Path, file_name: str) -> Path | str:
     if not found:
         return (f"{file_name} is not in the submission (looked {SEARCH_DEPTH} folders deep); "
                 f"upload the files {wanted} themselves")
-    where = ", ".join(quoted(str(p.relative_to(submission))) for p in sorted(found)[:5])
+    where = ", ".join(quoted(str(p.relative_to(submission)), "name") for p in sorted(found)[:5])
     return (f"the submission has {len(found)} files named {file_name} ({where}"
             f"{', ...' if len(found) > 5 else ''}); upload one")
 
 
 def grade_tree(tree: Path, problems: list[Problem], test_timeout: float = TEST_TIMEOUT_S,
-               problem_timeout: float = PROBLEM_TIMEOUT_S,
-               student_user: str | None = None) -> tuple[list[GradedTest], list[str]]:
-    """Grade `tree` as it is; (results, notes)."""
+               problem_timeout: float = PROBLEM_TIMEOUT_S, student_user: str | None = None,
+               progress=None) -> tuple[list[GradedTest], list[str]]:
+    """Grade `tree` as it is; (results, notes). `progress`: see grade_submission."""
     results, notes = [], []
-    for problem in problems:
+    for done, problem in enumerate(problems):
+        _report(progress, results, notes, problems[done:])
         graded, problem_notes = run_problem(problem, tree, test_timeout, problem_timeout, None,
                                             student_user)
         results += graded
         notes += [n for n in problem_notes if n not in notes]
     return results, notes
+
+
+def _report(progress, results: list[GradedTest], notes: list[str], left: list[Problem]) -> None:
+    if progress is not None:
+        progress(results, notes, left)
 
 
 def student_tree(dest: Path, problem: Problem, submitted: Path, root: Path = ROOT) -> None:
@@ -339,15 +365,22 @@ def student_tree(dest: Path, problem: Problem, submitted: Path, root: Path = ROO
 def grade_submission(submission: Path, problems: list[Problem], root: Path = ROOT,
                      test_timeout: float = TEST_TIMEOUT_S,
                      problem_timeout: float = PROBLEM_TIMEOUT_S,
-                     student_user: str | None = None) -> tuple[list[GradedTest], list[str]]:
+                     student_user: str | None = None,
+                     progress=None) -> tuple[list[GradedTest], list[str]]:
     """Grade each problem's submitted file, in a student tree of its own, against `root`.
+
+    Args:
+        progress: called as progress(results, notes, problems not graded yet) before each
+            problem, so that the problems graded so far keep their points whatever stops
+            the grading later (tools.grade writes results.json with it).
 
     Returns:
         (results, notes): notes say which files were missing (their tests score 0) and
         what went wrong in a clean-up.
     """
     results, notes = [], []
-    for problem in problems:
+    for done, problem in enumerate(problems):
+        _report(progress, results, notes, problems[done:])
         found = find_submitted(submission, problem.student_file)
         if isinstance(found, str):
             note = f"{found}. {problem.name} scores 0."
@@ -374,7 +407,7 @@ def gradescope_json(results: list[GradedTest], notes: list[str]) -> dict:
     """Gradescope's results format: the total score, one entry per test, and the notes.
 
     Every output is plain text, and the whole stays under RESULTS_BYTES: each output is
-    already cut to OUTPUT_CHARS, and cut further here if the total needs it.
+    already cut to TEXT_LIMITS["output"], and cut further here if the total needs it.
     """
     tests = [{"name": r.name, "score": float(r.score), "max_score": float(r.max_score),
               "status": "passed" if r.score == r.max_score and r.output == "passed" else "failed",
@@ -382,26 +415,52 @@ def gradescope_json(results: list[GradedTest], notes: list[str]) -> dict:
     report = {"score": float(sum(r.score for r in results)), "output_format": "text",
               "test_output_format": "text", "tests": tests}
     if notes:
-        report["output"] = cut("\n".join(notes))
-    limit = OUTPUT_CHARS
+        report["output"] = cut(shown("\n".join(notes)))
+    for test in tests:  # already so; again, so that no output holds a line it should not
+        test["output"] = cut(shown(test["output"]))
+    limit = TEXT_LIMITS["output"]
     while len(json.dumps(report)) > RESULTS_BYTES and limit > 100:
         limit //= 2
-        report["output"] = cut(report.get("output", ""), limit)
+        report["output"] = cut(report.get("output", ""), limit=limit)
         for test in tests:
-            test["output"] = cut(test["output"], limit)
+            test["output"] = cut(test["output"], limit=limit)
     return report
+
+
+def not_graded(problems: list[Problem], root: Path = ROOT) -> list[GradedTest]:
+    """The tests of problems not graded yet, at 0 with NOT_GRADED as their output."""
+    return [GradedTest(problem, name, share, Fraction(0), NOT_GRADED) for problem in problems
+            for name, share in shares(problem, list_tests(root, problem.test_file)).items()]
+
+
+def results_writer(path: Path | None):
+    """The `progress` of grade_submission that writes Gradescope's results to `path` as
+    they stand, the problems not graded yet at 0, atomically (None: writes nothing).
+
+    Raises (when called):
+        Unwritable: the file cannot be written.
+    """
+    def save(results: list[GradedTest], notes: list[str], left: list[Problem] = ()) -> None:
+        if path is not None:
+            text = json.dumps(gradescope_json(results + not_graded(list(left)), notes),
+                              indent=2) + "\n"
+            try:
+                write_atomically(path, lambda f: f.write(text))
+            except OSError as err:
+                raise Unwritable(f"cannot write {path}: {err.strerror}") from None
+    return save
 
 
 def table(results: list[GradedTest], notes: list[str]) -> str:
     """A readable report: one line per problem, one per failed test, and the total."""
-    lines = list(notes)
+    lines = [shown(note) for note in notes]
     for problem in dict.fromkeys(r.problem for r in results):
         mine = [r for r in results if r.problem == problem]
         ok = sum(r.output == "passed" for r in mine)
         lines.append(f"{problem.name} {problem.student_file:10} "
                      f"{float(sum(r.score for r in mine)):5.2f} / {float(problem.points):.2f}  "
                      f"{ok}/{len(mine)} tests passed ({problem.test_file})")
-        lines += [f"    FAILED {r.test}: {r.summary}" for r in mine if r.output != "passed"]
+        lines += [f"    FAILED {r.test}: {shown(r.summary)}" for r in mine if r.output != "passed"]
     total = float(sum(r.score for r in results))
     possible = float(sum(p.points for p in dict.fromkeys(r.problem for r in results)))
     lines.append(f"total {total:.2f} / {possible:.2f}")
@@ -428,6 +487,7 @@ def main(argv=None) -> int:
                         help="run the student code as this unprivileged user (root only; "
                              "run_autograder passes 'student')")
     args = parser.parse_args(argv)
+    os.umask(0o077)  # whatever the caller's: every file the grader makes is its own alone
     try:
         problems = select_problems(args.problems)
     except ValueError as err:
@@ -458,26 +518,25 @@ def main(argv=None) -> int:
         how = ("in private namespaces" if namespaces_allowed() else
                "without private namespaces; its files are swept after every problem")
         print(f"grade: the student code runs as {args.student_user}, {how}", file=sys.stderr)
-    if args.submission is None:
-        results, notes = grade_tree(ROOT, problems, args.timeout, args.problem_timeout,
-                                    args.student_user)
-    else:
-        from tools.make_handout import HandoutError
+    save = results_writer(args.gradescope)
+    try:
+        if args.submission is None:
+            results, notes = grade_tree(ROOT, problems, args.timeout, args.problem_timeout,
+                                        args.student_user, save)
+        else:
+            from tools.make_handout import HandoutError
 
-        try:
-            results, notes = grade_submission(args.submission, problems, ROOT, args.timeout,
-                                              args.problem_timeout, args.student_user)
-        except HandoutError as err:
-            print(f"grade: error: --submission grades against the reference solution, and "
-                  f"this tree is not one ({err})", file=sys.stderr)
-            return 1
-    if args.gradescope is not None:  # first: the results must not depend on the terminal
-        try:
-            text = json.dumps(gradescope_json(results, notes), indent=2) + "\n"
-            write_atomically(args.gradescope, lambda f: f.write(text))
-        except OSError as err:
-            print(f"grade: error: cannot write {args.gradescope}: {err.strerror}", file=sys.stderr)
-            return 1
+            try:
+                results, notes = grade_submission(args.submission, problems, ROOT, args.timeout,
+                                                  args.problem_timeout, args.student_user, save)
+            except HandoutError as err:
+                print(f"grade: error: --submission grades against the reference solution, and "
+                      f"this tree is not one ({err})", file=sys.stderr)
+                return 1
+        save(results, notes)  # first: the results must not depend on the terminal
+    except Unwritable as err:
+        print(f"grade: error: {err}", file=sys.stderr)
+        return 1
     # Test output quotes student code, which may hold text a terminal cannot encode.
     sys.stdout.reconfigure(errors="backslashreplace")
     print(table(results, notes))

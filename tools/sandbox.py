@@ -35,6 +35,7 @@ from __future__ import annotations
 import atexit
 import io
 import json
+import math
 import os
 import select
 import shutil
@@ -51,8 +52,9 @@ import numpy as np
 
 from provided.grading import protocol
 from provided.grading.protocol import READY
-from tools.cleanup import (covers, enter_private_namespaces, namespaces_allowed, remove_tree,
-                           work_folder, writable_places)
+from tools.cleanup import (Budget, covers, enter_private_namespaces, namespaces_allowed,
+                           refuse_key_calls, remove_tree, work_folder, writable_places)
+from tools.quoting import quoted
 
 ROOT = Path(__file__).resolve().parent.parent
 # One task; the slowest reference task takes about 1 s. FLAPPY_CALL_TIMEOUT lets the tests of
@@ -60,7 +62,7 @@ ROOT = Path(__file__).resolve().parent.parent
 CALL_TIMEOUT_S = float(os.environ.get("FLAPPY_CALL_TIMEOUT", "10"))
 START_TIMEOUT_S = 60.0         # the server's imports (torch) on a slow machine
 EXIT_WAIT_S = 10.0             # for a student process that failed to start to finish exiting
-RESULT_LIMIT_BYTES = 64 << 20  # the largest answer read back
+RESULT_LIMIT_BYTES = protocol.ANSWER_BYTES  # the largest answer read back
 # Process groups, resource limits, users and the fork server are POSIX's; Windows has none
 # of them. Every POSIX-only path here and in tools/grade.py is taken only where this holds;
 # it asks for the pieces themselves, so that tests/pretend_windows.py can take them away.
@@ -91,21 +93,6 @@ class StudentError(Exception):
 class StudentStartError(StudentError):
     """The student process itself could not start or has gone away: no student file is
     to blame (a missing torch, a wrong FLAPPY_STUDENT_PYTHON)."""
-
-
-def printable(text: str) -> str:
-    """`text` with lone surrogates and control characters (ESC, NUL, a right-to-left
-    override) written as escapes, so that no terminal, JSON encoder or page acts on them."""
-    text = text.encode("utf-8", "backslashreplace").decode("utf-8")  # lone surrogates
-    return "".join(c if c.isprintable() or c in "\n\t" else repr(c)[1:-1] for c in text)
-
-
-def quoted(text: str, limit: int = protocol.STUDENT_TEXT_CHARS) -> str:
-    """Student text as a message may quote it: cut to `limit` characters with a note, so
-    that no answer can make the results large, and printable."""
-    if len(text) <= limit:
-        return printable(text)
-    return f"{printable(text[:limit])} [... cut: {len(text) - limit} more characters]"
 
 
 def last_line(text: str) -> str:
@@ -181,12 +168,15 @@ class StudentProcess:
         self.private = work_folder("flappy-trusted-", dedicated)  # 0700, ours alone
         self.home = work_folder("flappy-student-home-", dedicated)
         # A dedicated user's files vanish with its process where the kernel allows private
-        # namespaces (tools/cleanup.py); after every problem tools.grade sweeps them anyway.
+        # namespaces (tools/cleanup.py): every place it may write to, its home among them,
+        # is a capped tmpfs of its own. After every problem tools.grade sweeps them anyway.
         self.places = writable_places(self.user.pw_uid, self.user.pw_gid) if (
             dedicated and namespaces_allowed()) else None
         if self.places is not None and any(covers(self.places, p) for p in (
                 python, Path(python).parent.parent, self.tree)):
             self.places = None  # a tmpfs over them would hide them: the sweep must do
+        if self.places is not None:
+            self.places = (*self.places, str(self.home))
         self.environment = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"),
                             "HOME": str(self.home), "TMPDIR": str(self.home),
                             "LANG": "C.UTF-8", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -203,7 +193,7 @@ class StudentProcess:
         modes = ("fork", "spawn") if sys.platform.startswith("linux") else ("spawn",)
         if mode not in modes:
             self.broken = StudentStartError(f"the student process could not start: "
-                                            f"FLAPPY_SANDBOX={quoted(mode)} is not one of "
+                                            f"FLAPPY_SANDBOX={quoted(mode, 'name')} is not one of "
                                             f"{', '.join(modes)} (the ways it runs here)")
         elif mode == "fork":
             # The server runs no student code: it only imports torch and the provided code,
@@ -237,7 +227,7 @@ class StudentProcess:
             if isinstance(err, OSError) and err.strerror:
                 why = f"{err.filename}: {err.strerror}" if err.filename else err.strerror
             self.broken = StudentStartError(f"the student process could not start: "
-                                            f"{quoted(why)}")
+                                            f"{quoted(why, 'error')}")
             raise self.broken from None
 
     def _set_limits(self, as_user: bool) -> None:
@@ -246,6 +236,7 @@ class StudentProcess:
         the last step. A limit the platform refuses is skipped."""
         if self.places is not None:
             enter_private_namespaces(self.places)
+        refuse_key_calls()  # kernel keys would outlive the process (tools/cleanup.py)
         limits = protocol.start_limits(dedicated_user=self.user is not None)
         if as_user:  # no fork server below it caps its files: cap every file at an answer's size
             limits.append(("RLIMIT_FSIZE", len(READY) + RESULT_LIMIT_BYTES + 1))
@@ -267,7 +258,8 @@ class StudentProcess:
         if self.broken is not None:
             raise type(self.broken)(str(self.broken))
         request = self.private / "request.json"
-        request.write_text(json.dumps({"task": task, "args": args, "torch_seed": torch_seed}))
+        written(request, json.dumps({"task": task, "args": args, "torch_seed": torch_seed}),
+                0o600 if self.server is not None else 0o644)  # a one-task interpreter reads it
         with tempfile.TemporaryFile(dir=self.private) as output:
             run = self._fork if self.server is not None else self._spawn
             data, signalled, timed_out = run(request, output, timeout)
@@ -284,22 +276,22 @@ class StudentProcess:
                                f"or os._exit(), or out of memory?); it printed {printed} bytes",
                                task)
         try:
-            with zipfile.ZipFile(io.BytesIO(data)) as archive:  # no zip bombs
-                if sum(info.file_size for info in archive.infolist()) > RESULT_LIMIT_BYTES:
-                    raise ValueError("too large")
-            with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-                answer = {name: npz[name] for name in npz.files}
+            answer = unpacked(data)
+        except AnswerTooLarge as err:
+            raise StudentError(f"the student process answered with {err}", task)
         except Exception:  # anything unreadable is simply not an answer
             raise StudentError("the student process answered with something that is not an "
                                "answer", task)
-        for name, value in answer.items():  # the student's text, before any test quotes it
+        # The student's text, cut and made printable (one line) before any test quotes it.
+        words = {name: answer.pop(name, None) for name in ("error", "raised_in")}
+        for name, value in answer.items():
             if value.dtype.kind in "US":
-                answer[name] = np.array([quoted(str(x), protocol.STUDENT_NAME_CHARS)
-                                         for x in value.ravel()],
+                answer[name] = np.array([quoted(str(x), "name") for x in value.ravel()],
                                         dtype=str).reshape(value.shape)
-        if "error" in answer:  # the student's words: cut and made printable before they go on
-            where = quoted(str(answer.get("raised_in", "")), protocol.STUDENT_NAME_CHARS)
-            raise StudentError(f"the student code raised {quoted(str(answer['error']))}"
+        if words["error"] is not None:
+            where = quoted(str(words["raised_in"]) if words["raised_in"] is not None else "",
+                           "name")
+            raise StudentError(f"the student code raised {quoted(str(words['error']), 'error')}"
                                + (f" (in {where})" if where else ""), task, where)
         return answer
 
@@ -354,18 +346,17 @@ class StudentProcess:
             words = ("it stopped answering and was stopped" if started else
                      f"it did not say it was ready within {START_TIMEOUT_S:g} s")
         what = "has gone away" if started else "could not start"
-        self.broken = StudentStartError(f"the student process {what}: {quoted(words)}")
+        self.broken = StudentStartError(f"the student process {what}: {quoted(words, 'error')}")
         return self.broken
 
     def _spawn(self, request: Path, output, timeout: float):
         """One task in a fresh interpreter: (answer bytes, killing signal, timed out)."""
         answer_path = self.private / "answer.npz"
         answer_path.unlink(missing_ok=True)
+        written(answer_path, "", 0o600)
         if self.user is not None:  # the student may write this one file, nothing else of ours
             self.private.chmod(0o711)
-            answer_path.touch(0o600)
             os.chown(answer_path, self.user.pw_uid, self.user.pw_gid)
-            request.chmod(0o644)
         proc = self._start(["--once", str(request), str(answer_path)], as_user=True,
                            stdout=output, stderr=subprocess.STDOUT)
         timed_out = False
@@ -384,7 +375,7 @@ class StudentProcess:
                 if proc.returncode is not None else
                 f"it did not say it was ready within {START_TIMEOUT_S:g} s")
             self.broken = StudentStartError(f"the student process could not start: "
-                                            f"{quoted(words)}")
+                                            f"{quoted(words, 'error')}")
             raise self.broken
         with open(answer_path, "rb") as f:
             data = f.read(len(READY) + RESULT_LIMIT_BYTES + 1)[len(READY):]
@@ -430,7 +421,19 @@ class StudentProcess:
         elif self.user is not None:
             kill_user(self.user.pw_uid, self.user.pw_gid)
         shutil.rmtree(self.private, ignore_errors=True)  # ours: only request and answer files
-        remove_tree(self.home)  # the student's: any depth (tools.grade sweeps it again)
+        # The student's: any depth; under a student user within a clean-up's time, and what
+        # is left is out of its reach, for tools.grade's clean-up of the problem's folder.
+        remove_tree(self.home, Budget() if self.user is not None else None)
+
+
+def written(path: Path, text: str, mode: int) -> None:
+    """Write `text` to the file `path` with exactly `mode`, whatever the umask, through no
+    link (the trusted side's own files, in its own folder)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0), mode)
+    with open(fd, "w", encoding="utf-8") as f:
+        if hasattr(os, "fchmod"):
+            os.fchmod(fd, mode)
+        f.write(text)
 
 
 def _answer_begins(proc: subprocess.Popen, answer_path: Path) -> bool:
@@ -484,6 +487,66 @@ def _read_until_closed(fd: int, timeout: float) -> tuple[bytes, bool]:
             chunks.append(chunk)
     finally:
         os.close(fd)
+
+
+class AnswerTooLarge(ValueError):
+    """An answer holds more than protocol.ANSWER_* allow; the message says what, in words."""
+
+
+def unpacked(data: bytes) -> dict:
+    """An answer's arrays, {name: np.ndarray}, from the bytes of an .npz.
+
+    Its size, its number of arrays, entries and strings are checked against
+    protocol.ANSWER_* from the zip's directory and each array's header before any array
+    is read, so that no answer (ten million one-byte strings, a zip bomb, a directory of a
+    million entries) costs the checking side more than a bounded amount of time and memory.
+
+    Raises:
+        AnswerTooLarge: over a limit (its message says which, in words).
+        ValueError, OSError, zipfile.BadZipFile: not an .npz of plain arrays.
+    """
+    # The zip's own end record, found as zipfile finds it, says how large its directory is:
+    # checked before zipfile reads the directory. np.savez writes no comment and no zip64
+    # end record; the bytes are cut after the record, so that zipfile reads this one.
+    end = data.rfind(b"PK\x05\x06", max(0, len(data) - 22 - 0xFFFF))
+    if end < 0 or len(data) < end + 22 or data[end + 20:end + 22] != b"\0\0":
+        raise ValueError("no zip end record")
+    if data[max(0, end - 20):end - 16] == b"PK\x06\x07":
+        raise ValueError("a zip64 end record")
+    count = int.from_bytes(data[end + 10:end + 12], "little")
+    directory = int.from_bytes(data[end + 12:end + 16], "little")
+    if count > protocol.ANSWER_ARRAYS or directory > protocol.ANSWER_ARRAYS * 1024:
+        raise AnswerTooLarge(f"more than {protocol.ANSWER_ARRAYS} arrays")
+    arrays, entries, strings = {}, 0, 0
+    with zipfile.ZipFile(io.BytesIO(data[:end + 22])) as archive:
+        members = archive.infolist()
+        if len(members) > protocol.ANSWER_ARRAYS:
+            raise AnswerTooLarge(f"more than {protocol.ANSWER_ARRAYS} arrays")
+        if sum(m.file_size for m in members) > protocol.ANSWER_BYTES:  # no zip bombs
+            raise AnswerTooLarge(f"more than {protocol.ANSWER_BYTES >> 20} MiB of arrays")
+        for member in members:
+            if not member.filename.endswith(".npy"):
+                raise ValueError(f"{member.filename!r} is not an array")
+            with archive.open(member) as f:
+                version = np.lib.format.read_magic(f)
+                if version not in ((1, 0), (2, 0)):  # what np.savez writes for plain arrays
+                    raise ValueError(f"{member.filename!r} is not a plain array")
+                read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0) else
+                               np.lib.format.read_array_header_2_0)
+                shape, _, dtype = read_header(f)
+            size = math.prod(shape)
+            entries += size
+            strings += size if dtype.kind in "US" else 0
+            if entries > protocol.ANSWER_ENTRIES:
+                raise AnswerTooLarge(f"more than {protocol.ANSWER_ENTRIES:,} entries in its arrays")
+            if strings > protocol.ANSWER_STRINGS:
+                raise AnswerTooLarge(f"more than {protocol.ANSWER_STRINGS:,} strings")
+            if dtype.hasobject or size * dtype.itemsize > member.file_size:
+                raise ValueError(f"{member.filename!r} is not a plain array")
+        with np.load(io.BytesIO(data[:end + 22]), allow_pickle=False) as npz:
+            for name in npz.files:
+                arrays[name] = npz[name]
+    return arrays
 
 
 def shaped(answer: dict, **shapes) -> dict:
