@@ -232,13 +232,16 @@ def unshare_works() -> bool:
 class Budget:
     """The time one clean-up may spend deleting the trees it has put out of the student's
     reach (CLEANUP_SECONDS; FLAPPY_CLEANUP_SECONDS sets it, to test what happens when it
-    runs out). Putting them out of reach is not counted: it must always finish."""
+    runs out). Its clock starts at the first deletion: putting things out of reach, which
+    must always finish, is not counted."""
 
     def __init__(self, seconds: float | None = None):
         self.seconds = CLEANUP_SECONDS if seconds is None else seconds
-        self.deadline = time.monotonic() + self.seconds
+        self.deadline = None
 
     def left(self) -> bool:
+        if self.deadline is None:
+            self.deadline = time.monotonic() + self.seconds
         return time.monotonic() < self.deadline
 
 
