@@ -7,6 +7,7 @@ as an .npz, or the student code's error in words. Nothing here decides a grade.
 
 from __future__ import annotations
 
+import functools
 import io
 import sys
 import traceback
@@ -18,10 +19,10 @@ import env  # noqa: F401  (preloaded for every task; registers the env)
 import expert  # noqa: F401
 import provided.evaluation  # noqa: F401  (preloaded for every task, with what they import)
 import provided.training  # noqa: F401
-from env.flappy import FlappyBirdEnv
+from env.flappy import ACTION_MEANING, DEFAULT_PIPE_SPEED, FlappyBirdEnv
 from provided import STUDENT_MODULES
 from provided.chunks import ACTION_CHUNK
-from provided.grading import protocol
+from provided.grading import fake_gpu, protocol
 from provided.grading.spies import (LinearPolicy, ScriptedPolicy, SpyEnv, SpyVelocity,
                                     log_arrays, new_log, spy_env_factory, stand_in_loss,
                                     tensor)
@@ -45,6 +46,15 @@ def as_float_array(values, name: str) -> np.ndarray:
         raise TypeError(f"{name} is not a list of numbers or arrays of one shape ({err})")
 
 
+def _device(device: str, given_as: str = "torch.device"):
+    """The device handed to student code, "cpu" or "gpu" (the stand-in GPU,
+    provided/grading/fake_gpu.py), given as a caller gives it: a torch.device or a string.
+    Called before the student's module is imported: the stand-in must be set up before
+    anything in the process runs a backward pass (fake_gpu.device says why)."""
+    where = fake_gpu.device() if device == "gpu" else torch.device(device)
+    return where if given_as == "torch.device" else str(where)
+
+
 @task
 def preflight(module: str):
     """Import the student's file, so that a broken one is found once."""
@@ -55,56 +65,64 @@ def preflight(module: str):
 # ---------------------------------------------------------------------------------------
 # Problem 3 (dagger.py)
 # ---------------------------------------------------------------------------------------
-def _labeller_class(dagger, kind: str):
-    """What `dagger.DeterministicExpert` is replaced with for a task."""
+def _labeller_class(dagger, kind: str, difficulty: str):
+    """What `dagger.DeterministicExpert` is replaced with for a task. In drift mode, whose
+    action is a speed, it makes experts that command speeds, as main.py's runs do."""
     student_class = dagger.DeterministicExpert
+    make = student_class
     if kind == "constant":  # labels that show they came from this name
         class Constant(student_class):
             def act(self, obs):
                 return 0.123
-        return Constant
-    if kind == "stale":  # made dirty before the episode: reset() must clean it
-        def stale(*args, **kwargs):
+        make = Constant
+    elif kind == "stale":  # made dirty before the episode: reset() must clean it
+        def make(*args, **kwargs):
             labeller = student_class(*args, **kwargs)
             labeller.act(np.array([0.9, 0.72, 0.28, 0.01], np.float32))
             labeller.act(np.array([0.9, 0.95, 0.95, 0.01], np.float32))
             return labeller
-        return stale
-    return student_class
+    command = ACTION_MEANING[difficulty]
+    return make if command == "height" else functools.partial(make, command=command)
 
 
 @task
 def rollout_episode(difficulty: str, seed: int, gap_index: int = 2, reuse_buffer: bool = False,
-                    labeller: str = "student", device: str = "cpu"):
+                    labeller: str = "student", device: str = "cpu", given_as: str = "str",
+                    pipe_speed: float = DEFAULT_PIPE_SPEED, action_chunk: int = ACTION_CHUNK,
+                    max_steps: int | None = None):
+    where = _device(device, given_as)  # first: see _device
     import dagger
 
     log = new_log()
-    with patched(dagger, DeterministicExpert=_labeller_class(dagger, labeller)):
-        spy_env = SpyEnv(FlappyBirdEnv(difficulty), log, reuse_buffer)
-        states, labels = dagger.rollout_episode(spy_env, ScriptedPolicy(gap_index, device), seed,
-                                                ACTION_CHUNK, device)
+    policy = ScriptedPolicy(gap_index, where, action_chunk, ACTION_MEANING[difficulty])
+    with patched(dagger, DeterministicExpert=_labeller_class(dagger, labeller, difficulty)):
+        spy_env = SpyEnv(FlappyBirdEnv(difficulty, pipe_speed), log, reuse_buffer, max_steps)
+        states, labels = dagger.rollout_episode(spy_env, policy, seed, action_chunk, where)
     kinds = [f"{type(s).__name__} {getattr(s, 'dtype', '')} {getattr(s, 'shape', '')}"
              for s in states]
     return {"states": as_float_array(states, "ep_states"),
             "labels": as_float_array(labels, "ep_expert_actions"),
-            "state_kinds": np.array(kinds or [""]), **log_arrays(log)}
+            "state_kinds": np.array(kinds or [""]), "queries": np.array(policy.queries or [""]),
+            **log_arrays(log)}
 
 
 @task
 def rollout_and_relabel(difficulty: str, num_episodes: int, seed: int,
-                        action_chunk: int = ACTION_CHUNK, gap_index: int = 2,
-                        max_steps: int | None = None, labeller: str = "student",
-                        device: str = "cpu"):
+                        pipe_speed: float = DEFAULT_PIPE_SPEED, action_chunk: int = ACTION_CHUNK,
+                        gap_index: int = 2, max_steps: int | None = None,
+                        labeller: str = "student", device: str = "cpu", given_as: str = "str"):
+    where = _device(device, given_as)  # first: see _device
     import dagger
 
     log = new_log()
+    policy = ScriptedPolicy(gap_index, where, action_chunk, ACTION_MEANING[difficulty])
     with patched(dagger, FlappyBirdEnv=spy_env_factory(log, max_steps=max_steps),
-                 DeterministicExpert=_labeller_class(dagger, labeller)):
-        states, actions = dagger.rollout_and_relabel(
-            ScriptedPolicy(gap_index, device, action_chunk), difficulty, num_episodes,
-            0.005, seed, action_chunk, device)
+                 DeterministicExpert=_labeller_class(dagger, labeller, difficulty)):
+        states, actions = dagger.rollout_and_relabel(policy, difficulty, num_episodes,
+                                                     pipe_speed, seed, action_chunk, where)
     return {"states": as_float_array(states, "new_states"),
-            "actions": as_float_array(actions, "new_actions"), **log_arrays(log)}
+            "actions": as_float_array(actions, "new_actions"),
+            "queries": np.array(policy.queries or [""]), **log_arrays(log)}
 
 
 @task
@@ -122,6 +140,7 @@ def deterministic_expert(states: list, smoothing: float | None = None):
 def run_dagger(rounds: int = 3):
     import bc
     import dagger
+    from provided.settings import DaggerSettings
 
     log = new_log()
     collected = []
@@ -137,8 +156,9 @@ def run_dagger(rounds: int = 3):
 
     with patched(bc, bc_loss=stand_in_loss), \
             patched(dagger, FlappyBirdEnv=spy_env_factory(log), rollout_and_relabel=spy_relabel):
-        rows = dagger.run_dagger("hard", rounds=rounds, demo_episodes=1, episodes_per_round=1,
-                                 eval_episodes=2, steps=2, steps_per_round=2)
+        rows = dagger.run_dagger("hard", DaggerSettings(
+            rounds=rounds, demo_episodes=1, episodes_per_round=1, eval_episodes=2, steps=2,
+            steps_per_round=2))
     empty = (np.zeros((0, 4)), np.zeros((0, ACTION_CHUNK)))
     return {"rounds": np.array([r["round"] for r in rows], np.int64),
             "n_samples": np.array([r["n_samples"] for r in rows], np.int64),
@@ -179,17 +199,17 @@ def bc_loss(cases: list):
 # Problem 2 (flow.py)
 # ---------------------------------------------------------------------------------------
 def _calls(spy) -> dict:
-    """The spy's log as arrays: x_t (K, B, T), t (K, B), states (K, B, 4), and devices."""
-    on_cpu = all(x.device.type == "cpu" for call in spy.calls for x in call)
-    if not spy.calls or not on_cpu:
-        return {"calls": np.array(len(spy.calls)),
-                "devices": np.array([f"{x.device.type}" for call in spy.calls for x in call[:2]]
-                                    or [""])}
+    """The spy's log as arrays: x_t (K, B, T), t (K, B), states (K, B, 4), and where each
+    call's x_t, t and states were ("cpu", "gpu": provided/grading/fake_gpu.py)."""
+    devices = np.array([fake_gpu.where(x) for call in spy.calls for x in call] or [""])
+    if not spy.calls:
+        return {"calls": np.array(0), "devices": devices}
     try:
-        return {"calls": np.array(len(spy.calls)),
-                "x_t": np.stack([c[0].detach().double().numpy() for c in spy.calls]),
-                "t": np.stack([c[1].detach().double().reshape(-1).numpy() for c in spy.calls]),
-                "states": np.stack([c[2].detach().double().numpy() for c in spy.calls]),
+        return {"calls": np.array(len(spy.calls)), "devices": devices,
+                "x_t": np.stack([c[0].detach().cpu().double().numpy() for c in spy.calls]),
+                "t": np.stack([c[1].detach().cpu().double().reshape(-1).numpy()
+                               for c in spy.calls]),
+                "states": np.stack([c[2].detach().cpu().double().numpy() for c in spy.calls]),
                 "t_shapes": np.array([list(c[1].shape) == [len(c[2])] for c in spy.calls])}
     except (RuntimeError, ValueError) as err:
         raise TypeError(f"the model was called with tensors of unexpected shapes ({err})")
@@ -198,52 +218,58 @@ def _calls(spy) -> dict:
 @task
 def flow_loss(seed: int, rows: int, velocity: float = 0.3, calls: int = 1, device: str = "cpu"):
     """`calls` losses on seeded random states and actions, with one spy."""
+    where = _device(device)  # first: see _device
     import flow
 
     generator = torch.Generator().manual_seed(seed)
     states = torch.rand(rows, 4, generator=generator)
     actions = torch.rand(rows, ACTION_CHUNK, generator=generator)
     spy = SpyVelocity(velocity)
-    losses, graphs, grads = [], [], []
+    losses, graphs, grads, kinds = [], [], [], []
     for _ in range(calls):
         spy.zero_grad()
-        loss = flow.flow_matching_loss(spy, states.to(device), actions.to(device))
+        loss = flow.flow_matching_loss(spy, states.to(where), actions.to(where))
         graphs.append(bool(loss.requires_grad))
-        if loss.requires_grad and loss.dim() == 0 and device == "cpu":
+        kinds.append(fake_gpu.where(loss))
+        if loss.requires_grad and loss.dim() == 0:
             loss.backward()
         grads.append(0.0 if spy.offset.grad is None else float(spy.offset.grad))
-        losses.append(float(loss.detach().reshape(-1)[0]) if device == "cpu" else float("nan"))
+        losses.append(float(loss.detach().reshape(-1)[0]) if loss.numel() else float("nan"))
         dims = loss.dim()
     return {"losses": np.array(losses), "graphs": np.array(graphs), "grads": np.array(grads),
-            "dim": np.array(dims), "actions": actions.double().numpy(), **_calls(spy)}
+            "dim": np.array(dims), "loss_devices": np.array(kinds), **_calls(spy)}
 
 
 @task
 def euler(seed: int, rows: int, num_steps: int, velocity: float, action_chunk: int = ACTION_CHUNK,
           calls: int = 1, device: str = "cpu", through_policy: bool = False):
-    """`calls` samples of a constant velocity field, directly or via get_action_chunk."""
+    """`calls` samples of a constant velocity field, directly or via get_action_chunk (asked
+    with a (1, 4) state, then with a (4,) one)."""
+    where = _device(device)  # first: see _device
     import flow
 
-    states = torch.rand(rows, 4, generator=torch.Generator().manual_seed(seed)).to(device)
+    states = torch.rand(rows, 4, generator=torch.Generator().manual_seed(seed)).to(where)
     spy = SpyVelocity(velocity, action_chunk)
-    outs = []
-    for _ in range(calls):
+    outs, kinds = [], []
+    for call in range(calls):
         if through_policy:  # the path the policies take: ChunkPolicy.get_action_chunk
             class SpiedPolicy(flow.FlowMatchingPolicy):
                 def forward(self, x_t, t, states):  # the U-Net replaced by the spy
                     return spy(x_t, t, states)
 
             sampler = SpiedPolicy(action_chunk=action_chunk, num_steps=num_steps)
-            out = sampler.get_action_chunk(states[:1])
-            outs.append(f"{type(out).__name__} {getattr(out, 'shape', '')}")
+            out = sampler.get_action_chunk(states[0] if call % 2 else states[:1])
+            kinds.append(f"{type(out).__name__} {getattr(out, 'dtype', '')} "
+                         f"{getattr(out, 'shape', '')}")
             out = torch.as_tensor(out)[None]
         else:
             out = flow.euler_sample(spy, states, num_steps)
-            outs.append(f"{type(out).__name__} {tuple(getattr(out, 'shape', ()))} "
-                        f"{getattr(getattr(out, 'device', None), 'type', '')}")
-    result = {"kinds": np.array(outs), **_calls(spy)}
-    if device == "cpu":
-        result["out"] = torch.as_tensor(out).detach().double().numpy()
+            kinds.append(f"{type(out).__name__} {tuple(getattr(out, 'shape', ()))} "
+                         f"{fake_gpu.where(out)}")
+        outs.append(torch.as_tensor(out).detach().cpu().double().numpy())
+    result = {"kinds": np.array(kinds), **_calls(spy)}
+    if all(o.shape == outs[0].shape for o in outs):
+        result["out"] = np.stack(outs)
     return result
 
 
@@ -265,8 +291,8 @@ def answer(request: dict) -> bytes:
         torch.manual_seed(request.get("torch_seed", 0))
         data = TASKS[request["task"]](**request["args"])
     except BaseException as err:  # everything the student's code raises goes home as words
-        lines = traceback.format_exception_only(type(err), err)
-        data = {"error": np.array("".join(lines).strip()[-protocol.STUDENT_TEXT_CHARS:]),
+        lines = fake_gpu.plain("".join(traceback.format_exception_only(type(err), err)))
+        data = {"error": np.array(lines.strip()[-protocol.STUDENT_TEXT_CHARS:]),
                 "raised_in": np.array(raised_in(err)[:protocol.STUDENT_NAME_CHARS])}
     buffer = io.BytesIO()
     np.savez(buffer, **data)
