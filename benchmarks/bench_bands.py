@@ -4,6 +4,8 @@
     python -m benchmarks.bench_bands --isa native       # one instruction set
     python -m benchmarks.bench_bands --runs dagger      # some runs only
     python -m benchmarks.bench_bands --record           # ... and record the figures
+    python -m benchmarks.bench_bands --runs bc_flow_hard --isa SSE4_2 --record
+                                                        # record one cell, keep the others
     python -m benchmarks.bench_bands --show             # the recorded figures, no runs
 
 Another CPU computes the same matrix products with other float round-off, and the
@@ -26,6 +28,7 @@ import argparse
 import json
 import os
 import pprint
+import runpy
 import subprocess
 import sys
 import time
@@ -96,9 +99,11 @@ def conditions() -> dict:
     return found
 
 
-def record(measured: dict, isa: str, name: str, means: list[list[float]]) -> None:
-    """Put one run's figures into `measured` and write it all, with today's conditions, to
-    benchmarks/measured_bands.py."""
+def record(isa: str, name: str, means: list[list[float]]) -> None:
+    """Put one run's figures into benchmarks/measured_bands.py, with today's conditions,
+    keeping every other run's figures. The file is read again just before it is written,
+    so that runs recorded by two benchmarks at once (say, one per instruction set) all land."""
+    measured = runpy.run_path(str(RECORD))["MEASURED"]
     measured[(isa, name)] = means
     text = ('"""Mean episode lengths with the default settings, per (instruction set, run):\n'
             'one list per training seed, one mean per round, and the conditions they were\n'
@@ -126,9 +131,8 @@ def main() -> None:
         return
     from benchmarks.measured_bands import MEASURED
 
-    recorded = dict(MEASURED)
     if args.show:
-        for (isa, name), means in recorded.items():
+        for (isa, name), means in MEASURED.items():
             if isa in args.isa and name in names:
                 print(show(isa, name, means))
         return
@@ -144,7 +148,7 @@ def main() -> None:
             cell = json.loads(line)
             print(show(isa, cell["run"], cell["means"], cell["seconds"]), flush=True)
             if args.record:
-                record(recorded, isa, cell["run"], cell["means"])
+                record(isa, cell["run"], cell["means"])
         if proc.wait() != 0:
             raise SystemExit(f"the {isa} child failed")
 
