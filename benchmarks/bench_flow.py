@@ -3,18 +3,24 @@
     python -m benchmarks.bench_flow                  # one bc_flow hard run, seed 0 (~1 minute)
     python -m benchmarks.bench_flow --ops            # and torch.profiler's top operators
     python -m benchmarks.bench_flow --changes        # and what each change of issue #23 bought
+    python -m benchmarks.bench_flow --warm-start     # and one flow-DAgger round's retraining
 
-The run is `provided.runs.methods.run_method("bc_flow", "hard", 0, ...)` with default
+The run is `provided.runs.methods.train_and_evaluate("bc_flow", "hard", 0, ...)` with default
 settings on one torch thread, the way `main.py --method bc_flow --env hard` runs it, split
 into its phases in a fresh child process (so that the imports are counted as a student pays
 them). The unit is benchmarks/bench_units' (2000 Adam steps of the BC MLP on 2 threads),
-measured before and after the child; the smaller is used. With `--ops`, a second child
+measured before and after the child; the smaller is used. Each phase is given in wall
+seconds, in units and in the child's CPU seconds: on a loaded machine the unit's two
+threads inflate far more than the one-thread child does, and the CPU time is about what the
+phase costs on an idle machine. With `--ops`, a second child
 profiles 50 training steps and 20 evaluation queries of 100 states with torch.profiler and
 prints the operators that take the most self CPU time. With `--changes`, a third child
 times a training step (batch 256) and a query (20 Euler steps, 100 states) of the U-Net as
 it was before issue #23 (Mish, down_dims (32, 64)), with SiLU, and as it is, interleaved and
 in CPU time (the child is single-threaded, so a neighbour's load does not count), and prices
-each at its step count. Prints the figures; asserts nothing.
+each at its step count. With `--warm-start`, the first child also times what a round of
+DAgger with a flow learner retrains (issue #25's first try): WARM_STEPS more steps of the
+trained policy at WARM_LR, outside the run's total. Prints the figures; asserts nothing.
 """
 
 from __future__ import annotations
@@ -27,30 +33,39 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+WARM_STEPS, WARM_LR = 500, 1e-3  # a flow-DAgger round's retraining in the first try
 
 
-def phases() -> dict:
-    """Seconds per phase of one default bc_flow hard run, seed 0, in this (fresh) process."""
-    start = time.perf_counter()
-    import torch
+def phases(warm_start: bool = False) -> dict:
+    """Wall and CPU seconds per phase of one default bc_flow hard run, seed 0, in this (fresh)
+    process; with `warm_start`, also of WARM_STEPS steps more of the trained policy."""
+    clocks = time.perf_counter(), time.process_time()
+
+    def lap() -> list[float]:
+        """Wall and CPU seconds since the last lap (the process runs one torch thread, so on a
+        loaded machine its CPU time is what the phase costs on an idle one)."""
+        nonlocal clocks
+        before, clocks = clocks, (time.perf_counter(), time.process_time())
+        return [clocks[0] - before[0], clocks[1] - before[1]]
+
+    import torch  # noqa: F401 (its import is part of what a student pays)
 
     from expert import collect_expert_data
     from flow import FlowMatchingPolicy, train_flow
     from provided.evaluation import evaluate_policy
     from provided.seeds import demo_seed, eval_seeds, seed_everything
     from provided.settings import settings_for
-    seconds = {"imports": time.perf_counter() - start}
+    seconds = {"imports": lap()}
 
     settings = settings_for("bc_flow", {}, "hard")
     seed_everything(0)
-    clock = time.perf_counter()
-    states, actions = collect_expert_data("hard", settings["demo_episodes"], demo_seed(0))
-    seconds["demonstrations"] = time.perf_counter() - clock
-    clock = time.perf_counter()
+    lap()
+    states, actions = collect_expert_data("hard", settings.demo_episodes, demo_seed(0))
+    seconds["demonstrations"] = lap()
     policy = FlowMatchingPolicy()
-    train_flow(policy, states, actions, steps=settings["steps"],
-               batch_size=settings["batch_size"], lr=settings["lr"], seed=0)
-    seconds["training"] = time.perf_counter() - clock
+    train_flow(policy, states, actions, steps=settings.steps,
+               batch_size=settings.batch_size, lr=settings.lr, seed=0)
+    seconds["training"] = lap()
 
     queries = []
     predict = policy.predict
@@ -60,11 +75,16 @@ def phases() -> dict:
         return predict(batch_states)
 
     policy.predict = counted
-    clock = time.perf_counter()
-    result = evaluate_policy(policy, "hard", eval_seeds(0, settings["eval_episodes"]))
-    seconds["evaluation"] = time.perf_counter() - clock
-    return {"seconds": seconds, "mean": result["mean"], "steps": settings["steps"],
-            "queries": len(queries), "queried_states": sum(queries),
+    lap()
+    result = evaluate_policy(policy, "hard", eval_seeds(0, settings.eval_episodes))
+    seconds["evaluation"] = lap()
+    warm = None
+    if warm_start:
+        train_flow(policy, states, actions, steps=WARM_STEPS, batch_size=settings.batch_size,
+                   lr=WARM_LR, seed=1)
+        warm = lap()
+    return {"seconds": seconds, "warm_start": warm, "mean": result["mean"],
+            "steps": settings.steps, "queries": len(queries), "queried_states": sum(queries),
             "parameters": sum(p.numel() for p in policy.parameters())}
 
 
@@ -148,7 +168,7 @@ def changes() -> None:
 
 def main(args: list[str]) -> None:
     if "--child" in args:
-        print(json.dumps(phases()))
+        print(json.dumps(phases("--warm-start" in args)))
         return
     if "--ops-child" in args:
         ops()
@@ -160,8 +180,9 @@ def main(args: list[str]) -> None:
 
     before = unit_seconds()
     load = os.getloadavg()[0]
-    out = subprocess.run([sys.executable, "-m", "benchmarks.bench_flow", "--child"], cwd=ROOT,
-                         check=True, capture_output=True, text=True).stdout
+    warm = ["--warm-start"] if "--warm-start" in args else []
+    out = subprocess.run([sys.executable, "-m", "benchmarks.bench_flow", "--child", *warm],
+                         cwd=ROOT, check=True, capture_output=True, text=True).stdout
     after = unit_seconds()
     unit = min(before, after)
     run = json.loads(out.splitlines()[-1])
@@ -170,12 +191,20 @@ def main(args: list[str]) -> None:
           f"{os.getloadavg()[0]:.1f} after; unit {before:.2f} s / {after:.2f} s, used {unit:.2f} s")
     print(f"bc_flow hard seed 0: mean {run['mean']:.1f}; {run['parameters']} parameters; "
           f"{run['steps']} steps; {run['queries']} queries of {run['queried_states']} states")
-    total = sum(run["seconds"].values())
-    for phase, seconds in run["seconds"].items():
-        print(f"  {phase:15s} {seconds:6.1f} s  {seconds / unit:5.2f} units")
-    print(f"  {'total':15s} {total:6.1f} s  {total / unit:5.2f} units")
-    print(f"  per training step {1000 * run['seconds']['training'] / run['steps']:.1f} ms; "
-          f"per query {1000 * run['seconds']['evaluation'] / run['queries']:.1f} ms")
+    rows = dict(run["seconds"], total=[sum(col) for col in zip(*run["seconds"].values())])
+    print(f"  {'phase':15s} {'wall':>8s} {'units':>6s} {'CPU':>8s}")
+    for phase, (wall, cpu) in rows.items():
+        print(f"  {phase:15s} {wall:6.1f} s {wall / unit:6.2f} {cpu:6.1f} s")
+    (train_wall, train_cpu) = run["seconds"]["training"]
+    (eval_wall, eval_cpu) = run["seconds"]["evaluation"]
+    print(f"  per training step {1000 * train_wall / run['steps']:.1f} ms wall, "
+          f"{1000 * train_cpu / run['steps']:.1f} ms CPU; per query "
+          f"{1000 * eval_wall / run['queries']:.1f} ms wall, "
+          f"{1000 * eval_cpu / run['queries']:.1f} ms CPU")
+    if run["warm_start"] is not None:
+        wall, cpu = run["warm_start"]
+        print(f"  warm start (not in the total): {WARM_STEPS} more steps at lr {WARM_LR:g}: "
+              f"{wall:.1f} s wall, {wall / unit:.2f} units, {cpu:.1f} s CPU")
     for option in ("--ops", "--changes"):
         if option in args:
             subprocess.run([sys.executable, "-m", "benchmarks.bench_flow", f"{option}-child"],
