@@ -32,7 +32,7 @@ STATE_OCTAVES = 6         # the state enters as Fourier features at frequencies 
 EULER_STEPS = 20          # Euler steps per sampled chunk (model calls per policy query)
 # U-Net channels per resolution (Diffusion Policy's default is (256, 512, 1024)). (16, 32)
 # holds hard mode's band as (32, 64) did, at about half the time per training step and
-# 0.7x per query (benchmarks/README.md, "Flow matching in half the time").
+# 0.6x per query (benchmarks/README.md, "Flow matching in half the time").
 DOWN_DIMS = (16, 32)
 
 
@@ -64,8 +64,9 @@ class Conv1dBlock(nn.Module):
     """Conv1d -> GroupNorm -> SiLU, keeping the length.
 
     SiLU where Diffusion Policy has Mish, here and in every block: the two curves are
-    alike, and torch's CPU Mish took 6x as long as SiLU, a quarter of the training time
-    and a third of the evaluation time in the profile (benchmarks/README.md).
+    alike, and torch's CPU Mish took a fifth of the training time and a third of the
+    evaluation time in the profile; SiLU saves a quarter of each training step
+    (benchmarks/README.md).
     """
 
     def __init__(self, in_channels: int, out_channels: int, kernel_size: int, n_groups: int = 8):
