@@ -67,8 +67,7 @@ BANDS = (
     Band("bc_reg", "easy", final=(950, None), seeds=tuple(range(5))),
     Band("dagger", "hard", first=(150, 450), final=(980, None), max_drop=50,
          seeds=tuple(range(10))),
-    # The U-Net is slow on SSE4_2.
-    Band("bc_flow", "hard", final=(950, None), seeds=tuple(range(3)), isas=("native", "AVX2")),
+    Band("bc_flow", "hard", final=(950, None), seeds=tuple(range(5))),
 )
 
 

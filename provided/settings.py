@@ -49,8 +49,9 @@ class FlowSettings(BCSettings):
     """Flow matching (bc_flow): BC's settings, other values."""
 
     demo_episodes: int = 100  # the flow needs more data than the MLP to place both modes
-    steps: int = 1100         # about 3 passes over 100 episodes
-    lr: float = 2e-3
+    # 700 steps at BC's 3e-3 hold hard mode's band as 1100 at 2e-3 did, in 0.64x the
+    # training time (issue #23, benchmarks/README.md).
+    steps: int = 700          # about 2 passes over 100 episodes
 
 
 @dataclass(frozen=True)
