@@ -17,7 +17,7 @@ from torch import nn
 from provided.chunks import ACTION_CHUNK
 from provided.policy import ChunkPolicy
 from provided.settings import BC
-from provided.training import fit
+from provided.training import LossCurve, fit
 
 
 class BCPolicy(ChunkPolicy):
@@ -78,7 +78,7 @@ def make_optimizer(policy: BCPolicy, lr: float = BC.lr) -> torch.optim.Optimizer
 def train_bc(policy: BCPolicy, states: np.ndarray, actions: np.ndarray, steps: int = BC.steps,
              batch_size: int = BC.batch_size, lr: float = BC.lr, device: str | torch.device = "cpu",
              seed: int = 0, optimizer: torch.optim.Optimizer | None = None,
-             progress: bool = False) -> torch.optim.Optimizer:
+             progress: bool = False) -> LossCurve:
     """Train `policy` in place on (state, chunk) pairs with `bc_loss` and Adam.
 
     The learning rate decays from `lr` to 0 along a cosine over the `steps` (training.fit).
@@ -97,9 +97,8 @@ def train_bc(policy: BCPolicy, states: np.ndarray, actions: np.ndarray, steps: i
         progress: show a tqdm bar over the steps.
 
     Returns:
-        The optimizer, so a caller can warm-start the next round with it.
+        The training loss, the mean `bc_loss` of each block of steps (training.LossCurve).
     """
     optimizer = optimizer or make_optimizer(policy, lr)
-    fit(policy, bc_loss, states, actions, optimizer, steps, lr, batch_size, device, seed,
-        desc="bc steps" if progress else None)
-    return optimizer
+    return fit(policy, bc_loss, states, actions, optimizer, steps, lr, batch_size, device, seed,
+               desc="bc steps" if progress else None)

@@ -25,7 +25,7 @@ from torch import nn
 from provided.chunks import ACTION_CHUNK
 from provided.policy import ChunkPolicy
 from provided.settings import FLOW
-from provided.training import fit
+from provided.training import LossCurve, fit
 
 TIME_EMBED_SCALE = 100.0  # flow time t in [0, 1] is embedded as t * 100, as diffusion steps
 STATE_OCTAVES = 6         # the state enters as Fourier features at frequencies pi * 2^0..2^5
@@ -251,7 +251,8 @@ def euler_sample(model: FlowMatchingPolicy, states: torch.Tensor,
 
 def train_flow(policy: FlowMatchingPolicy, states: np.ndarray, actions: np.ndarray,
                steps: int = FLOW.steps, batch_size: int = FLOW.batch_size, lr: float = FLOW.lr,
-               device: str | torch.device = "cpu", seed: int = 0, progress: bool = False) -> None:
+               device: str | torch.device = "cpu", seed: int = 0,
+               progress: bool = False) -> LossCurve:
     """Train `policy` in place with `flow_matching_loss`, Adam and a cosine learning rate.
 
     Args:
@@ -265,7 +266,11 @@ def train_flow(policy: FlowMatchingPolicy, states: np.ndarray, actions: np.ndarr
         seed: seeds the shuffling (the noise and t come from torch's global generator,
             which `seed_everything` seeds).
         progress: show a tqdm bar over the steps.
+
+    Returns:
+        The training loss, the mean `flow_matching_loss` of each block of steps
+        (training.LossCurve).
     """
     optimizer = torch.optim.Adam(policy.parameters(), lr=lr)
-    fit(policy, flow_matching_loss, states, actions, optimizer, steps, lr, batch_size, device,
-        seed, desc="flow steps" if progress else None)
+    return fit(policy, flow_matching_loss, states, actions, optimizer, steps, lr, batch_size,
+               device, seed, desc="flow steps" if progress else None)

@@ -1,5 +1,6 @@
-"""The training loop shared by BC and flow matching: minibatches and optimiser steps; and
-the Snapshot of a DAgger run that a checkpoint saves and --resume continues from.
+"""The training loop shared by BC and flow matching: minibatches, optimiser steps and the
+loss curve they leave; and the Snapshot of a DAgger run that a checkpoint saves and
+--resume continues from.
 
 Training length is counted in optimiser steps, not epochs, so that a DAgger round costs the
 same however large its aggregated data set has grown.
@@ -7,6 +8,7 @@ same however large its aggregated data set has grown.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,9 +52,38 @@ def iterate_minibatches(states: np.ndarray, actions: np.ndarray, steps: int, bat
             done += 1
 
 
+LOSS_POINTS = 50  # points of a training's loss curve, each the mean over a block of steps
+
+
+@dataclass(frozen=True)
+class LossCurve:
+    """The training loss of one call of `fit`: the mean minibatch loss over each block of
+    ceil(steps / LOSS_POINTS) optimiser steps (the last block may be shorter).
+
+    Attributes:
+        steps: int64 (K,), the last optimiser step of each block, 1-based; the last is the
+            training's step count.
+        loss: float64 (K,), the mean of the block's minibatch losses (NaN if one was NaN).
+    """
+
+    steps: np.ndarray
+    loss: np.ndarray
+
+    @classmethod
+    def of_steps(cls, step_losses: np.ndarray) -> "LossCurve":
+        """The curve of the minibatch losses of every step, float (steps,)."""
+        if not len(step_losses):
+            return cls(np.zeros(0, np.int64), np.zeros(0))
+        block = math.ceil(len(step_losses) / LOSS_POINTS)
+        starts = np.arange(0, len(step_losses), block)
+        ends = np.minimum(starts + block, len(step_losses))
+        means = np.add.reduceat(np.asarray(step_losses, np.float64), starts) / (ends - starts)
+        return cls(ends.astype(np.int64), means)
+
+
 def fit(policy: torch.nn.Module, loss_fn, states: np.ndarray, actions: np.ndarray,
         optimizer: torch.optim.Optimizer, steps: int, lr: float, batch_size: int, device,
-        seed: int, desc: str | None = None) -> None:
+        seed: int, desc: str | None = None) -> LossCurve:
     """Minimise `loss_fn(policy, mb_states, mb_actions)` for `steps` optimiser steps.
 
     The learning rate starts at `lr` and decays to 0 along a cosine over the `steps`.
@@ -72,12 +103,18 @@ def fit(policy: torch.nn.Module, loss_fn, states: np.ndarray, actions: np.ndarra
         lr: the learning rate at the first step.
         steps, batch_size, device, seed: as in `iterate_minibatches`.
         desc: if given, show a tqdm progress bar over the steps with this label.
+
+    Returns:
+        The loss curve (`LossCurve`).
     """
     for group in optimizer.param_groups:
         group["lr"] = group["initial_lr"] = lr  # the scheduler decays from "initial_lr"
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=steps)
     policy.train()
     batches = iterate_minibatches(states, actions, steps, batch_size, device, seed)
+    # The losses stay on the device until the end: reading one per step (.item()) would
+    # make the CPU wait for a GPU at every step.
+    step_losses = []
     # `with`: an error inside (a blank not filled in yet) clears the bar before it is printed.
     with tqdm(total=steps, desc=desc, disable=desc is None, leave=False) as bar:
         for mb_states, mb_actions in batches:
@@ -86,8 +123,12 @@ def fit(policy: torch.nn.Module, loss_fn, states: np.ndarray, actions: np.ndarra
             loss.backward()
             optimizer.step()
             scheduler.step()
+            step_losses.append(loss.detach())
             bar.update(1)
     policy.eval()
+    if not step_losses:
+        return LossCurve.of_steps(np.zeros(0))
+    return LossCurve.of_steps(torch.stack(step_losses).double().reshape(-1).cpu().numpy())
 
 
 @dataclass(frozen=True)

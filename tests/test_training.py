@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from provided.training import fit, iterate_minibatches
+from provided.training import LOSS_POINTS, LossCurve, fit, iterate_minibatches
 
 
 def data(n=10):
@@ -64,13 +64,69 @@ def test_fit_decays_the_rate_to_zero_learns_and_leaves_eval_mode():
     assert rates[5] == pytest.approx(0.005 * (1 + math.cos(math.pi / 2)), rel=1e-6)
 
 
+def linear_problem(steps):
+    """A policy, its optimiser, data and a loss that logs the value of every step."""
+    torch.manual_seed(0)
+    states = np.random.default_rng(0).uniform(size=(64, 4)).astype(np.float32)
+    policy = torch.nn.Linear(4, 2)
+    logged = []
+
+    def loss_fn(model, mb_states, mb_actions):
+        loss = ((model(mb_states) - mb_actions) ** 2).mean()
+        logged.append(loss.item())
+        return loss
+
+    optimizer = torch.optim.Adam(policy.parameters(), lr=0.05)
+    return policy, optimizer, states, states[:, :2] * 2, loss_fn, logged
+
+
+@pytest.mark.parametrize("steps, block", [(101, 3), (120, 3), (1500, 30), (7, 1)])
+def test_fit_returns_the_mean_loss_of_every_block_of_steps(steps, block):
+    policy, optimizer, states, actions, loss_fn, logged = linear_problem(steps)
+    curve = fit(policy, loss_fn, states, actions, optimizer, steps=steps, lr=0.05,
+                batch_size=16, device="cpu", seed=0)
+    assert len(curve.steps) == -(-steps // block) <= LOSS_POINTS
+    assert curve.steps[0] == block and curve.steps[-1] == steps, "each block's last step"
+    assert curve.steps.dtype == np.int64 and curve.loss.dtype == np.float64
+    starts = [0, *curve.steps[:-1]]
+    expected = [np.mean(logged[a:b]) for a, b in zip(starts, curve.steps)]
+    np.testing.assert_allclose(curve.loss, expected, rtol=1e-6)  # float32 losses, summed in float64
+    assert curve.loss[-1] < curve.loss[0] / 3, "it learns"
+
+
+def test_recording_the_loss_does_not_change_training():
+    policy, optimizer, states, actions, loss_fn, _ = linear_problem(30)
+    fit(policy, loss_fn, states, actions, optimizer, steps=30, lr=0.05, batch_size=16,
+        device="cpu", seed=0)
+    # The same steps by hand, without the curve: the weights must come out bit for bit equal.
+    alone, alone_optimizer, *_ = linear_problem(30)
+    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(alone_optimizer, T_max=30)
+    for mb_states, mb_actions in iterate_minibatches(states, actions, 30, 16, "cpu", 0):
+        loss = ((alone(mb_states) - mb_actions) ** 2).mean()
+        alone_optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        alone_optimizer.step()
+        scheduler.step()
+    for mine, theirs in zip(policy.parameters(), alone.parameters()):
+        assert torch.equal(mine, theirs)
+
+
+def test_a_nan_loss_shows_in_its_block():
+    step_losses = np.linspace(1, 0.1, 100)
+    step_losses[57] = np.nan
+    curve = LossCurve.of_steps(step_losses)
+    assert list(np.flatnonzero(np.isnan(curve.loss))) == [28], "steps 57 and 58, 1-based"
+    assert len(LossCurve.of_steps(np.zeros(0)).steps) == 0
+
+
 def test_a_snapshot_restores_the_weights_the_optimiser_and_the_data():
     from bc import BCPolicy, make_optimizer, train_bc
     from provided.training import Snapshot
 
     states, actions = np.random.default_rng(0).random((8, 4), np.float32), np.zeros((8, 20), np.float32)
     policy = BCPolicy()
-    optimizer = train_bc(policy, states, actions, steps=2, batch_size=4)
+    optimizer = make_optimizer(policy)
+    train_bc(policy, states, actions, steps=2, batch_size=4, optimizer=optimizer)
     snapshot = Snapshot([{"round": 1}], policy.state_dict(), optimizer.state_dict(), states, actions)
     fresh = BCPolicy()
     fresh_optimizer = make_optimizer(fresh)
