@@ -12,9 +12,10 @@ from __future__ import annotations
 import numpy as np
 from gymnasium.utils import seeding
 
-from env.flappy import (DEFAULT_PIPE_SPEED, DIFFICULTIES, FIRST_PIPE_X, MAX_EPISODE_STEPS,
-                        PIPE_SPACING, draw_gaps, draw_start, pipe_collision,
-                        pipe_distance, pipe_passed, plan_heights, step_dynamics)
+from env.flappy import (DEFAULT_PIPE_SPEED, DIFFICULTIES, DOUBLE_GAP_PIPE, FIRST_PIPE_X,
+                        MAX_EPISODE_STEPS, OFF_SCREEN, PIPE_SPACING, SINGLE_GAP_PIPE, SURVIVED,
+                        draw_gaps, draw_start, hits_pipe, off_screen, pipe_distance,
+                        pipe_passed, plan_heights, step_dynamics)
 
 
 class FlappyBirdBatch:
@@ -29,6 +30,8 @@ class FlappyBirdBatch:
         done: bool (N,), True once an episode terminated or was truncated.
         steps: int64 (N,), the episode lengths so far (frozen once done).
         pipes_passed: int64 (N,).
+        ends: int8 (N,), how each episode ended (env.flappy.ENDS): SURVIVED until it
+            crashes, then DOUBLE_GAP_PIPE, SINGLE_GAP_PIPE or OFF_SCREEN.
     """
 
     def __init__(self, difficulty: str, seeds, pipe_speed: float = DEFAULT_PIPE_SPEED):
@@ -53,6 +56,7 @@ class FlappyBirdBatch:
         self.steps = np.zeros(n, dtype=np.int64)
         self.pipes_passed = np.zeros(n, dtype=np.int64)
         self.done = np.zeros(n, dtype=bool)
+        self.ends = np.full(n, SURVIVED, dtype=np.int8)
 
     def obs(self) -> np.ndarray:
         """The current observations, float32 (N, 4), in `FlappyBirdEnv`'s order."""
@@ -77,7 +81,13 @@ class FlappyBirdBatch:
         self.bird_v = np.where(live, new_v, self.bird_v)
         self.pipe_x = np.where(live, self.pipe_x - self.pipe_speed, self.pipe_x)
         self.prev_pipe_x = np.where(live, self.prev_pipe_x - self.pipe_speed, self.prev_pipe_x)
-        crashed = pipe_collision(self.bird_y, self.pipe_x, self.gap1_y, self.gap2_y) & live
+        hit = hits_pipe(self.bird_y, self.pipe_x, self.gap1_y, self.gap2_y) & live
+        crashed = hit | (off_screen(self.bird_y) & live)
+        if crashed.any():
+            # Why they crashed, in array operations over the batch like the rest of this
+            # step (it runs 1000 times an episode: a loop over episodes would outcost it).
+            pipe_kind = np.where(self.gap1_y != self.gap2_y, DOUBLE_GAP_PIPE, SINGLE_GAP_PIPE)
+            self.ends[crashed] = np.where(hit, pipe_kind, OFF_SCREEN)[crashed]
         # New pipes appear rarely (every ~150 steps), so a Python loop here is cheap.
         for i in np.flatnonzero(pipe_passed(self.pipe_x) & live):
             self.prev_pipe_x[i], self.prev_gaps[i] = self.pipe_x[i], (self.gap1_y[i], self.gap2_y[i])

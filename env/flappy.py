@@ -11,6 +11,8 @@ One physics, two speeds, bit-identical results.
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
@@ -69,6 +71,10 @@ DRIFT_GUST_STD = 0.0006      # standard deviation of one step's random kick to t
 DRIFT_START_Y = (0.4, 0.6)   # range of the uniformly drawn starting height
 
 DIFFICULTIES = ("easy", "hard", "drift")
+# How an episode ended (FlappyBirdBatch.ends): its number and its name in words.
+SURVIVED, DOUBLE_GAP_PIPE, SINGLE_GAP_PIPE, OFF_SCREEN = 0, 1, 2, 3
+ENDS = {SURVIVED: f"survived all {MAX_EPISODE_STEPS} steps", DOUBLE_GAP_PIPE: "a double-gap pipe",
+        SINGLE_GAP_PIPE: "a single-gap pipe", OFF_SCREEN: "off the screen"}
 # What the action means in each mode: a target height the env steers to, or a commanded
 # vertical speed. The experts read this to know which of the two to output.
 ACTION_MEANING = {"easy": "height", "hard": "height", "drift": "speed"}
@@ -157,12 +163,37 @@ def pipe_collision(bird_y, pipe_x, gap1_y, gap2_y):
     Returns:
         bool, or bool array of shape (N,).
     """
+    return hits_pipe(bird_y, pipe_x, gap1_y, gap2_y) | off_screen(bird_y)
+
+
+def hits_pipe(bird_y, pipe_x, gap1_y, gap2_y):
+    """Whether the bird overlaps the pipe outside its gaps; arguments as `pipe_collision`'s."""
     in_pipe_x = (pipe_x < BIRD_X + BIRD_RADIUS) & (pipe_x + PIPE_WIDTH > BIRD_X - BIRD_RADIUS)
     clearance = GAP_HALF_HEIGHT - BIRD_RADIUS
     misses_gap1 = abs(bird_y - gap1_y) > clearance
     misses_gap2 = abs(bird_y - gap2_y) > clearance
-    off_screen = (bird_y < BIRD_RADIUS) | (bird_y > 1.0 - BIRD_RADIUS)
-    return (in_pipe_x & misses_gap1 & misses_gap2) | off_screen
+    return in_pipe_x & misses_gap1 & misses_gap2
+
+
+def off_screen(bird_y):
+    """Whether the bird touches the floor or the ceiling (float or bool array)."""
+    return (bird_y < BIRD_RADIUS) | (bird_y > 1.0 - BIRD_RADIUS)
+
+
+def double_gap_arrivals(difficulty: str, pipe_speed: float = DEFAULT_PIPE_SPEED) -> list[int]:
+    """The steps at which double-gap pipes reach the bird, up to MAX_EPISODE_STEPS: the
+    length of an episode that flies into the wall between the gaps of one (hard and drift
+    mode's pipes 1, 3, 5, ..., 0-based; none in easy mode).
+
+    At the default speed: 238, 538 and 838.
+    """
+    arrivals, pipe = [], 1
+    first = FIRST_PIPE_X - (BIRD_X + BIRD_RADIUS)  # how far the first pipe's edge travels
+    while difficulty != "easy" and (step := (first + pipe * PIPE_SPACING) / pipe_speed) \
+            <= MAX_EPISODE_STEPS:
+        arrivals.append(math.ceil(step - 1e-9))  # 238, not 1.19 / 0.005 = 237.99999999999997
+        pipe += 2
+    return arrivals
 
 
 def pipe_passed(pipe_x):

@@ -7,8 +7,9 @@ from gymnasium.utils.env_checker import check_env
 
 import env
 from env.batch import FlappyBirdBatch
-from env.flappy import (BIRD_RADIUS, BIRD_X, DIFFICULTIES, DOUBLE_GAP_CENTRES, MAX_EPISODE_STEPS,
-                        FlappyBirdEnv)
+from env.flappy import (BIRD_RADIUS, BIRD_X, DIFFICULTIES, DOUBLE_GAP_CENTRES, DOUBLE_GAP_PIPE,
+                        MAX_EPISODE_STEPS, OFF_SCREEN, PIPE_SPACING, SINGLE_GAP_PIPE, SURVIVED,
+                        FlappyBirdEnv, double_gap_arrivals)
 
 
 def run_constant(e, target, seed):
@@ -150,6 +151,43 @@ def test_batch_matches_single_env_bit_for_bit(difficulty):
             if terminated or truncated:
                 break
         assert t + 1 == batch.steps[i], f"episode {seed}: lengths differ"
+
+
+@pytest.mark.parametrize("difficulty, target, end", [
+    ("hard", 0.5, DOUBLE_GAP_PIPE),  # the wall between the two gaps
+    ("hard", 0.9, SINGLE_GAP_PIPE),  # above the first pipe's gap, below the ceiling
+    ("easy", 0.0, OFF_SCREEN),       # the floor
+    ("drift", 0.5, OFF_SCREEN),      # the unstable air
+])
+def test_the_batch_records_why_each_episode_ended(difficulty, target, end):
+    batch = FlappyBirdBatch(difficulty, [0, 1, 2])
+    while not batch.done.all():
+        batch.step(np.full(3, target))
+    assert (batch.ends == end).all() and batch.ends.dtype == np.int8, batch.ends
+    for seed, length in zip([0, 1, 2], batch.steps):
+        alone = run_constant(FlappyBirdEnv(difficulty), target, seed)
+        assert alone[0] == length and alone[1], "the episode the single env plays"
+
+
+def test_a_survivor_ends_as_survived_and_a_finished_episode_keeps_its_end():
+    from expert import Expert
+
+    batch, expert = FlappyBirdBatch("hard", [3, 4]), Expert()
+    while not batch.done.all():
+        targets = np.array([expert.act(batch.obs()[0]), 0.5])  # episode 1 hits the wall
+        batch.step(targets)
+    assert list(batch.ends) == [SURVIVED, DOUBLE_GAP_PIPE]
+    assert list(batch.steps) == [MAX_EPISODE_STEPS, double_gap_arrivals("hard")[0]]
+
+
+@pytest.mark.parametrize("pipe_speed", [0.005, 0.004, 0.006, 0.0037])
+def test_double_gap_arrivals_are_where_a_flight_into_the_wall_ends(pipe_speed):
+    arrivals = double_gap_arrivals("hard", pipe_speed)
+    length = run_constant(FlappyBirdEnv("hard", pipe_speed), 0.5, seed=0)[0]
+    assert arrivals[0] == length and all(a < MAX_EPISODE_STEPS for a in arrivals)
+    np.testing.assert_allclose(np.diff(arrivals) * pipe_speed, 2 * PIPE_SPACING, atol=pipe_speed,
+                               err_msg="every second pipe has two gaps")
+    assert double_gap_arrivals("hard") == [238, 538, 838] and double_gap_arrivals("easy") == []
 
 
 def test_batch_frames_match_the_env_render():
