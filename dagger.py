@@ -187,7 +187,8 @@ def run_dagger(difficulty: str = "hard", settings: DaggerSettings = DAGGER, seed
             progress bars.
 
     Returns:
-        One dict per round: {"round", "mean", "std", "n_episodes", "n_samples"}.
+        One dict per round (evaluation.result_row): {"round", "mean", "std", "n_episodes",
+        "n_samples"}, every episode's length and end, and the loss of the round's training.
     """
     policy = BCPolicy().to(device)
     optimizer = make_optimizer(policy, settings.lr)
@@ -196,8 +197,8 @@ def run_dagger(difficulty: str = "hard", settings: DaggerSettings = DAGGER, seed
     if resume_from is None:  # round 1: BC on the expert's demonstrations
         states, actions = collect_expert_data(difficulty, settings.demo_episodes,
                                               demo_seed(seed), pipe_speed=pipe_speed)
-        train_bc(policy, states, actions, steps=settings.steps, lr=settings.lr, seed=seed,
-                 **train)
+        losses = train_bc(policy, states, actions, steps=settings.steps, lr=settings.lr,
+                          seed=seed, **train)
         rows = []
     else:
         states, actions, rows = resume_from.restore(policy, optimizer)
@@ -212,11 +213,11 @@ def run_dagger(difficulty: str = "hard", settings: DaggerSettings = DAGGER, seed
                 new_actions = np.concatenate([actions, new_actions])
             if len(new_states):  # the dagger_noagg ablation keeps only the new ones, if any
                 states, actions = new_states, new_actions
-            train_bc(policy, states, actions, steps=settings.steps_per_round,
-                     lr=settings.lr_per_round, seed=seed + dagger_round, **train)
+            losses = train_bc(policy, states, actions, steps=settings.steps_per_round,
+                              lr=settings.lr_per_round, seed=seed + dagger_round, **train)
         result = evaluate_policy(policy, difficulty, eval_seeds(seed, settings.eval_episodes),
                                  pipe_speed, device, progress=progress)
-        rows.append(result_row(dagger_round, result, len(states)))
+        rows.append(result_row(dagger_round, result, len(states), losses))
         if on_round is not None:
             on_round(Snapshot(list(rows), policy.state_dict(), optimizer.state_dict(),
                               states, actions))

@@ -20,7 +20,7 @@ from provided.policy import ChunkPolicy, predict_chunks
 
 def rollout_batch(policy: ChunkPolicy, difficulty: str, seeds, pipe_speed: float = DEFAULT_PIPE_SPEED,
                   device: str | torch.device = "cpu", record_states: bool = False,
-                  progress: bool = False, on_step=None):
+                  progress: bool = False, on_step=None, record_ends: bool = False):
     """Run one episode per seed with `policy`, all in lockstep.
 
     Args:
@@ -34,11 +34,14 @@ def rollout_batch(policy: ChunkPolicy, difficulty: str, seeds, pipe_speed: float
         on_step: called as on_step(batch, live, chunks, k) before every env step, with
             the FlappyBirdBatch, the live episodes' indices (n_live,), their chunks
             (n_live, T) and the index k of the chunk entry about to be executed.
+        record_ends: also return how each episode ended.
 
     Returns:
-        lengths: int64 (N,), the episode lengths (= returns).
+        lengths: int64 (N,), the episode lengths (= returns); alone if nothing else is
+            recorded, else first of a tuple.
         states: only if `record_states`; a list of N float32 arrays, states[i] of shape
             (lengths[i], 4): the observation before each executed action.
+        ends: only if `record_ends`; int8 (N,), how each ended (env.flappy.ENDS).
     """
     batch = FlappyBirdBatch(difficulty, seeds, pipe_speed)
     visited = [[] for _ in range(len(batch.done))] if record_states else None
@@ -59,34 +62,47 @@ def rollout_batch(policy: ChunkPolicy, difficulty: str, seeds, pipe_speed: float
                 bar.update(1)
                 if batch.done.all():
                     break
+    recorded = [batch.steps.copy()]
     if record_states:
-        return batch.steps.copy(), [np.asarray(v, dtype=np.float32).reshape(-1, 4) for v in visited]
-    return batch.steps.copy()
+        recorded.append([np.asarray(v, dtype=np.float32).reshape(-1, 4) for v in visited])
+    if record_ends:
+        recorded.append(batch.ends.copy())
+    return recorded[0] if len(recorded) == 1 else tuple(recorded)
 
 
 def evaluate_policy(policy: ChunkPolicy, difficulty: str, seeds, pipe_speed: float = DEFAULT_PIPE_SPEED,
                     device: str | torch.device = "cpu", progress: bool = False) -> dict:
-    """Mean and standard deviation of the episode length over `seeds`.
+    """Mean and standard deviation of the episode length over `seeds`, and every episode's
+    length and end.
 
     Returns:
-        {"mean": float, "std": float, "n_episodes": int, "lengths": int64 (N,)}.
+        {"mean": float, "std": float, "n_episodes": int, "lengths": int64 (N,),
+        "ends": int8 (N,) (env.flappy.ENDS)}.
     """
-    lengths = rollout_batch(policy, difficulty, seeds, pipe_speed, device, progress=progress)
+    lengths, ends = rollout_batch(policy, difficulty, seeds, pipe_speed, device,
+                                  progress=progress, record_ends=True)
     return {"mean": float(lengths.mean()), "std": float(lengths.std()),
-            "n_episodes": int(len(lengths)), "lengths": lengths}
+            "n_episodes": int(len(lengths)), "lengths": lengths, "ends": ends}
 
 
-def result_row(dagger_round: int, result: dict, n_samples: int) -> dict:
+def result_row(dagger_round: int, result: dict, n_samples: int, losses=None) -> dict:
     """One evaluation as a row of the results file (provided/runs/results.py adds the seed
-    and the interval).
+    and the interval), with what the file records beside it: the episodes, and the training
+    loss of the policy evaluated.
 
     Args:
         dagger_round: 1 for BC and flow; the DAgger round otherwise.
         result: what `evaluate_policy` returned.
         n_samples: the (state, chunk) pairs the evaluated policy was trained on.
+        losses: the training.LossCurve of its last training, if any.
 
     Returns:
-        {"round", "mean", "std", "n_episodes", "n_samples"}.
+        {"round", "mean", "std", "n_episodes", "n_samples", "lengths", "ends", "loss_steps",
+        "loss"}, the last four lists of numbers (a checkpoint can hold them).
     """
     return {"round": dagger_round, "mean": result["mean"], "std": result["std"],
-            "n_episodes": result["n_episodes"], "n_samples": n_samples}
+            "n_episodes": result["n_episodes"], "n_samples": n_samples,
+            "lengths": [int(n) for n in result["lengths"]],
+            "ends": [int(e) for e in result["ends"]],
+            "loss_steps": [] if losses is None else [int(s) for s in losses.steps],
+            "loss": [] if losses is None else [float(v) for v in losses.loss]}

@@ -8,7 +8,7 @@ import main
 from conftest import TINY_DAGGER
 from dagger import DeterministicExpert
 from provided.runs import methods
-from provided.runs.results import read_results
+from provided.runs.results import RECORDS, read_results
 from provided.settings import settings_for
 
 
@@ -61,6 +61,11 @@ def test_resumed_dagger_run_equals_an_uninterrupted_one(tmp_path, monkeypatch):
     b = read_results(tmp_path / "b" / "dagger_hard.txt")
     assert list(a.column("round")) == [1, 2, 3, 4]
     np.testing.assert_array_equal(a.rows, b.rows)
+    assert a.records.keys() == b.records.keys() == {
+        (name, 0, r) for name in RECORDS for r in (1, 2, 3, 4)}, "the rounds before the stop keep theirs"
+    for key, values in b.records.items():
+        np.testing.assert_array_equal(a.records[key], values, err_msg=str(key))
+    assert a.record("loss_steps", 0, 1)[-1] == 5 and a.record("loss_steps", 0, 3)[-1] == 5
 
 
 def test_resume_with_other_settings_is_a_one_line_error(tmp_path, capsys):

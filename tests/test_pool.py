@@ -4,7 +4,7 @@ import numpy as np
 
 import main
 from conftest import TINY, interrupt_once_written
-from provided.runs.results import SUMMARY_SEED, read_results
+from provided.runs.results import RECORDS, SUMMARY_SEED, read_results
 
 
 def test_seeds_in_a_pool_give_per_seed_rows_a_summary_and_the_single_seed_numbers(tmp_path):
@@ -19,6 +19,10 @@ def test_seeds_in_a_pool_give_per_seed_rows_a_summary_and_the_single_seed_number
     pooled = res.rows[res.column("seed") == 1]
     np.testing.assert_array_equal(pooled, one.rows,
                                   err_msg="a seed gives the same row in the pool as alone")
+    for name in RECORDS:
+        np.testing.assert_array_equal(res.record(name, 1, 1), one.record(name, 1, 1),
+                                      err_msg=f"the workers send {name} back")
+    assert len(res.record("lengths", 0, 1)) == 2 and len(res.record("loss", 0, 1)) == 5
     summary = res.rows[res.column("seed") == SUMMARY_SEED][0]
     assert summary[res.columns.index("mean")] == res.column("mean")[:2].mean()
 

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from env.flappy import MAX_EPISODE_STEPS
-from provided.runs.results import (COLUMNS, SUMMARY_SEED, ResultsError, read_results, summarise, t_interval,
-                     with_episode_ci, write_results)
+from provided.runs.results import (COLUMNS, RECORDS, SUMMARY_SEED, ResultsError, read_results,
+                                   summarise, t_interval, with_episode_ci, write_results)
 
 ROWS = [with_episode_ci({"round": 1, "mean": 239.0, "std": 0.5, "n_episodes": 100, "n_samples": 19620}, 0),
         with_episode_ci({"round": 2, "mean": 612.25, "std": 301.0, "n_episodes": 100, "n_samples": 30120}, 0)]
@@ -24,6 +24,51 @@ def test_results_round_trip_and_load_with_numpy(tmp_path):
     data = np.loadtxt(path, comments="#", skiprows=skiprows)
     np.testing.assert_allclose(data, res.rows)
     assert not list(tmp_path.glob(".*tmp")), "no temp file is left behind"
+
+
+def with_records(row: dict, lengths) -> dict:
+    return {**row, "lengths": lengths, "ends": [1] * len(lengths), "loss_steps": [10, 20],
+            "loss": [0.5, float("nan")]}
+
+
+def test_records_follow_their_row_and_numpy_still_reads_the_rows_alone(tmp_path):
+    path = tmp_path / "dagger_hard.txt"
+    rows = [with_records(ROWS[0], [238, 240]), with_records(ROWS[1], [1000, 224.5])]
+    write_results(path, {"method": "dagger"}, rows + [{**ROWS[1], "seed": SUMMARY_SEED}])
+    lines = path.read_text().splitlines()
+    header = lines.index(" ".join(COLUMNS))
+    assert lines[header + 1].startswith("0 1 ") and lines[header + 6].startswith("0 2 ")
+    assert [line.split()[:4] for line in lines[header + 2:header + 6]] == [
+        ["#@", name, "0", "1"] for name in RECORDS]
+    assert lines[-1].startswith("-1 2 "), "a summary row has no records"
+    res = read_results(path)
+    np.testing.assert_array_equal(res.record("lengths", 0, 2), [1000, 224.5])
+    assert np.isnan(res.record("loss", 0, 1)[1]) and res.record("loss_steps", 0, 1).tolist() == [10, 20]
+    assert res.record("lengths", 1, 1) is None and res.rounds(0) == [1, 2]
+    skiprows = int(res.meta["load"].rsplit("=", 1)[1].rstrip(")"))
+    np.testing.assert_array_equal(np.loadtxt(path, comments="#", skiprows=skiprows), res.rows)
+    assert "#@ <name> <seed> <round> <values>" in res.meta["records"]
+    # The module docstring's few lines of Python read them too.
+    records = {}
+    for line in open(path):
+        if line.startswith("#@ "):
+            name, seed, round_, *values = line[3:].split()
+            records[name, int(seed), int(round_)] = [float(v) for v in values]
+    assert records[("ends", 0, 2)] == [1.0, 1.0] and len(records) == 2 * len(RECORDS)
+
+
+def test_a_results_file_without_records_still_reads(tmp_path):
+    path = tmp_path / "bc_reg_hard.txt"
+    write_results(path, {"method": "bc_reg"}, ROWS[:1])
+    assert "\n#@ " not in path.read_text() and read_results(path).records == {}
+
+
+@pytest.mark.parametrize("record", ["#@ loss 0 1 0.5 x", "#@ lossy 0 1 0.5", "#@ loss 0"])
+def test_a_corrupt_record_is_one_clear_error(tmp_path, record):
+    path = tmp_path / "bc_reg_hard.txt"
+    path.write_text(f"round mean std n_episodes\n1 2 3 4\n{record}\n")
+    with pytest.raises(ResultsError, match="line 3 is not a record"):
+        read_results(path)
 
 
 @pytest.mark.parametrize("text", ["", "# only metadata\n", "round mean std n_episodes\n1 2 x 4\n",

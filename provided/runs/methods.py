@@ -31,7 +31,8 @@ from provided.settings import DAGGER_VARIANTS, METHODS
 def train_and_evaluate(method: str, difficulty: str, seed: int, settings, device: torch.device,
                        pipe_speed: float, on_row=None, progress: bool = False,
                        checkpoint_dir=None, resume: bool = False) -> list[dict]:
-    """Train and evaluate one method on one seed; returns the evaluated rows (results.COLUMNS).
+    """Train and evaluate one method on one seed; returns the evaluated rows
+    (evaluation.result_row: the results.COLUMNS, the episodes and the training loss).
 
     Args:
         method: one of METHODS.
@@ -62,10 +63,10 @@ def train_and_evaluate(method: str, difficulty: str, seed: int, settings, device
                       device=device, seed=seed, progress=progress)
     if method in ("bc_reg", "bc_det"):
         policy = BCPolicy().to(device)
-        train_bc(policy, states, actions, **train_args)
+        losses = train_bc(policy, states, actions, **train_args)
     elif method == "bc_flow":
         policy = FlowMatchingPolicy().to(device)
-        train_flow(policy, states, actions, **train_args)
+        losses = train_flow(policy, states, actions, **train_args)
     else:
         raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
     if checkpoint_dir is not None:
@@ -73,7 +74,7 @@ def train_and_evaluate(method: str, difficulty: str, seed: int, settings, device
                         {**config, "policy_class": type(policy).__name__}, policy.state_dict())
     result = evaluate_policy(policy, difficulty, eval_seeds(seed, settings.eval_episodes),
                              pipe_speed, device, progress=progress)
-    row = result_row(1, result, len(states))
+    row = result_row(1, result, len(states), losses)
     on_row(row)
     return [row]
 

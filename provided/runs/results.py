@@ -9,7 +9,12 @@ A results file is plain text that `numpy.loadtxt` can read:
     # load: numpy.loadtxt(path, comments="#", skiprows=K)
     seed round mean std n_episodes n_samples ci95_low ci95_high
     0 1 239 0 100 49000 239 239
+    #@ loss_steps 0 1 20 40 60 ... 1000
+    #@ loss 0 1 0.0453 0.0212 0.0148 ...
+    #@ lengths 0 1 239 239 239 ...
+    #@ ends 0 1 1 1 1 ...
     0 2 612.4 371.2 100 58761 538.6 686.2
+    ...
 
 Rows are whitespace-separated numbers, one per evaluation and training seed: one row for
 BC and flow, one per round for DAgger. `K` counts every line up to and including the
@@ -18,20 +23,31 @@ per-seed means, and a 95% confidence interval over seeds (`summarise`). ci95_low
 per-seed row is the interval of that seed's mean over its episodes. Every interval is clipped
 to the lengths an episode can have, [0, MAX_EPISODE_STEPS].
 
+Each per-seed row is followed by its records, "#@ <name> <seed> <round> <values...>" lines
+(RECORDS_NOTE says what each holds): the training loss before that evaluation, and every
+held-out episode's length and end. They start with "#", so numpy.loadtxt skips them and
+the rows read as before; a few lines of Python read them:
+
+    records = {}
+    for line in open(path):
+        if line.startswith("#@ "):
+            name, seed, round_, *values = line[3:].split()
+            records[name, int(seed), int(round_)] = [float(v) for v in values]
+
 Files written before the seed and ci95 columns existed still read: `read_results` fills
-the seed from the metadata.
+the seed from the metadata. Files written before the records have none.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from scipy import stats
 
-from env.flappy import MAX_EPISODE_STEPS
+from env.flappy import ENDS, MAX_EPISODE_STEPS
 from provided.files import write_atomically
 
 COLUMNS = ("seed", "round", "mean", "std", "n_episodes", "n_samples", "ci95_low", "ci95_high")
@@ -41,6 +57,15 @@ CI_NOTE = ("Student-t 95% interval of the mean: over episodes for a seed's row, 
            f"for the summary rows (seed {SUMMARY_SEED}); clipped to the possible range "
            f"[0, {MAX_EPISODE_STEPS}]")
 TITLE = "flappy-dagger results"
+RECORD_PREFIX = "#@ "
+# What a row's records hold, by name: the row's keys (evaluation.result_row) they come from.
+RECORDS = ("loss_steps", "loss", "lengths", "ends")
+RECORDS_NOTE = (f'"{RECORD_PREFIX}<name> <seed> <round> <values>" lines follow the row of that '
+                "seed and round: loss_steps, the last optimiser step of each block of the "
+                "training before that evaluation (DAgger: of that round; each training counts "
+                "from 1); loss, the mean minibatch loss of each block; lengths, every held-out "
+                "episode's length, in eval_seeds order; ends, how each ended: "
+                + ", ".join(f"{code} {name}" for code, name in ENDS.items()))
 
 
 class ResultsError(Exception):
@@ -55,15 +80,26 @@ class Results:
         meta: the "# key: value" metadata, values as strings.
         columns: the header's column names.
         rows: float64 array (R, len(columns)).
+        records: {(name, seed, round): float64 (K,)}, the rows' records (RECORDS).
     """
 
     meta: dict
     columns: list
     rows: np.ndarray
+    records: dict = field(default_factory=dict)
 
     def column(self, name: str) -> np.ndarray:
         """One column by name, float64 (R,)."""
         return self.rows[:, self.columns.index(name)]
+
+    def record(self, name: str, seed: int, round_: int) -> np.ndarray | None:
+        """One row's record (RECORDS) as float64 (K,), or None if the file has none."""
+        return self.records.get((name, int(seed), int(round_)))
+
+    def rounds(self, seed: int) -> list[int]:
+        """The rounds that `seed` has rows for, in order."""
+        mine = self.column("seed") == seed
+        return [int(r) for r in self.column("round")[mine]]
 
     def seeds(self) -> list[int]:
         """The training seeds with rows of their own (not the summary)."""
@@ -163,10 +199,11 @@ def write_results(path, meta: dict, rows: list[dict]) -> None:
     Args:
         path: destination file; its folder is created if needed.
         meta: metadata; each value becomes one "# key: value" line (no newlines allowed).
-        rows: one dict per evaluation with the keys in COLUMNS (see `with_episode_ci`).
+        rows: one dict per evaluation with the keys in COLUMNS (see `with_episode_ci`), and
+            the RECORDS it has (lists of numbers; empty or absent ones are left out).
     """
     lines = [f"# {TITLE}"]
-    for key, value in {**meta, "ci95": CI_NOTE}.items():
+    for key, value in {**meta, "ci95": CI_NOTE, "records": RECORDS_NOTE}.items():
         text = str(value)
         if "\n" in text:
             raise ValueError(f"metadata {key!r} must be one line")
@@ -175,6 +212,11 @@ def write_results(path, meta: dict, rows: list[dict]) -> None:
     lines.append(" ".join(COLUMNS))
     for row in rows:
         lines.append(" ".join(_format(row[c]) for c in COLUMNS))
+        for name in RECORDS:
+            if len(row.get(name, ())):
+                where = f"{_format(row['seed'])} {_format(row['round'])}"
+                lines.append(f"{RECORD_PREFIX}{name} {where} "
+                             + " ".join(_format(v) for v in row[name]))
     text = "\n".join(lines) + "\n"
     write_atomically(path, lambda f: f.write(text))
 
@@ -186,9 +228,21 @@ def read_results(path) -> Results:
         text = path.read_text()
     except OSError as err:
         raise ResultsError(f"{path}: cannot read ({err.strerror}); rerun the method to recreate it")
-    meta, header, data = {}, None, []
+    meta, header, data, records = {}, None, [], {}
     for lineno, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
+            continue
+        if line.startswith(RECORD_PREFIX) and header is not None:
+            name, *where_values = line[len(RECORD_PREFIX):].split()
+            try:
+                seed, round_, *values = [float(v) for v in where_values]
+            except ValueError:
+                name = None
+            if name not in RECORDS:
+                raise ResultsError(f"{path}: line {lineno} is not a record (name, seed, round, "
+                                   f"numbers); the file is corrupt, delete it and rerun the "
+                                   f"method")
+            records[name, int(seed), int(round_)] = np.array(values, dtype=np.float64)
             continue
         if line.startswith("#"):
             if header is None and ":" in line:
@@ -219,7 +273,7 @@ def read_results(path) -> Results:
             raise ResultsError(f"{path}: its '# seed:' line is not a number; delete the file and "
                                f"rerun the method")
         header, rows = ["seed", *header], np.column_stack([np.full(len(rows), seed), rows])
-    return Results(meta, header, rows)
+    return Results(meta, header, rows, records)
 
 
 def _format(value) -> str:
