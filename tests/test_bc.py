@@ -43,16 +43,33 @@ def expected(case):
     return loss.item(), weight.grad.numpy(), bias.grad.numpy()
 
 
+def broadcast_words(case, loss) -> str:
+    """If `loss` is what a difference of two shapes gives, (B, T) against (B, 1, T)
+    (`action_chunks[:, None]`: every prediction against every target chunk, a (B, B, T)
+    difference), the words that name both shapes; else "". Words only: the grade is the
+    check's."""
+    predicted = torch.tensor(case["states"]) @ torch.tensor(case["weight"]) + torch.tensor(case["bias"])
+    targets = torch.tensor(case["targets"])
+    if float(loss) != pytest.approx(((predicted - targets[:, None]) ** 2).mean().item(), rel=1e-6):
+        return ""
+    (b, t), paired = predicted.shape, (predicted - targets[:, None]).shape
+    return (f": that is the mean over a {tuple(paired)} difference, which is what one operand "
+            f"of shape ({b}, {t}) and the other of shape ({b}, 1, {t}) (as action_chunks[:, "
+            f"None] makes) broadcast to, every prediction against every target chunk; "
+            f"subtract two tensors of the same shape (B, T) = ({b}, {t})")
+
+
 def test_bc_loss_is_the_mean_squared_error():
     case = make_case(0)
     answer = student([case])
     check(answer["dims"][0] == 0, f"bc_loss: returned a tensor of {int(answer['dims'][0])} "
           f"dimension(s), not a scalar: reduce with .mean() over all entries")
     want = expected(case)[0]
+    broadcast = broadcast_words(case, answer["losses"][0])
     check(float(answer["losses"][0]) == pytest.approx(want, rel=1e-6),
           f"bc_loss: returned {answer['losses'][0]:.6f}, but the mean squared error over all "
-          f"B*T entries is {want:.6f}; check the square, the reduction (mean, not sum) and the "
-          f"order")
+          f"B*T entries is {want:.6f}" + (broadcast or "; check the square, the reduction "
+                                                       "(mean, not sum) and the order"))
 
 
 def test_bc_loss_does_not_depend_on_batch_size_or_chunk_length():

@@ -54,6 +54,7 @@ MUTANTS = [
  ("bc.py", "    return ((predicted - action_chunks) ** 2).mean()", "    return ((predicted - action_chunks) ** 2).sum(dim=1).mean()", "bc sum over chunk"),
  ("bc.py", "    return ((predicted - action_chunks) ** 2).mean()", "    return ((predicted - action_chunks) ** 2).mean(dim=1)", "bc no scalar"),
  ("bc.py", "    return ((predicted - action_chunks) ** 2).mean()", "    return (predicted - action_chunks).abs().mean()", "bc abs"),
+ ("bc.py", "    return ((predicted - action_chunks) ** 2).mean()", "    return ((predicted - action_chunks[:, None]) ** 2).mean()", "bc broadcast: action_chunks[:, None]"),
  ("bc.py", "    return ((predicted - action_chunks) ** 2).mean()", "    return ((predicted.detach() - action_chunks) ** 2).mean()", "bc detach"),
  ("flow.py", "    return ((predicted - (x1 - x0)) ** 2).mean()", "    return ((predicted - (x0 - x1)) ** 2).mean()", "flow sign"),
  ("flow.py", "    return ((predicted - (x1 - x0)) ** 2).mean()", "    return ((predicted - (x1 - x0)) ** 2).sum()", "flow sum"),
