@@ -112,4 +112,4 @@ class FlappyBirdBatch:
             pipes.append((self.prev_pipe_x[i], tuple(self.prev_gaps[i])))
         if plan is not None:
             plan = plan_heights(self.difficulty, self.bird_y[i], self.bird_v[i], plan)
-        return draw_frame(self.bird_y[i], pipes, plan, self.pipe_speed)
+        return draw_frame(self.bird_y[i], pipes, plan)
