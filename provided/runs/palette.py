@@ -1,5 +1,6 @@
-"""Every figure's palette and names: a method has one colour everywhere, and red means a
-crash. Read by the results plots (results_plots.py) and the replays (replays.py).
+"""Every figure's palette and names: a method has one colour everywhere, the expert is
+black, and red means a crash. Read by every figure (results_plots.py, records_plots.py)
+and the replays (replays.py: its figures and the GIF).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ LABELS = {"bc_reg": "BC regression", "bc_flow": "flow matching", "dagger": "DAgg
 COLOURS = {"bc_reg": "#E69F00", "bc_flow": "#56B4E9", "dagger": "#0072B2",
            "bc_det": "#CC79A7", "dagger_stochastic": "#009E73", "dagger_noagg": "#332288"}
 VARIANT_COLOUR = "#999933"  # a method's variant (DAgger with beta)
+EXPERT = "black"            # the expert, and the 1000 steps it survives, in every figure
 CRASH = "#D62728"           # crash marks, and nothing else
 
 
@@ -35,8 +37,10 @@ def colour(run: str) -> str:
     return COLOURS.get(run, VARIANT_COLOUR)
 
 
-def save_figure(fig, path: Path) -> None:
-    """Save a figure as a PNG, atomically, and close it."""
-    fig.tight_layout()
+def save_figure(fig, path: Path, tight: bool = True) -> None:
+    """Save a figure as a PNG, atomically, and close it (laid out tight unless it has
+    colourbars, which tight_layout cannot place)."""
+    if tight:
+        fig.tight_layout()
     write_atomically(path, lambda f: fig.savefig(f, format="png", dpi=100), binary=True)
     plt.close(fig)

@@ -17,6 +17,7 @@ import matplotlib
 
 matplotlib.use("Agg")  # files only, no window
 import imageio.v3 as iio  # noqa: E402
+import matplotlib.colors  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 # Pillow draws the GIF's caption: text needs a font, and numpy has none.
@@ -26,7 +27,7 @@ from provided.files import write_atomically  # noqa: E402
 from provided.runs.checkpoints import (checkpoint_config, checkpoint_path, data_path,  # noqa: E402
                                        load_checkpoint, load_data, load_policy, saved_rounds,
                                        saved_seeds)
-from provided.runs.palette import COLOURS, CRASH, LABELS, colour, label, save_figure  # noqa: E402
+from provided.runs.palette import COLOURS, CRASH, EXPERT, LABELS, colour, label, save_figure  # noqa: E402
 from provided.chunks import EXECUTE_STEPS  # noqa: E402
 from env.flappy import (ACTION_MEANING, BIRD_RADIUS, BIRD_X, DOUBLE_GAP_CENTRES,  # noqa: E402
                         GAP_HALF_HEIGHT, MAX_EPISODE_STEPS, PIPE_SPACING, PIPE_WIDTH)
@@ -255,11 +256,13 @@ def _trajectories(ax, episodes, line_colour: str, alpha: float, name: str) -> No
             first = False
 
 
-def _crashes(ax, crashes: np.ndarray, alpha: float, name: str | None = None) -> None:
-    """Mark with a red x where each crash near a double-gap pipe happened."""
+def _crashes(ax, crashes: np.ndarray, name: str | None = None, earlier: bool = False) -> None:
+    """Mark where each crash near a double-gap pipe happened: a red x, or for an earlier
+    policy's crashes drawn behind a later one's (`earlier`), a faded hollow circle."""
     near = crashes[_near_double_pipe(crashes)]
-    ax.plot(centre_x(near), near[:, 0], "x", color=CRASH, alpha=alpha, linestyle="none",
-            label=name)
+    style = dict(marker="o", markerfacecolor="none", alpha=0.5, markersize=5) if earlier \
+        else dict(marker="x")
+    ax.plot(centre_x(near), near[:, 0], color=CRASH, linestyle="none", label=name, **style)
 
 
 def _legend(ax) -> None:
@@ -333,41 +336,56 @@ def _plot_shift(flown: dict, difficulty: str, seed: int, episodes: int, path: Pa
     axes = np.atleast_1d(axes)
     bc_states, bc_crashes = rounds[0]
     _draw_double_pipe(axes[0])
-    _trajectories(axes[0], flown["expert"], "black", 0.4, "expert (random gap)")
+    _trajectories(axes[0], flown["expert"], EXPERT, 0.4, "expert (random gap)")
     _trajectories(axes[0], bc_states, COLOURS["bc_reg"], 0.5, "BC (round 1)")
     if flown["bc_det"] is not None:
         _trajectories(axes[0], flown["bc_det"][0], COLOURS["bc_det"], 0.6, LABELS["bc_det"])
-        _crashes(axes[0], flown["bc_det"][1], 1)
-    _crashes(axes[0], bc_crashes, 1, "crash")
+        _crashes(axes[0], flown["bc_det"][1])
+    _crashes(axes[0], bc_crashes, "crash")
     axes[0].set_title("expert vs BC")
     axes[0].set_ylabel("bird height")
     for dagger_round, (ax, (states, crashes)) in enumerate(zip(axes[1:], rounds[1:]), start=2):
         _draw_double_pipe(ax)
         _trajectories(ax, bc_states, COLOURS["bc_reg"], 0.15, "BC (round 1)")
-        _crashes(ax, bc_crashes, 0.3)
+        _crashes(ax, bc_crashes, "BC's crashes (round 1)", earlier=True)
         _trajectories(ax, states, COLOURS["dagger"], 0.5, f"DAgger round {dagger_round}")
-        _crashes(ax, crashes, 1, "crash")
+        _crashes(ax, crashes, f"round {dagger_round}'s crashes")
         ax.set_title(f"DAgger round {dagger_round}")
     for ax in axes:
         _legend(ax)
     fig.suptitle(f"Near double-gap pipes, {difficulty} mode, {episodes} held-out episodes "
-                 f"(seed {seed}); x = crash")
+                 f"(seed {seed}); x = a crash, o = BC's crashes behind a later round")
     save_figure(fig, path)
 
 
 def _plot_coverage(states, ends, difficulty, seed, path) -> None:
-    fig, axes = plt.subplots(1, len(ends), figsize=(3 * len(ends), 3.4), sharey=True)
+    """One 2-D histogram per part of the aggregate (the demos, then each round's rollouts),
+    all on one count scale, the expert's in its black and the rounds' in DAgger's colour."""
+    fig, axes = plt.subplots(1, len(ends), figsize=(3 * len(ends) + 1, 3.4), sharey=True,
+                             layout="constrained")
     axes = np.atleast_1d(axes)
     bins = [np.linspace(*NEAR_X, 40), np.linspace(0, 1, 40)]
-    for k, ax in enumerate(axes):
+    near = []
+    for k in range(len(ends)):
         new = states[(ends[k - 1] if k else 0):ends[k]]
-        new = new[_near_double_pipe(new)]
-        ax.hist2d(centre_x(new), new[:, 0], bins=bins, cmap="Blues", cmin=1)
+        near.append(new[_near_double_pipe(new)])
+    counts = [np.histogram2d(centre_x(n), n[:, 0], bins=bins)[0].max() for n in near if len(n)]
+    norm = matplotlib.colors.LogNorm(1, max([2.0, *counts]))  # a few bins hold most states
+    shades = {}  # colour: the image drawn in its shades, for the colourbar
+    for k, (ax, new) in enumerate(zip(axes, near)):
+        who = EXPERT if k == 0 else COLOURS["dagger"]
+        cmap = matplotlib.colors.LinearSegmentedColormap.from_list(who, ["#FFFFFF", who])
+        *_, shades[who] = ax.hist2d(centre_x(new), new[:, 0], bins=bins, cmap=cmap, norm=norm,
+                                    cmin=1)
         _draw_double_pipe(ax)
         ax.set_title("expert demos" if k == 0 else f"round {k}'s rollouts", fontsize="medium")
         ax.text(0.02, 0.97, f"{len(new)} states", transform=ax.transAxes, va="top",
                 fontsize="small")
     axes[0].set_ylabel("bird height")
+    for who, image in shades.items():
+        bar = fig.colorbar(image, ax=list(axes), pad=0.01, fraction=0.02)
+        bar.set_label("states per bin, " + ("expert" if who == EXPERT else "DAgger"),
+                      fontsize="small")
     fig.suptitle(f"States added to the DAgger data set near double-gap pipes ({difficulty}, "
                  f"seed {seed}); round r's rollouts are trained on in round r + 1")
-    save_figure(fig, path)
+    save_figure(fig, path, tight=False)

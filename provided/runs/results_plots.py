@@ -1,6 +1,6 @@
 """`python main.py --plot`: the figures of the results files: compare the methods, draw the
-DAgger learning curve and the ablations; and, from the checkpoints, the replays' figures
-(replays.py).
+DAgger learning curve and the ablations; the training loss and survival figures of their
+records (records_plots.py); and, from the checkpoints, the replays' figures (replays.py).
 
 With several training seeds in a results file, error bars and bands are 95% confidence
 intervals over seeds; with one seed they are the standard deviation over episodes; both
@@ -21,14 +21,15 @@ import numpy as np  # noqa: E402
 
 from provided.runs.checkpoints import CheckpointError  # noqa: E402
 from env.flappy import DIFFICULTIES, MAX_EPISODE_STEPS  # noqa: E402
-from provided.settings import ABLATIONS, BASELINES, run_name, settings_for  # noqa: E402
-from provided.runs.palette import COLOURS, colour, label, save_figure  # noqa: E402
+from provided.settings import ABLATIONS, BASELINES, from_json, run_name, settings_for  # noqa: E402
+from provided.runs.palette import COLOURS, EXPERT, colour, label, save_figure  # noqa: E402
+from provided.runs.records_plots import plot_survival, plot_training  # noqa: E402
 from provided.runs.replays import plot_distribution_shift  # noqa: E402
 from provided.runs.results import ResultsError, read_results, results_path  # noqa: E402
 
 # Every run `--ablations` makes, by results name: its method.
 RUNS = {run_name(method, settings_for(method, extra)): method for method, extra in ABLATIONS}
-Y_MAX = MAX_EPISODE_STEPS * 1.3  # head room above the expert line for the legend
+CLIPPED = f"clipped at {MAX_EPISODE_STEPS}, the longest an episode can last"
 
 
 def load_available(results_dir) -> dict:
@@ -71,25 +72,32 @@ def _bars(ax, found: dict, runs, difficulty: str) -> bool:
         colours.append(colour(run))
     if not names:
         return False
-    ax.bar(names, means, yerr=np.array(errors).T, capsize=6, color=colours)
-    ax.axhline(MAX_EPISODE_STEPS, color="black", linestyle="--",
+    bars = ax.bar(names, means, yerr=np.array(errors).T, capsize=6, color=colours)
+    # The value inside each bar: the axis ends at the possible 1000, so there is no room
+    # above a bar that reaches it.
+    ax.bar_label(bars, fmt="%.0f", label_type="center", fontsize="small", color="white",
+                 fontweight="bold")
+    ax.axhline(MAX_EPISODE_STEPS, color=EXPERT, linestyle="--",
                label=f"expert: survives all {MAX_EPISODE_STEPS} steps")
-    ax.set_ylim(0, Y_MAX)
-    bars = {frozenset({True}): "95% CI over seeds", frozenset({False}): "± std over episodes"}
-    ax.set_ylabel("mean episode length\n(" + bars.get(frozenset(seed_counts),
-                                                       "95% CI over seeds; ± std if one seed") + ")")
-    ax.legend(loc="upper left")
+    ax.set_ylim(0, MAX_EPISODE_STEPS)
+    ax.spines["top"].set_visible(False)  # the expert's dashed line is the top
+    kinds = {frozenset({True}): "95% CI over seeds", frozenset({False}): "± std over episodes"}
+    ax.set_ylabel("mean episode length\n(bars: " + kinds.get(
+        frozenset(seed_counts), "95% CI over seeds; ± std if one seed") + f",\n{CLIPPED})",
+        fontsize="small")
+    # Above the axes: inside, it would sit on the bars that reach 1000.
+    ax.legend(loc="lower left", bbox_to_anchor=(0, 1.0), fontsize="small", frameon=False)
     ax.tick_params(axis="x", labelsize="small")
     return True
 
 
 def plot_comparison(found: dict, difficulty: str, path: Path) -> bool:
     """Bar chart of each baseline method's final mean episode length on `difficulty`."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(6, 4.4))
     if not _bars(ax, found, BASELINES, difficulty):
         plt.close(fig)
         return False
-    ax.set_title(f"Methods on {difficulty} mode (held-out seeds)")
+    fig.suptitle(f"Methods on {difficulty} mode (held-out seeds)")
     save_figure(fig, path)
     return True
 
@@ -102,7 +110,7 @@ def _curve(ax, res, line_colour: str, name: str, band_label: bool = True) -> np.
     curve = res.curve()
     ax.plot(curve["round"], curve["mean"], "o-", color=line_colour, label=name)
     ax.fill_between(curve["round"], curve["low"], curve["high"], color=line_colour, alpha=0.2,
-                    label=f"{name}: {band_name(res)}" if band_label else None)
+                    label=f"{name}: {band_name(res)}, {CLIPPED}" if band_label else None)
     return curve["round"]
 
 
@@ -115,17 +123,27 @@ def plot_dagger_curve(found: dict, difficulty: str, path: Path) -> bool:
     rounds = _curve(ax, res, COLOURS["dagger"], "DAgger")
     bc = found.get(("bc_reg", difficulty))
     if bc is not None:
-        ax.axhline(final(bc)[0], color=COLOURS["bc_reg"], linestyle=":", label="BC regression")
+        ax.axhline(final(bc)[0], color=COLOURS["bc_reg"], linestyle=":",
+                   label=f"BC regression: the bc_reg run ({_trained_on(bc)}), not round 1")
     _finish_curve(ax, rounds, f"DAgger on {difficulty} mode")
-    ax.legend(loc="upper left", ncol=2, fontsize="x-small")
+    ax.legend(loc="lower right", fontsize="x-small")
     save_figure(fig, path)
     return True
 
 
+def _trained_on(res) -> str:
+    """What a BC run was trained on, from its settings: "50 demonstrations, 1500 steps"."""
+    try:
+        settings = from_json(res.meta["method"], res.meta["settings"])
+    except (KeyError, ValueError):
+        return "its own settings"
+    return f"{settings.demo_episodes} demonstrations, {settings.steps} steps"
+
+
 def _finish_curve(ax, rounds, title: str) -> None:
-    ax.axhline(MAX_EPISODE_STEPS, color="black", linestyle="--", label="expert / episode limit")
+    ax.axhline(MAX_EPISODE_STEPS, color=EXPERT, linestyle="--", label="expert / episode limit")
     ax.set_xticks(rounds)
-    ax.set_ylim(0, Y_MAX)
+    ax.set_ylim(0, MAX_EPISODE_STEPS * 1.02)  # the expert's line at 1000 stays in view
     ax.set_xlabel("DAgger round (1 = BC on expert demonstrations)")
     ax.set_ylabel("mean episode length")
     ax.set_title(title)
@@ -137,7 +155,7 @@ def plot_ablations_figure(found: dict, difficulty: str, path: Path) -> bool:
         return False
     fig, (bars, curves) = plt.subplots(1, 2, figsize=(13, 4.5), width_ratios=(3, 2))
     _bars(bars, found, RUNS, difficulty)
-    bars.set_title(f"Ablations on {difficulty} mode (held-out seeds)")
+    bars.set_title(f"Ablations on {difficulty} mode (held-out seeds)", pad=24)
     bars.tick_params(axis="x", labelrotation=30)
     rounds, bands = [1], ""
     for run in RUNS:
@@ -170,6 +188,10 @@ def make_plots(results_dir) -> int:
                            ("ablations", plot_ablations_figure)):
             path = results_dir / f"{name}_{difficulty}.png"
             if plot(found, difficulty, path):
+                written.append(str(path))
+        for name, plot in (("training", plot_training), ("survival", plot_survival)):
+            path = results_dir / f"{name}_{difficulty}.png"
+            if plot(found, RUNS, difficulty, path):
                 written.append(str(path))
         if ("dagger", difficulty) in found:
             try:

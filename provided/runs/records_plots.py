@@ -1,0 +1,156 @@
+"""`python main.py --plot`: the figures of what each run records beside its rows
+(results.RECORDS): did the loss go down (training_<env>.png), and when do the episodes die
+(survival_<env>.png).
+
+Both read the results files only; a file written before the records existed is left out.
+Every training seed's curve is drawn, in its method's colour (palette.py).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only, no window
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from env.flappy import (DEFAULT_PIPE_SPEED, MAX_EPISODE_STEPS, SURVIVED,  # noqa: E402
+                        double_gap_arrivals)
+from provided.runs.palette import EXPERT, colour, label, save_figure  # noqa: E402
+from provided.settings import DAGGER_VARIANTS  # noqa: E402
+
+FADED = 0.3  # DAgger's earlier rounds, behind its last
+
+
+def loss_curve(res, seed: int) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """One seed's training loss, its trainings one after another (DAgger: round 1, then each
+    retraining).
+
+    Returns:
+        steps: int64 (K,), the optimiser step of each point, counted over all trainings.
+        loss: float64 (K,), the mean minibatch loss of each block of steps.
+        starts: the step each retraining after the first starts at (DAgger's round boundaries).
+    """
+    steps, losses, starts, done = [], [], [], 0
+    for dagger_round in res.rounds(seed):
+        block_ends, loss = res.record("loss_steps", seed, dagger_round), res.record("loss", seed, dagger_round)
+        if block_ends is None or not len(block_ends):
+            continue
+        if done:
+            starts.append(done)
+        steps.append(done + block_ends)
+        losses.append(loss)
+        done += int(block_ends[-1])
+    if not steps:
+        return np.zeros(0, np.int64), np.zeros(0), []
+    return np.concatenate(steps).astype(np.int64), np.concatenate(losses), starts
+
+
+def still_flying(lengths: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """The fraction of episodes still flying after each step t = 0..MAX_EPISODE_STEPS.
+
+    Args:
+        lengths: float64 (N,), the episodes' lengths.
+        ends: float64 (N,), how each ended (env.flappy.ENDS); a SURVIVED episode never falls.
+
+    Returns:
+        float64 (MAX_EPISODE_STEPS + 1,); entry t is the fraction not crashed in steps 1..t.
+    """
+    crashed_at = np.where(ends == SURVIVED, np.inf, lengths)  # (N,)
+    t = np.arange(MAX_EPISODE_STEPS + 1)
+    return (crashed_at[None, :] > t[:, None]).mean(axis=1)
+
+
+def episodes(res, dagger_round: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """Every seed's held-out episodes of one round, (lengths, ends) float64 (N,), or None
+    if the file has no records of them."""
+    found = [(res.record("lengths", s, dagger_round), res.record("ends", s, dagger_round))
+             for s in res.seeds()]
+    found = [(lengths, ends) for lengths, ends in found if lengths is not None and ends is not None]
+    if not found:
+        return None
+    return np.concatenate([f[0] for f in found]), np.concatenate([f[1] for f in found])
+
+
+def _recorded(found: dict, runs: dict, difficulty: str, name: str) -> list:
+    """(run, method, Results) of the runs on `difficulty` whose file has record `name`."""
+    return [(run, method, found[(run, difficulty)]) for run, method in runs.items()
+            if (run, difficulty) in found and found[(run, difficulty)].records
+            and any(key[0] == name for key in found[(run, difficulty)].records)]
+
+
+def plot_training(found: dict, runs: dict, difficulty: str, path: Path) -> bool:
+    """training_<env>.png: each run's loss against the optimiser step, every seed; the
+    bc_loss runs (an MSE) on the left, flow matching (another loss) on the right."""
+    recorded = _recorded(found, runs, difficulty, "loss")
+    if not recorded:
+        return False
+    panels = {"bc_loss (MSE of the chunk)": [r for r in recorded if r[1] != "bc_flow"],
+              "flow_matching_loss": [r for r in recorded if r[1] == "bc_flow"]}
+    panels = {title: group for title, group in panels.items() if group}
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4), squeeze=False)
+    for ax, (title, group) in zip(axes[0], panels.items()):
+        marked = False
+        for run, method, res in group:
+            for k, seed in enumerate(res.seeds()):
+                steps, loss, starts = loss_curve(res, seed)
+                ax.plot(steps, loss, color=colour(run), linewidth=1.2,
+                        label=label(run, method) if k == 0 else None)
+                if run == "dagger" and not marked:  # the homework's DAgger's rounds
+                    for dagger_round, start in enumerate(starts, start=2):
+                        ax.axvline(start, color="grey", linestyle=":", linewidth=1)
+                        ax.text(start, 1, f" round {dagger_round}", transform=ax.get_xaxis_transform(),
+                                va="top", fontsize="x-small", color="grey")
+                    marked = bool(starts)
+        ax.set_yscale("log")
+        ax.set_xlabel("optimiser step" + ("\n(DAgger: round 1's training, then each round's "
+                                          "retraining, from the dotted lines)" if marked else ""),
+                      fontsize="small")
+        ax.set_ylabel(f"{title}\nmean over each block of steps")
+        ax.legend(loc="lower left", fontsize="x-small")
+    fig.suptitle(f"Training loss, {difficulty} mode (every training seed)")
+    save_figure(fig, path)
+    return True
+
+
+def plot_survival(found: dict, runs: dict, difficulty: str, path: Path) -> bool:
+    """survival_<env>.png: the fraction of held-out episodes still flying at each step, per
+    run (DAgger: its last round, its earlier rounds faded), with the steps at which
+    double-gap pipes reach the bird as the x-axis' ticks."""
+    recorded = _recorded(found, runs, difficulty, "lengths")
+    if not recorded:
+        return False
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    t = np.arange(MAX_EPISODE_STEPS + 1)
+    ax.axhline(1, color=EXPERT, linestyle="--", linewidth=1, label="expert: every episode survives")
+    for run, method, res in recorded:
+        rounds = sorted({int(r) for r in res.column("round")})
+        for dagger_round in rounds:
+            flown = episodes(res, dagger_round)
+            if flown is None:
+                continue
+            last = dagger_round == rounds[-1]
+            name = label(run, method) + (f" round {dagger_round}" if method in DAGGER_VARIANTS else "")
+            if not last and run != "dagger":
+                continue  # the ablations' DAgger variants: their last round only
+            ax.step(t, still_flying(*flown), where="post", color=colour(run),
+                    alpha=1 if last else FADED, linewidth=2 if last else 1,
+                    label=f"{name} ({len(flown[0])} episodes)" if last or dagger_round == 1
+                    else None)
+    arrivals = double_gap_arrivals(difficulty, float(recorded[0][2].meta.get(
+        "pipe_speed", DEFAULT_PIPE_SPEED)))
+    for step in arrivals:
+        ax.axvline(step, color="grey", linestyle=":", linewidth=1)
+    ax.set_xticks([0, *arrivals, MAX_EPISODE_STEPS])
+    ax.set_xlim(0, MAX_EPISODE_STEPS)
+    ax.set_ylim(0, 1.05)
+    ax.set_xlabel("step" + (f" (ticks {', '.join(map(str, arrivals))}: a double-gap pipe "
+                            f"reaches the bird)" if arrivals else ""))
+    ax.set_ylabel("fraction of held-out episodes\nstill flying")
+    ax.legend(loc="center right", fontsize="x-small")
+    ax.set_title(f"When the episodes die, {difficulty} mode"
+                 + (" (DAgger's earlier rounds faded)" if any(r[0] == "dagger" for r in recorded) else ""))
+    save_figure(fig, path)
+    return True
