@@ -12,15 +12,21 @@ Two kinds of check:
   DeterministicExpert's labels at a double-gap pipe, once it has committed, head for the
   upper gap.
 
+- what the run records beside its rows (results.RECORDS): its training loss (does it fall,
+  is it finite, does a flow loss lie where a correct flow_matching_loss puts it) and its
+  episodes (do almost all of a round's die at one step: a wall, not bad luck).
+
 A line that starts with "likely bug:" names the blank to look at. A healthy run never
-gets one (tests/test_health.py checks the runs benchmarks/measured_bands.py records).
+gets one (tests/test_health.py checks the runs benchmarks/measured_bands.py records, and
+the records of reference runs in tests/data/).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from env.flappy import ACTION_MEANING, DOUBLE_GAP_CENTRES
+from env.flappy import (ACTION_MEANING, DEFAULT_PIPE_SPEED, DOUBLE_GAP_CENTRES,
+                        DOUBLE_GAP_PIPE, ENDS, SURVIVED, double_gap_arrivals)
 from expert import GapTrackingExpert
 from provided.bands import band_of, in_words, within
 from provided.runs.checkpoints import CheckpointError, data_path, load_data
@@ -36,6 +42,25 @@ UPPER, LOWER = DOUBLE_GAP_CENTRES
 # smoothed target was (the midpoint, 0.5) most of the way to the upper gap in one step.
 HEADING_UP = 0.55
 
+# The thresholds of the checks that read the records, their one home. Measured with
+# `python -m benchmarks.bench_health` on the reference (training seeds 0-4, hard mode) and
+# on the mutants of tools/mutation_check each check is meant to catch; the figures are in
+# benchmarks/README.md ("What the health checks see").
+# A training's loss "falls" when the mean of its last tenth of points is below this share
+# of the mean of its first tenth. The reference's bc_loss ends at 48-50% of its start
+# (bc_reg, seeds 0-4; DAgger round 1, seed 0: 46%); bc_loss with action_chunks[:, None]
+# ends at 100%.
+FALLS_BELOW = 0.8
+# Where the last tenth of a correct flow_matching_loss lies with the default settings on
+# hard mode: the reference's 0.0159-0.0179, widened about 2x each way. A sum instead of
+# the mean multiplies it by the batch's B * T entries.
+FLOW_LOSS_RANGE = (0.008, 0.04)
+# A wall: at least this share of a round's episodes crash within WALL_STEPS steps of one
+# another. The reference BC on hard mode, by design, puts 47-100% of its episodes (seeds
+# 0-4) at step 238; the reference DAgger's last round crashes none.
+WALL_SHARE = 0.8
+WALL_STEPS = 3
+
 
 def check_results(results_path, checkpoint_dir) -> list[str]:
     """The health lines of the run that wrote `results_path`, one seed after another."""
@@ -46,19 +71,110 @@ def check_results(results_path, checkpoint_dir) -> list[str]:
         settings = from_json(method, results.meta["settings"])
     except (ResultsError, KeyError, ValueError) as err:
         return [f"health: cannot read the results ({err})"]
+    pipe_speed = float(results.meta.get("pipe_speed", DEFAULT_PIPE_SPEED))
     lines = []
     for seed in results.seeds():
         mine = results.column("seed") == seed
         means = list(results.column("mean")[mine])
         sizes = [int(n) for n in results.column("n_samples")[mine]]
+        rounds = results.rounds(seed)
         prefix = "health" if len(results.seeds()) == 1 else f"health, seed {seed}"
+        found = loss_health(method, difficulty, settings,
+                            [(r, results.record("loss_steps", seed, r),
+                              results.record("loss", seed, r)) for r in rounds])
         if method in DAGGER_VARIANTS:
             data = _rollout_labels(checkpoint_dir, run, difficulty, seed, sizes, method)
-            found = dagger_health(method, difficulty, settings, means, sizes, data)
+            found += dagger_health(method, difficulty, settings, means, sizes, data)
         else:
-            found = bc_health(method, difficulty, settings, means[-1])
+            found += bc_health(method, difficulty, settings, means[-1])
+        for dagger_round in rounds:
+            lengths = results.record("lengths", seed, dagger_round)
+            ends = results.record("ends", seed, dagger_round)
+            if lengths is not None and ends is not None:
+                where = f"round {dagger_round}: " if method in DAGGER_VARIANTS else ""
+                found += [where + line for line in wall_health(difficulty, pipe_speed, lengths, ends)]
         lines += [f"{prefix}: {line}" for line in found]
     return lines
+
+
+def loss_health(method: str, difficulty: str, settings, trainings: list[tuple]) -> list[str]:
+    """Lines about a run's training loss: NaN, not falling, or (flow matching) outside the
+    range a correct flow_matching_loss reaches.
+
+    Args:
+        trainings: (round, loss_steps, loss) per round, as the results file records them
+            (float64 (K,) each, or None where the file has none); round 1's is the training
+            on the demonstrations, a later round's its retraining.
+    """
+    blank = "flow_matching_loss" if method == "bc_flow" else "bc_loss"
+    lines = []
+    for dagger_round, steps, loss in trainings:
+        if loss is None or not len(loss):
+            continue
+        which = f"round {dagger_round}'s training loss" if method in DAGGER_VARIANTS \
+            else "the training loss"
+        if not np.isfinite(loss).all():
+            first = int(steps[np.flatnonzero(~np.isfinite(loss))[0]])
+            return [f"likely bug: {which} is {loss[~np.isfinite(loss)][0]} by step {first}; "
+                    f"check {blank}: a loss that divides by zero, takes a log of 0 or grows "
+                    f"without bound"]
+        if dagger_round != 1:
+            continue  # a retraining starts from a trained policy: its loss need not fall
+        tenth = max(1, len(loss) // 10)
+        start, end = float(loss[:tenth].mean()), float(loss[-tenth:].mean())
+        if not end < FALLS_BELOW * start and is_default(method, difficulty, settings):
+            lines.append(f"likely bug: {which} did not fall: its last tenth averages "
+                         f"{end:.3g}, {end / start:.0%} of its first tenth ({start:.3g}); check "
+                         f"{blank}: it must compare each prediction with its own target (two "
+                         f"tensors of one shape: a (B, T) against a (B, 1, T) broadcasts to "
+                         f"every pair, which no policy can fit) and keep the graph")
+            continue
+        lines.append(f"{which} fell from {start:.3g} to {end:.3g} ({end / start:.0%})")
+        low, high = FLOW_LOSS_RANGE
+        if method == "bc_flow" and difficulty == "hard" and is_default(method, difficulty, settings) \
+                and not low <= end <= high:
+            lines.append(f"likely bug: flow_matching_loss ends at {end:.3g}, outside the "
+                         f"{low:g} to {high:g} a correct one reaches here; check its scale: the "
+                         f"mean (not the sum) of the squared error against the velocity x1 - x0, "
+                         f"with x1 = to_flow_space(action_chunks) and x0 ~ N(0, 1)")
+    return lines
+
+
+def wall_health(difficulty: str, pipe_speed: float, lengths: np.ndarray,
+                ends: np.ndarray) -> list[str]:
+    """A line if almost all of one evaluation's episodes crash at one step: a wall, not bad
+    luck (for BC on hard mode, the wall between the two gaps of the first double-gap pipe).
+
+    Args:
+        lengths: float64 (N,), the episodes' lengths.
+        ends: float64 (N,), how each ended (env.flappy.ENDS).
+    """
+    crashed = lengths[ends != SURVIVED]
+    if not len(crashed):
+        return []
+    near = np.abs(crashed[:, None] - crashed[None, :]) <= WALL_STEPS  # (C, C)
+    step = float(crashed[near.sum(axis=1).argmax()])
+    at_wall = np.abs(lengths - step) <= WALL_STEPS
+    at_wall &= ends != SURVIVED
+    count, n = int(at_wall.sum()), len(lengths)
+    if count < WALL_SHARE * n:
+        return []
+    kinds, counts = np.unique(ends[at_wall], return_counts=True)
+    kind = int(kinds[counts.argmax()])
+    arrivals = double_gap_arrivals(difficulty, pipe_speed)
+    pipe = next((k for k, arrival in enumerate(arrivals) if abs(arrival - step) <= WALL_STEPS),
+                None)
+    if kind == DOUBLE_GAP_PIPE and pipe is not None:
+        where = f"the wall at the {ORDINALS[pipe]} double-gap pipe"
+    else:
+        where = f"{ENDS[kind]} at step {step:.0f}"
+    every = "every episode" if count == n else "almost every episode"
+    return [f"{count} of {n} episodes end at step {step:.0f}"
+            f"{f' ± {WALL_STEPS}' if np.ptp(lengths[at_wall]) else ''}: {every} hits {where} "
+            f"(a wall, not bad luck)"]
+
+
+ORDINALS = ("first", "second", "third")  # of the double-gap pipes (double_gap_arrivals)
 
 
 def is_default(method: str, difficulty: str, settings) -> bool:
@@ -78,8 +194,8 @@ def bc_health(method: str, difficulty: str, settings, mean: float) -> list[str]:
                 f"{expected} does not apply"]
     low, high = band.final
     if within(mean, band.final):
-        verdict = "BC fails here by design" if high is not None else "as expected"
-        return [f"{mean:.0f} is in the expected {expected}: {verdict}"]
+        return [f"{mean:.0f}, in the expected {expected}"
+                + (": BC fails here by design" if high is not None else "")]
     if method == "bc_flow":
         cause = ("flow matching should keep both gaps and survive; check flow_matching_loss "
                  "(the interpolation, the target x1 - x0) and euler_sample (t from 0 "
@@ -128,7 +244,13 @@ def dagger_health(method: str, difficulty: str, settings, means: list[float],
     if not is_default(method, difficulty, settings):
         return lines + [f"the settings are not the defaults, so the expected figures "
                         f"({band.expected()}) do not apply"]
-    if not within(means[0], band.first):
+    low, high = band.first
+    if high is not None and means[0] > high:
+        lines.append(f"likely bug: round 1 ({means[0]:.0f}) is above the expected "
+                     f"{in_words(band.first)}: it is plain BC on the random expert's "
+                     f"demonstrations, whose mean squared error averages the two gaps into the "
+                     f"wall; check bc_loss (Problem 1: the mean squared error)")
+    elif not within(means[0], band.first):
         lines.append(f"likely bug: round 1 ({means[0]:.0f}) is plain BC on the demonstrations "
                      f"and should lie in {in_words(band.first)}; check bc_loss (Problem 1)")
     if means[-1] < STUCK_BELOW:

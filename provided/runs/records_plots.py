@@ -137,6 +137,7 @@ def plot_survival(found: dict, runs: dict, difficulty: str, path: Path) -> bool:
                 continue  # the ablations' DAgger variants: their last round only
             ax.step(t, still_flying(*flown), where="post", color=colour(run),
                     alpha=1 if last else FADED, linewidth=2 if last else 1,
+                    linestyle="-" if last else "--",  # told from a paler method's colour
                     label=f"{name} ({len(flown[0])} episodes)" if last or dagger_round == 1
                     else None)
     arrivals = double_gap_arrivals(difficulty, float(recorded[0][2].meta.get(

@@ -1,0 +1,119 @@
+"""What the health checks that read a run's records see (provided/runs/health.py's
+thresholds, issue 24): the reference's runs and the runs of the tools/mutation_check
+mutants each check is meant to catch, with the figures each check reads and the health
+lines the run printed. Prints them; asserts nothing.
+
+    python -m benchmarks.bench_health                       # everything (long: bc_flow)
+    python -m benchmarks.bench_health bc_reg dagger         # some methods
+    python -m benchmarks.bench_health --reference DIR ...   # read the reference's runs from
+                                                            # DIR's results files instead
+
+Each run is `python main.py --method M --env hard --seed S` in a copy of the project with
+the mutant applied (the reference: none), default settings, on seeds 0-4 for the
+reference and seed 0 for a mutant. A mutant that stops the run is reported as such.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from provided.runs.health import WALL_STEPS, check_results
+from provided.runs.results import read_results
+from tools.assignment import copy_project
+from tools.mutation_check import MUTANTS
+
+SEEDS = (0, 1, 2, 3, 4)
+# The mutants each method's checks are meant to catch (tools/mutation_check's names).
+CAUGHT = {
+    "bc_reg": ("bc sum", "bc sum over chunk", "bc abs", "bc broadcast: action_chunks[:, None]"),
+    "bc_flow": ("flow sum", "flow no scaling", "flow x0 scaled by 0.5", "flow sign",
+                "flow swapped interp", "flow t half range"),
+    "dagger": ("bc abs", "det expert never commits", "det expert random", "det expert lower gap"),
+}
+
+
+def run(tree: Path, method: str, seed: int, results: Path) -> tuple[Path | None, str]:
+    """(its results file or None, the last line of its error output)."""
+    out = subprocess.run([sys.executable, "main.py", "--method", method, "--env", "hard",
+                          "--seed", str(seed), "--results-dir", str(results), "--no-progress"],
+                         cwd=tree, capture_output=True, text=True)
+    path = results / f"{method}_hard.txt"
+    error = (out.stderr.strip().splitlines() or [""])[-1]
+    return (path if out.returncode == 0 and path.exists() else None), error
+
+
+def figures(path: Path, seed: int) -> str:
+    """What the checks read: the loss's first and last tenth, and per round the mean and the
+    largest share of episodes that crash within WALL_STEPS of one step."""
+    res = read_results(path)
+    words = []
+    for dagger_round in res.rounds(seed):
+        loss = res.record("loss", seed, dagger_round)
+        lengths, ends = res.record("lengths", seed, dagger_round), res.record("ends", seed, dagger_round)
+        mean = lengths.mean()
+        crashed = lengths[ends != 0]
+        share = (np.abs(crashed[:, None] - crashed[None, :]) <= WALL_STEPS).sum(axis=1).max() \
+            / len(lengths) if len(crashed) else 0.0
+        text = f"r{dagger_round} mean {mean:.0f} wall {share:.0%}"
+        if dagger_round == 1:
+            tenth = max(1, len(loss) // 10)
+            start, end = loss[:tenth].mean(), loss[-tenth:].mean()
+            text = (f"loss {start:.4g} -> {end:.4g} ({end / start:.0%}"
+                    f"{', NaN' if not np.isfinite(loss).all() else ''}); " + text)
+        words.append(text)
+    return "; ".join(words)
+
+
+def measure(method: str, mutant: str | None, seeds, reference: Path | None,
+            keep: Path | None = None) -> None:
+    """Print the figures and health lines of `method`'s runs with `mutant` (None: the
+    reference) on `seeds`; with `keep`, copy each results file there (how tests/data/'s
+    were made)."""
+    name = mutant or "reference"
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = Path(tmp) / "tree"
+        copy_project(tree)
+        if mutant is not None:
+            file_name, old, new, _ = next(m for m in MUTANTS if m[3] == mutant)
+            path = tree / file_name
+            path.write_text(path.read_text().replace(old, new))
+        for seed in seeds:
+            if mutant is None and reference is not None:
+                path = reference / f"{method}_hard.txt"
+                error = f"no {path}"
+                path = path if path.exists() else None
+            else:
+                path, error = run(tree, method, seed, Path(tmp) / f"results{seed}")
+            if path is None:
+                print(f"{method} {name} seed {seed}: the run stopped: {error}", flush=True)
+                continue
+            print(f"{method} {name} seed {seed}: {figures(path, seed)}", flush=True)
+            if keep is not None:
+                slug = "".join(c if c.isalnum() else "_" for c in name)
+                shutil.copy(path, keep / f"{method}_hard_{slug}_seed{seed}.txt")
+            lines = check_results(path, path.parent / "checkpoints")
+            several = len(read_results(path).seeds()) > 1
+            for line in lines:
+                if not several or line.startswith(f"health, seed {seed}: "):
+                    print(f"    {line}", flush=True)
+
+
+def main(args: list[str]) -> None:
+    reference = None
+    if "--reference" in args:
+        at = args.index("--reference")
+        reference, args = Path(args[at + 1]), args[:at] + args[at + 2:]
+    for method in [m for m in CAUGHT if not args or m in args]:
+        measure(method, None, SEEDS, reference)
+        for mutant in CAUGHT[method]:
+            measure(method, mutant, SEEDS[:1], None)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
