@@ -83,10 +83,13 @@ def conditions() -> dict:
     import provided.chunks
     from provided.settings import defaults, to_json
 
+    # How an episode ended (env.flappy.ENDS) names what the records say; no figure rests on it.
+    labels = {"ENDS", "SURVIVED", "DOUBLE_GAP_PIPE", "SINGLE_GAP_PIPE", "OFF_SCREEN"}
     found, seen = {}, {}
     for module in (provided.chunks, env.flappy, expert):
         for name, value in vars(module).items():
             if name.isupper() and not name.startswith(("DRIFT_", "SPEED_COMMAND_")) \
+                    and name not in labels \
                     and seen.get(name) is not value:  # once, where it is defined
                 found[f"{module.__name__}.{name}"] = seen[name] = value
     gap_tracking = expert.GapTrackingExpert()
