@@ -4,6 +4,7 @@ the right blank named for the known mistakes."""
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from conftest import TINY_DAGGER
@@ -105,3 +106,60 @@ def test_several_seeds_are_checked_one_by_one(tmp_path):
     lines = health(tmp_path, "bc_reg", "easy", [1000, 320])
     assert lines[0].startswith("health, seed 0: ") and "likely bug" not in lines[0]
     assert lines[1].startswith("health, seed 1: likely bug: ")
+
+
+# ---- the checks that read the records (the loss, the episodes) -------------------------
+
+def recorded(tmp_path, name: str):
+    """One of the recorded results files of tests/health_records.py, written out."""
+    from health_records import RECORDED
+
+    path = tmp_path / name / f"{name.split('__')[0]}.txt"
+    path.parent.mkdir()
+    path.write_text(RECORDED[name])
+    return check_results(path, tmp_path / "no-checkpoints")
+
+
+@pytest.mark.parametrize("name", ["bc_reg_hard__reference", "dagger_hard__reference",
+                                  "bc_flow_hard__reference"])
+def test_the_reference_s_recorded_runs_get_no_likely_bug(tmp_path, name):
+    lines = recorded(tmp_path, name)
+    assert any("training loss fell" in line for line in lines), lines
+    assert not [line for line in lines if "likely bug" in line], lines
+
+
+def test_a_bc_loss_that_broadcasts_does_not_fall_and_is_named(tmp_path):
+    lines = recorded(tmp_path, "bc_reg_hard__bc_broadcast")
+    assert any(line.startswith("health: likely bug: the training loss did not fall")
+               and "bc_loss" in line for line in lines), lines
+
+
+def test_a_wall_is_named_where_almost_every_episode_dies_and_nowhere_else(tmp_path):
+    bc = recorded(tmp_path, "bc_reg_hard__reference")
+    assert any("every episode hits the wall at the first double-gap pipe" in line
+               for line in bc), "BC's lesson is a wall"
+    dagger = recorded(tmp_path, "dagger_hard__reference")
+    assert not any("round 5:" in line and "wall" in line for line in dagger), dagger
+    never_commits = recorded(tmp_path, "dagger_hard__det_expert_never_commits")
+    assert any(line.startswith("health: round 5: ") and "every episode hits the wall at the "
+               "first double-gap pipe" in line for line in never_commits), never_commits
+
+
+def test_dagger_round_1_above_the_band_is_flagged(tmp_path):
+    from provided.bands import band_of
+
+    high = band_of("dagger", "hard").first[1]
+    lines = health(tmp_path, "dagger", "hard", [[high + 50, 900, 1000, 1000, 1000]])
+    assert any(line.startswith(f"health: likely bug: round 1 ({high + 50:.0f}) is above the "
+                               f"expected") and "bc_loss" in line for line in lines), lines
+    assert not any("round 1" in line and "likely bug" in line
+                   for line in health(tmp_path, "dagger", "hard", [[high, 900, 1000, 1000, 1000]]))
+
+
+def test_a_nan_loss_names_the_blank_with_any_settings(tmp_path):
+    from provided.runs.health import loss_health
+
+    nan = (1, np.array([10.0, 20.0]), np.array([0.5, np.nan]))
+    lines = loss_health("bc_flow", "hard", settings_for("bc_flow", {"steps": 20}), [nan])
+    assert lines == [lines[0]] and lines[0].startswith("likely bug: the training loss is nan by "
+                                                       "step 20; check flow_matching_loss")

@@ -18,7 +18,7 @@ Two kinds of check:
 
 A line that starts with "likely bug:" names the blank to look at. A healthy run never
 gets one (tests/test_health.py checks the runs benchmarks/measured_bands.py records, and
-the records of reference runs in tests/data/).
+the reference runs recorded in tests/health_records.py).
 """
 
 from __future__ import annotations
