@@ -145,6 +145,12 @@ def test_a_wall_is_named_where_almost_every_episode_dies_and_nowhere_else(tmp_pa
                "first double-gap pipe" in line for line in never_commits), never_commits
 
 
+def test_a_flow_loss_outside_the_measured_range_names_flow_matching_loss(tmp_path):
+    lines = recorded(tmp_path, "bc_flow_hard__flow_sum")
+    assert any(line.startswith("health: likely bug: flow_matching_loss ends at")
+               for line in lines), lines
+
+
 def test_dagger_round_1_above_the_band_is_flagged(tmp_path):
     from provided.bands import band_of
 
