@@ -48,11 +48,11 @@ HEADING_UP = 0.55
 # benchmarks/README.md ("What the health checks see").
 # A training's loss "falls" when the mean of its last tenth of points is below this share
 # of the mean of its first tenth. The reference's bc_loss ends at 48-50% of its start
-# (bc_reg, seeds 0-4; DAgger round 1, seed 0: 46%); bc_loss with action_chunks[:, None]
+# (bc_reg, seeds 0-4; DAgger round 1: 43-46%); bc_loss with action_chunks[:, None]
 # ends at 100%.
 FALLS_BELOW = 0.8
 # Where the last tenth of a correct flow_matching_loss lies with the default settings on
-# hard mode: the reference's 0.0150-0.0179 (seeds 0-3), widened about 2x each way. A sum
+# hard mode: the reference's 0.0150-0.0179 (seeds 0-4), widened about 2x each way. A sum
 # instead of the mean multiplies it by the batch's B * T entries.
 FLOW_LOSS_RANGE = (0.008, 0.04)
 # A wall: at least this share of a round's episodes crash within WALL_STEPS steps of one
