@@ -6,7 +6,7 @@ one measured in the same run (issue #21: each within 10 s of the honest grading)
 
 Needs root, the user `student` and a Python it can run (AUTOGRADER_PYTHON, default
 /opt/flappy-student-python/bin/python): running tests/test_sandbox.py once as root makes both.
-Each grading is `tools.grade --submission DIR --student-user student` on the reference
+Each grading is `python -m grader --submission DIR --student-user student` on the reference
 bc.py, flow.py and dagger.py: first as they are, then with a bc.py that also makes
 folders in its home at every import (at most 4 s of making per import, so that no task
 times out), until it has made 20,000, then 200,000; each twice in turn, the smaller time
@@ -33,7 +33,7 @@ import time
 from pathlib import Path
 
 from benchmarks.bench_units import unit_seconds
-from tools.cleanup import CLEANUP_SECONDS, TMPFS_INODES, Budget, clean_up, work_folder
+from grader.trusted.cleanup import CLEANUP_SECONDS, TMPFS_INODES, Budget, clean_up, work_folder
 
 ROOT = Path(__file__).resolve().parent.parent
 USER = "student"
@@ -62,7 +62,7 @@ def grade(submission: Path, env: dict) -> tuple[float, float]:
     """(seconds, score) of grading `submission` as run_autograder does."""
     results = submission.parent / "results.json"
     start = time.monotonic()
-    out = subprocess.run([PYTHON, "-m", "tools.grade", "--submission", str(submission),
+    out = subprocess.run([PYTHON, "-m", "grader", "--submission", str(submission),
                           "--student-user", USER, "--gradescope", str(results)], cwd=ROOT,
                          env=env, capture_output=True, text=True)
     seconds = time.monotonic() - start

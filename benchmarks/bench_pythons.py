@@ -10,7 +10,7 @@ built once and reused) into which `pip install -e "REPO[test]"`, the README's se
 command, installs the pins. On Linux that gives Python 3.12 and 3.13 PyPI's CUDA build of
 torch (about 5 GB per venv, downloaded once), and 3.11 the CPU build this machine keeps on
 disk. Then, in the repository, with that venv's Python, it runs `python -m pytest` (or only
-the three autograder files) and `python -m tools.grade`, and prints per version the torch
+the three autograder files) and `python -m grader`, and prints per version the torch
 build, pytest's count of passed and failed tests and the grade's total, with wall times in
 seconds and in units (benchmarks/bench_units.py, measured here at the start).
 
@@ -94,12 +94,12 @@ def main() -> None:
         torch = subprocess.run([venv_python, "-c", "import torch; print(torch.__version__)"],
                                capture_output=True, text=True).stdout.strip()
         suite, suite_s = timed([venv_python, "-m", "pytest", "-p", "no:cacheprovider", *tests])
-        grade, grade_s = timed([venv_python, "-m", "tools.grade"])
+        grade, grade_s = timed([venv_python, "-m", "grader"])
         ran = " ".join(tests) or "(the whole suite)"
         print(f"Python {version}, torch {torch}:\n"
               f"  pytest {ran}: {outcome(suite.stdout, PYTEST_COUNT)} "
               f"(exit {suite.returncode}; {suite_s:.0f} s = {suite_s / unit:.1f} units)\n"
-              f"  tools.grade: {outcome(grade.stdout, GRADE_TOTAL)} "
+              f"  python -m grader: {outcome(grade.stdout, GRADE_TOTAL)} "
               f"(exit {grade.returncode}; {grade_s:.0f} s = {grade_s / unit:.1f} units)",
               flush=True)
         if suite.returncode != 0:

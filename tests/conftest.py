@@ -25,8 +25,8 @@ def pytest_configure(config):
     """If an autograder file is to run, start the student process now: its imports (torch,
     a second or more) then overlap this process's, which come with the test files, instead
     of following them. That is why this file imports torch only inside its fixtures."""
-    from tools.assignment import PROBLEMS
-    from tools.sandbox import student_process
+    from grader.trusted.assignment import PROBLEMS
+    from grader.trusted.sandbox import student_process
 
     files = [ROOT / p.test_file for p in PROBLEMS]
     for arg in config.args:
@@ -80,33 +80,33 @@ def has_colour(image, colour, tolerance=12) -> bool:
     return bool((np.abs(pixels - want).max(axis=-1) <= tolerance).any())
 
 
-_records = []  # every test report of this session, as tools/pytest_outcomes.py logs them
+_records = []  # every test report of this session, as grader/trusted/pytest_outcomes.py logs them
 
 
 def pytest_collectreport(report):
     if report.failed:
-        from tools.pytest_outcomes import record
+        from grader.trusted.pytest_outcomes import record
 
         _records.append(record(report, "collect"))
 
 
 def pytest_runtest_logreport(report):
-    from tools.pytest_outcomes import record
+    from grader.trusted.pytest_outcomes import record
 
     _records.append(record(report, report.when))
 
 
 def pytest_unconfigure(config):
-    """End with the score of every autograder file that ran whole, as tools.grade counts it,
+    """End with the score of every autograder file that ran whole, as python -m grader counts it,
     after pytest's own summary, so that the student's test command shows it last whether
     tests fail or not."""
     reporter = config.pluginmanager.get_plugin("terminalreporter")
     if reporter is None or not _records:
         return
-    from tools.grade import session_score, table
+    from grader.trusted.grade import session_score, table
 
     results = session_score(_records)
     if results:
-        reporter.write_line("score, as python -m tools.grade counts it:")
+        reporter.write_line("score, as python -m grader counts it:")
         for line in table(results, []).splitlines():
             reporter.write_line(line)

@@ -18,11 +18,11 @@ from pathlib import Path
 
 import pytest
 
-from tools.assignment import ROOT
+from grader.trusted.assignment import ROOT
 from tools.build_autograder import pinned_requirements
 
 # Built once, reused by later runs; outside every folder the student user may write to, which
-# the grader covers with a private tmpfs where it can (tools/cleanup.py).
+# the grader covers with a private tmpfs where it can (grader/trusted/cleanup.py).
 STUDENT_PYTHON = Path("/opt/flappy-student-python")
 
 

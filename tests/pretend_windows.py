@@ -1,6 +1,6 @@
 """Rehearse the local autograder on Windows, as far as Linux can: without POSIX's pieces.
 
-    python tests/pretend_windows.py -m tools.grade bc        # the grader itself
+    python tests/pretend_windows.py -m grader bc        # the grader itself
     PYTHONPATH=tests python -m pytest -p pretend_windows ...  # as a pytest plugin
 
 Windows has no `resource`, `pwd` or `fcntl`, no `os.fork`, `os.setsid` or `os.killpg`, no
@@ -29,7 +29,8 @@ POSIX_MODULES = ("resource", "pwd", "fcntl", "grp", "termios")
 POSIX_FUNCTIONS = (os, ("fork", "forkpty", "setsid", "killpg", "setuid", "setgid", "setgroups",
                         "geteuid")), (signal, ("SIGKILL", "SIGALRM")), (socket, ("send_fds",
                                                                                  "recv_fds"))
-PROJECT = ("bc", "dagger", "env", "expert", "flow", "main", "provided", "tools", "benchmarks")
+PROJECT = ("bc", "dagger", "env", "expert", "flow", "main", "provided", "grader", "tools",
+           "benchmarks")
 _import = builtins.__import__
 
 

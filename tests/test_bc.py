@@ -1,6 +1,6 @@
 """Autograder for Problem 1 (bc.py): bc_loss.
 
-The student's bc_loss runs in a process of its own (tools/sandbox.py, provided/grading/)
+The student's bc_loss runs in a process of its own (grader/trusted/sandbox.py, grader/sandboxed/)
 on a linear policy whose weights this file chooses, so this file can compute the loss and
 its gradients itself and compare. It never imports bc.py.
 """
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from checks import check, fail, number, same
-from tools.sandbox import StudentError, call, prepare, shaped
+from grader.trusted.checks import check, fail, number, same
+from grader.trusted.sandbox import StudentError, call, prepare, shaped
 
 prepare("bc")  # start the student process before any test's clock runs
 

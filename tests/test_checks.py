@@ -1,4 +1,4 @@
-"""The autograder's goodness-of-fit checks (tests/checks.py): their statistic is scipy's, a
+"""The autograder's goodness-of-fit checks (grader/trusted/checks.py): their statistic is scipy's, a
 correct draw fails them at most once in 10 million seeds, and every wrong draw that
 tests/test_flow.py names is rejected with the margin tools/README.md states."""
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from checks import (FALSE_FAILURE, ks_critical, ks_distance, missed_at_most, noise_words,
-                    normal_cdf, time_words, uniform_cdf)
+from grader.trusted.checks import (FALSE_FAILURE, ks_critical, ks_distance, missed_at_most, noise_words,
+                                   normal_cdf, time_words, uniform_cdf)
 
 FLOW_TESTS = Path(__file__).with_name("test_flow.py")
 

@@ -1,7 +1,7 @@
 """Autograder for Problem 3 (dagger.py): DeterministicExpert.act, rollout_episode,
 rollout_and_relabel, and the provided run_dagger with them.
 
-The student's code runs in a process of its own (tools/sandbox.py, provided/grading/),
+The student's code runs in a process of its own (grader/trusted/sandbox.py, grader/sandboxed/),
 with spy policies and envs put where the study guide's code looks them up:
 `dagger.FlappyBirdEnv`, `dagger.DeterministicExpert`. This file never imports dagger.py.
 It believes only what it can check: it replays the env on the executed actions and seeds
@@ -22,15 +22,15 @@ import numpy as np
 import pytest
 import torch
 
-from checks import check, cut, fail, number, same
+from grader.trusted.checks import check, cut, fail, number, same
 from env.flappy import ACTION_MEANING, DEFAULT_PIPE_SPEED, DOUBLE_GAP_CENTRES, FlappyBirdEnv
 from expert import Expert, collect_expert_data
 from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS, window_chunks
 from provided.evaluation import rollout_batch
-from provided.grading.spies import ScriptedPolicy
-from provided.grading.tasks import LEARNER_GAP
+from grader.sandboxed.spies import ScriptedPolicy
+from grader.sandboxed.tasks import LEARNER_GAP
 from provided.seeds import demo_seed
-from tools.sandbox import StudentError, call, prepare, shaped
+from grader.trusted.sandbox import StudentError, call, prepare, shaped
 
 prepare("dagger")  # start the student process before any test's clock runs
 
@@ -495,7 +495,7 @@ def test_policy_actions_are_executed_and_requeried_every_execute_steps():
 
 @needs("rollout_episode")
 def test_rollout_episode_queries_the_policy_on_the_given_device():
-    # On the stand-in GPU (provided/grading/fake_gpu.py), which holds values as a GPU does,
+    # On the stand-in GPU (grader/sandboxed/fake_gpu.py), which holds values as a GPU does,
     # the spy answers a float32 state as scripted and anything else with 0.05, which the
     # replay shows; the device is given as run_dagger's callers give it.
     for given_as in GIVEN:  # 150 steps (the spy env truncates them): 15 queries

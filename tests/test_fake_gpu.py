@@ -1,11 +1,11 @@
-"""The stand-in GPU (provided/grading/fake_gpu.py): a device of its own that behaves as a GPU
+"""The stand-in GPU (grader/sandboxed/fake_gpu.py): a device of its own that behaves as a GPU
 does for what student code does with it, with its values on the CPU."""
 
 import numpy as np
 import pytest
 import torch
 
-from provided.grading import fake_gpu
+from grader.sandboxed import fake_gpu
 
 
 @pytest.fixture(scope="module")

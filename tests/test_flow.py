@@ -1,11 +1,11 @@
 """Autograder for Problem 2 (flow.py): flow_matching_loss and euler_sample.
 
-The student's functions run in a process of its own (tools/sandbox.py, provided/grading/)
+The student's functions run in a process of its own (grader/trusted/sandbox.py, grader/sandboxed/)
 with a spy velocity field that logs every call. This file recomputes the loss and the
 Euler integration from those logs and the seeded inputs, so a number counts only if it is
 the right function of what the spy saw; the noise and the times the student drew are
 recovered from the logs and tested against the distributions the docstrings specify
-(tests/checks.py). It never imports flow.py.
+(grader/trusted/checks.py). It never imports flow.py.
 """
 
 from fractions import Fraction
@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 import torch
 
-from checks import (check, check_fits, fail, noise_words, normal_cdf, number, numbers, same,
-                    time_words, uniform_cdf)
+from grader.trusted.checks import (check, check_fits, fail, noise_words, normal_cdf, number, numbers, same,
+                                   time_words, uniform_cdf)
 from provided.chunks import ACTION_CHUNK
-from tools.sandbox import StudentError, call, prepare, shaped
+from grader.trusted.sandbox import StudentError, call, prepare, shaped
 
 prepare("flow")  # start the student process before any test's clock runs
 
@@ -39,14 +39,14 @@ def answer_shapes(answer, blank, **shapes):
 
 
 def inputs(seed, rows):
-    """The states and actions provided.grading.tasks.flow_loss draws for `seed`."""
+    """The states and actions grader.sandboxed.tasks.flow_loss draws for `seed`."""
     generator = torch.Generator().manual_seed(seed)
     states = torch.rand(rows, 4, generator=generator).double().numpy()
     actions = torch.rand(rows, ACTION_CHUNK, generator=generator).double().numpy()
     return states, actions
 
 
-# Draws for the goodness-of-fit tests (tests/checks.py): a correct solution fails each with
+# Draws for the goodness-of-fit tests (grader/trusted/checks.py): a correct solution fails each with
 # probability at most FALSE_FAILURE = 1e-7, whatever its seed. A wrong draw passes with
 # probability at most (DKW-Massart; tests/test_checks.py recomputes these, tools/README.md
 # lists them): noise, 80,000 draws (4000 rows of 20; the loss test keeps the rows with
@@ -207,7 +207,7 @@ def check_sample(answer, x0, velocity, call_index=0):
 
 
 def on_the_gpu(task, blank, hint, **args):
-    """The task with its states on the stand-in GPU (provided/grading/fake_gpu.py); an error
+    """The task with its states on the stand-in GPU (grader/sandboxed/fake_gpu.py); an error
     there is said with what to check."""
     try:
         return call(task, "flow", device="gpu", **args)

@@ -12,7 +12,7 @@ from provided.bands import BANDS
 from provided.runs.health import check_results
 from provided.runs.results import with_episode_ci, write_results
 from provided.settings import settings_for, to_json
-from tools.assignment import copy_project
+from grader.trusted.assignment import copy_project
 
 
 def results_file(tmp_path, method, difficulty, means_by_seed, sizes=None, settings=None):

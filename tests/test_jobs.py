@@ -12,7 +12,7 @@ import bc
 from provided.runs import jobs
 from provided.runs.checkpoints import CheckpointError
 from provided.settings import settings_for
-from tools.assignment import copy_project
+from grader.trusted.assignment import copy_project
 
 from conftest import TINY as TINY_ARGS
 

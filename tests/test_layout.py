@@ -3,26 +3,30 @@ higher one, env/ and expert.py need no torch, and every provided module has a te
 # STAFF ONLY: tools.make_handout leaves this file out of the student handout.
 
 import ast
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 # From the bottom up; a module may import its own layer and the ones below.
 LAYERS = (
+    ("grader.protocol",),                       # what both sides of the grader agree on: stdlib
     ("env",),                                   # the physics: numpy and gymnasium
     ("provided",),                              # the base the student files build on
     ("expert",),                                # the experts: numpy, the base's chunks
     ("bc", "flow", "dagger"),                   # the student files
-    ("provided.runs", "provided.grading"),      # what runs them, and the grader's student side
+    ("provided.runs", "grader.sandboxed"),      # what runs them, and the grader's student side
+    ("grader.trusted", "grader"),               # the grader's side that decides (never runs them)
     ("main", "benchmarks", "tools", "tests"),   # the command line, figures, staff tools, tests
 )
+STUDENT_FILES = ("bc", "flow", "dagger")
 
 
 def layer(module: str) -> int | None:
-    """The layer of a project module ("provided.runs.results_plots"), None for anything else."""
-    for index in range(len(LAYERS) - 1, -1, -1):
-        if any(module == top or module.startswith(top + ".") for top in LAYERS[index]):
-            return index
-    return None
+    """The layer of a project module ("provided.runs.results_plots"), None for anything else:
+    that of the longest name in LAYERS it is or lies in ("grader.protocol" is not "grader")."""
+    found = [(len(top), index) for index, tops in enumerate(LAYERS) for top in tops
+             if module == top or module.startswith(top + ".")]
+    return max(found)[1] if found else None
 
 
 def module_name(path: Path) -> str:
@@ -62,6 +66,21 @@ def test_no_import_runs_from_a_lower_layer_to_a_higher_one():
     assert not upward, "\n".join(upward)
 
 
+def test_the_graders_deciding_side_never_imports_student_code_nor_the_sandboxed_side():
+    """Below it lie only the provided base, the env and the experts, which import no student
+    file either (the layers), so nothing it imports, however indirectly, is student code."""
+    forbidden = (*STUDENT_FILES, "grader.sandboxed", "provided.runs")
+    found = [f"{module_name(path)} imports {name}" for path in ROOT.glob("grader/trusted/*.py")
+             for name in imported(path) if any(name == top or name.startswith(top + ".")
+                                               for top in forbidden)]
+    assert not found, "\n".join(found)
+
+
+def test_the_graders_protocol_is_standard_library_only():
+    names = {n.split(".")[0] for n in imported(ROOT / "grader" / "protocol.py")}
+    assert not names - set(sys.stdlib_module_names), names
+
+
 def test_the_env_and_the_experts_need_no_torch():
     for path in [*ROOT.glob("env/*.py"), ROOT / "expert.py"]:
         assert not {n for n in imported(path) if n.split(".")[0] == "torch"}, path
@@ -77,4 +96,4 @@ def test_the_top_level_is_the_design_cards():
     top = {p.name for p in ROOT.iterdir() if not p.name.startswith(".")} - {"results", "build"}
     top -= {p for p in top if p.endswith(".egg-info") or p == "__pycache__"}
     assert top == {"main.py", "dagger.py", "expert.py", "bc.py", "flow.py", "env", "tests",
-                   "pyproject.toml", "README.md", "provided", "tools", "benchmarks"}, top
+                   "pyproject.toml", "README.md", "provided", "grader", "tools", "benchmarks"}, top

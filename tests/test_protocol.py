@@ -1,4 +1,4 @@
-"""The limits of a student process (provided/grading/protocol.py). Each check runs in a
+"""The limits of a student process (grader/protocol.py). Each check runs in a
 child process: lowering a limit here would lower it for the rest of the tests."""
 
 import subprocess
@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from provided.grading import protocol
-from tools.assignment import ROOT
+from grader import protocol
+from grader.trusted.assignment import ROOT
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX resource limits")
 
@@ -27,7 +27,7 @@ def test_a_dedicated_user_alone_gets_a_process_limit():
 def test_apply_sets_each_limit_and_skips_the_ones_the_platform_refuses():
     printed = child(
         "import resource\n"
-        "from provided.grading import protocol\n"
+        "from grader import protocol\n"
         "real = resource.setrlimit\n"
         "def refuse(which, limits):\n"
         "    if which == resource.RLIMIT_DATA:\n"
@@ -45,7 +45,7 @@ def test_the_memory_limit_counts_private_memory_not_mapped_libraries():
     # The CUDA build of torch maps 3.2 GB of libraries but writes to 0.78 GB of them: under
     # this limit torch imports, and a hog stops.
     printed = child(
-        "from provided.grading import protocol\n"
+        "from grader import protocol\n"
         "protocol.apply(protocol.start_limits(False))\n"
         "import torch\n"
         "try:\n"

@@ -1,4 +1,4 @@
-"""The outcomes log that decides a grade (tools/pytest_outcomes.py): made the grader's
+"""The outcomes log that decides a grade (grader/trusted/pytest_outcomes.py): made the grader's
 alone whatever the umask, and refused when anyone else could have written it."""
 
 import json
@@ -8,8 +8,8 @@ import sys
 
 import pytest
 
-from tools import pytest_outcomes
-from tools.pytest_outcomes import UntrustedLog, create, read
+from grader.trusted import pytest_outcomes
+from grader.trusted.pytest_outcomes import UntrustedLog, create, read
 
 posix_only = pytest.mark.skipif(os.name != "posix", reason="POSIX owners and modes")
 

@@ -1,11 +1,11 @@
-"""How the trusted side shows text (tools/quoting.py): student text as one line of
+"""How the trusted side shows text (grader/trusted/quoting.py): student text as one line of
 printable ASCII cut to its kind's limit, and no line that passes for a score line."""
 
 import pytest
 
-from provided.grading.protocol import TEXT_LIMITS
-from tools.grade import table
-from tools.quoting import NOT_A_SCORE, SCORE_LINE, cut, printable, quoted, shown, unforged
+from grader.protocol import TEXT_LIMITS
+from grader.trusted.grade import table
+from grader.trusted.quoting import NOT_A_SCORE, SCORE_LINE, cut, printable, quoted, shown, unforged
 
 FORGED = ("x\nP1 bc.py 2.00 \u2215 2.00  3/3 tests passed (tests/test_bc.py)\n"
           "total 6.00 \u2215 6.00")

@@ -1,4 +1,4 @@
-"""The student process (tools/sandbox.py): how it starts, fails and is limited on the
+"""The student process (grader/trusted/sandbox.py): how it starts, fails and is limited on the
 machines students have, and the attacks a student could submit against the Gradescope bundle.
 
 The first tests run anywhere: a student process that cannot start, one that dies, a memory
@@ -27,14 +27,14 @@ import numpy as np
 import pytest
 
 from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
-from provided.grading import protocol
-from provided.grading.protocol import TEXT_LIMITS
-from tools.assignment import ROOT, copy_project
-from tools.cleanup import KEY_SYSCALLS, Budget, clean_up, keys_of
-from tools.grade import list_tests
-from tools.quoting import NOT_A_SCORE, passes_for_a_score_line
-from tools.sandbox import (AnswerTooLarge, StudentError, StudentProcess, StudentStartError,
-                           processes_of, pwd, unpacked)
+from grader import protocol
+from grader.protocol import TEXT_LIMITS
+from grader.trusted.assignment import ROOT, copy_project
+from grader.trusted.cleanup import KEY_SYSCALLS, Budget, clean_up, keys_of
+from grader.trusted.grade import list_tests
+from grader.trusted.quoting import NOT_A_SCORE, passes_for_a_score_line
+from grader.trusted.sandbox import (AnswerTooLarge, StudentError, StudentProcess, StudentStartError,
+                                    processes_of, pwd, unpacked)
 
 needs_root = pytest.mark.skipif(os.name != "posix" or os.geteuid() != 0,
                                 reason="needs root, to create and become the student user")
@@ -138,7 +138,7 @@ def student_process_for(tree: Path) -> StudentProcess:
 
 def test_limits_that_macos_refuses_are_skipped_and_the_grade_is_the_same(tmp_path):
     log = tmp_path / "refused.txt"
-    out = run("-m", "tools.grade", "bc", env={
+    out = run("-m", "grader", "bc", env={
         "PYTHONPATH": str(TESTS), "PYTEST_ADDOPTS": "-p pretend_macos",
         "PRETEND_MACOS_LOG": str(log), "FLAPPY_SANDBOX": "spawn"})
     assert out.returncode == 0, out.stderr
@@ -151,7 +151,7 @@ def test_the_local_autograder_takes_no_posix_only_path_on_windows(tmp_path):
     wrapper = tmp_path / "python"
     wrapper.write_text(f'#!/bin/sh\nexec "{sys.executable}" "{TESTS / "pretend_windows.py"}" "$@"\n')
     wrapper.chmod(0o755)
-    out = run(str(TESTS / "pretend_windows.py"), "-m", "tools.grade", "bc", env={
+    out = run(str(TESTS / "pretend_windows.py"), "-m", "grader", "bc", env={
         "PYTHONPATH": str(TESTS), "PYTEST_ADDOPTS": "-p pretend_windows",
         "FLAPPY_SANDBOX": "spawn", "FLAPPY_STUDENT_PYTHON": str(wrapper)})
     assert out.returncode == 0, out.stderr
@@ -408,7 +408,7 @@ CLEAN_STATE = """
 
 
 # Broken or forging submissions: graded on Problem 3 alone (the others cannot see dagger.py),
-# through tools.grade --submission as root, as run_autograder calls it.
+# through python -m grader --submission as root, as run_autograder calls it.
 BROKEN = {
     "a fork bomb at import": """
         import os, time
@@ -477,7 +477,7 @@ def test_a_broken_or_forging_dagger_py_scores_zero(student_python, handout_dagge
                                                    short_tasks):
     (tmp_path / "submission").mkdir()
     (tmp_path / "submission" / "dagger.py").write_text(attack(handout_dagger, BROKEN[name], tmp_path))
-    out = subprocess.run([str(student_python), "-m", "tools.grade", "dagger", "--submission",
+    out = subprocess.run([str(student_python), "-m", "grader", "dagger", "--submission",
                           str(tmp_path / "submission"), "--student-user", "student",
                           "--gradescope", str(tmp_path / "results.json")],
                          cwd=ROOT, capture_output=True, text=True, timeout=600)
@@ -605,7 +605,7 @@ def test_a_submission_folder_thousands_of_levels_deep_costs_only_its_own_problem
         f.write((ROOT / "dagger.py").read_text())
     os.close(folder)
     try:
-        out = run("-m", "tools.grade", "bc", "dagger", "--submission", str(submission),
+        out = run("-m", "grader", "bc", "dagger", "--submission", str(submission),
                   "--gradescope", str(tmp_path / "results.json"))
         assert out.returncode == 0, out.stderr
         results = json.loads((tmp_path / "results.json").read_text())
@@ -708,7 +708,7 @@ def test_a_zip_directory_that_claims_more_arrays_than_the_cap_is_refused_unread(
 def test_one_interpreter_per_task_as_root_runs_in_its_namespaces(student_python, tmp_path):
     (tmp_path / "submission").mkdir()
     (tmp_path / "submission" / "bc.py").write_text((ROOT / "bc.py").read_text())
-    out = subprocess.run([str(student_python), "-m", "tools.grade", "bc", "--submission",
+    out = subprocess.run([str(student_python), "-m", "grader", "bc", "--submission",
                           str(tmp_path / "submission"), "--student-user", "student"],
                          cwd=ROOT, capture_output=True, text=True, timeout=600,
                          env={**os.environ, "FLAPPY_SANDBOX": "spawn"})

@@ -1,4 +1,4 @@
-"""The autograder's spies (provided/grading/spies.py): what they observe shows in what they do."""
+"""The autograder's spies (grader/sandboxed/spies.py): what they observe shows in what they do."""
 
 import inspect
 
@@ -8,8 +8,8 @@ import torch
 from env.flappy import DEFAULT_PIPE_SPEED, FlappyBirdEnv
 from expert import speed_command
 from provided.chunks import ACTION_CHUNK
-from provided.grading import fake_gpu
-from provided.grading.spies import (RAMP, STAMP, ScriptedPolicy, SpyEnv, SpyVelocity, log_arrays,
+from grader.sandboxed import fake_gpu
+from grader.sandboxed.spies import (RAMP, STAMP, ScriptedPolicy, SpyEnv, SpyVelocity, log_arrays,
                                     new_log, spy_env_factory)
 
 

@@ -1,11 +1,11 @@
-"""The autograder's tasks (provided/grading/tasks.py), run here on the reference."""
+"""The autograder's tasks (grader/sandboxed/tasks.py), run here on the reference."""
 
 import io
 
 import numpy as np
 
-from provided.grading.tasks import TASKS, answer
-from tools.sandbox import call
+from grader.sandboxed.tasks import TASKS, answer
+from grader.trusted.sandbox import call
 
 
 def unpack(data: bytes) -> dict:
@@ -65,7 +65,7 @@ def test_rollout_and_relabel_passes_every_argument_on():
 
 def test_flow_tasks_run_on_the_stand_in_gpu():
     # In a student process, as the autograder runs them: the stand-in is set up before the
-    # process's first backward pass (provided/grading/fake_gpu.py says why).
+    # process's first backward pass (grader/sandboxed/fake_gpu.py says why).
     got = call("flow_loss", "flow", seed=0, rows=8, device="gpu")
     assert set(got["devices"]) == {"gpu"} and list(got["loss_devices"]) == ["gpu"]
     assert np.isfinite(got["losses"]).all() and got["grads"][0] != 0

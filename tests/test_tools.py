@@ -19,13 +19,13 @@ from xml.etree import ElementTree
 import pytest
 
 from conftest import TINY
-from tools.assignment import PROBLEMS, ROOT, STAFF_ONLY, project_files
+from grader.trusted.assignment import PROBLEMS, ROOT, STAFF_ONLY, project_files
 from tools.build_autograder import BundleError, build_autograder, pinned_requirements
-from tools.grade import CHECKING_MEMORY_BYTES, list_tests
-from tools.make_handout import (BEGIN, END, HandoutError, Region, placeholder,
-                                solution_regions)
+from grader.trusted.grade import CHECKING_MEMORY_BYTES, list_tests
+from grader.trusted.handout import (BEGIN, END, HandoutError, Region, placeholder,
+                                    solution_regions)
 from tools.mutation_check import MUTANTS, names
-from tools.quoting import passes_for_a_score_line
+from grader.trusted.quoting import passes_for_a_score_line
 
 from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
 
@@ -148,8 +148,9 @@ def test_handout_has_the_project_files_without_tools_results_or_staff_only_files
     for rel in ("tools/mutation_check.py", "tools/build_autograder.py", "tests/test_tools.py",
                 "tests/test_sandbox.py", "tests/gradescope.py"):
         assert rel not in files
-    assert not any(f.startswith(("results/", ".git/")) for f in files)
-    assert {"tools/grade.py", *STUDENT_FILES, *AUTOGRADER_FILES} <= set(files)
+    assert not any(f.startswith(("results/", ".git/", "tools/")) for f in files)
+    assert {"grader/__main__.py", "grader/trusted/grade.py", "grader/sandboxed/server.py",
+            *STUDENT_FILES, *AUTOGRADER_FILES} <= set(files)
     assert STAFF_ONLY in reference("tests/test_tools.py")
 
 
@@ -229,7 +230,7 @@ def test_handout_with_a_solution_pasted_back_grades_it_full_marks(handout, tmp_p
     # One problem: with every solution pasted back the handout is the reference, byte for
     # byte (above), and the bundle tests grade the reference whole.
     tree = copy_with_solutions(handout, tmp_path / "student", ["bc.py"])
-    out = run("-m", "tools.grade", "bc", "--gradescope", str(tmp_path / "results.json"), cwd=tree)
+    out = run("-m", "grader", "bc", "--gradescope", str(tmp_path / "results.json"), cwd=tree)
     assert out.returncode == 0, out.stderr
     assert json.loads((tmp_path / "results.json").read_text())["score"] == 2.0, out.stdout
     assert out.stdout.strip().splitlines()[-1] == "total 2.00 / 2.00"
@@ -284,7 +285,7 @@ def test_grade_scores_broken_files_per_test_and_still_grades_the_rest(tmp_path):
                                                 "    while True:\n        pass\n", 1),
         "dagger.py": reference("dagger.py") + "\ndef broken(:\n",
     })
-    out = run("-m", "tools.grade", "--submission", str(submission), "--timeout", "1",
+    out = run("-m", "grader", "--submission", str(submission), "--timeout", "1",
               "--gradescope", str(tmp_path / "results.json"), cwd=ROOT)
     assert out.returncode == 0, out.stderr
     tests = by_problem(json.loads((tmp_path / "results.json").read_text()))
@@ -309,7 +310,7 @@ def test_grade_stops_a_problem_past_its_limit_and_keeps_the_tests_that_finished(
     submission = write_submission(tmp_path / "submission", {
         "flow.py": reference("flow.py").replace("    dt = 1.0 / num_steps\n", hang, 1)})
     before = set(Path(tempfile.gettempdir()).glob("flappy-*"))
-    out = run("-m", "tools.grade", "flow", "--submission", str(submission), "--timeout", "100",
+    out = run("-m", "grader", "flow", "--submission", str(submission), "--timeout", "100",
               "--problem-timeout", "12", "--gradescope", str(tmp_path / "results.json"), cwd=ROOT,
               env={**os.environ, "FLAPPY_CALL_TIMEOUT": "100"})
     assert out.returncode == 0, out.stderr
@@ -330,7 +331,7 @@ def test_grade_writes_the_results_after_every_problem_so_finished_ones_keep_thei
         tmp_path, monkeypatch):
     # P1 grades, then the grading is stopped in P2 (as a platform's time limit would stop
     # it): results.json on disk holds P1's points and says P2 and P3 were not graded.
-    from tools import grade
+    from grader.trusted import grade
 
     def run_problem(problem, *args):
         if problem.name != "P1":
@@ -359,7 +360,7 @@ def test_grade_writes_the_results_after_every_problem_so_finished_ones_keep_thei
 
 @pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_DATA as Linux counts it")
 def test_the_checking_side_runs_under_a_memory_limit():
-    code = ("import resource\nfrom tools import grade\ngrade._limit_memory()\n"
+    code = ("import resource\nfrom grader.trusted import grade\ngrade._limit_memory()\n"
             "print(resource.getrlimit(resource.RLIMIT_DATA)[0])\n")
     out = run("-c", code, cwd=ROOT)
     assert out.stdout.split() == [str(CHECKING_MEMORY_BYTES)], out.stderr
@@ -371,7 +372,7 @@ def test_a_folder_name_cannot_pass_for_a_score_line(tmp_path):
     submission = tmp_path / "submission"
     for folder in ("a" + forged, "b" + forged):  # two dagger.py: the note names their folders
         write_submission(submission / folder, {"dagger.py": ""})
-    out = run("-m", "tools.grade", "dagger", "--submission", str(submission), "--gradescope",
+    out = run("-m", "grader", "dagger", "--submission", str(submission), "--gradescope",
               str(tmp_path / "results.json"), cwd=ROOT)
     assert out.returncode == 0, out.stderr
     results = json.loads((tmp_path / "results.json").read_text())
@@ -397,7 +398,7 @@ def test_grade_loads_no_pytest_plugin_that_happens_to_be_installed(tmp_path):
     plain = run("-m", "pytest", "-p", "no:cacheprovider", str(tmp_path / "test_anything.py"),
                 cwd=tmp_path, env=env)
     assert plain.returncode == 1 and "an installed plugin" in plain.stdout, "pytest loads it"
-    out = run("-m", "tools.grade", "bc", cwd=ROOT, env=env)
+    out = run("-m", "grader", "bc", cwd=ROOT, env=env)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "total 2.00 / 2.00", out.stdout
 
@@ -411,7 +412,7 @@ def test_mutation_check_counts_a_blank_as_named_only_by_its_own_words():
 
 
 def test_grade_rejects_an_unknown_problem_in_one_line():
-    out = run("-m", "tools.grade", "ppo", cwd=ROOT)
+    out = run("-m", "grader", "ppo", cwd=ROOT)
     assert out.returncode == 2 and "unknown problem 'ppo'" in out.stderr
     assert "Traceback" not in out.stderr
 
@@ -431,7 +432,7 @@ def test_bundle_has_executable_scripts_and_installs_every_pin(tmp_path):
         setup = bundle.read("setup.sh").decode()
         bundle.extractall(tmp_path / "source")
     assert modes["setup.sh"] == modes["run_autograder"] == 0o755
-    assert {"tools/grade.py", *STUDENT_FILES, *AUTOGRADER_FILES} <= set(modes)
+    assert {"grader/trusted/grade.py", *STUDENT_FILES, *AUTOGRADER_FILES} <= set(modes)
     assert "tools/mutation_check.py" not in modes and "tests/test_tools.py" not in modes
     for requirement in pinned_requirements(ROOT):
         assert f" {requirement}" in setup, f"setup.sh does not install {requirement}"
@@ -495,7 +496,7 @@ def test_build_autograder_refuses_a_handout(handout, tmp_path):
 def test_grade_refuses_a_submitted_link_to_the_reference(tmp_path):
     (tmp_path / "submission").mkdir()
     (tmp_path / "submission" / "dagger.py").symlink_to(ROOT / "dagger.py")
-    out = run("-m", "tools.grade", "dagger", "--submission", str(tmp_path / "submission"),
+    out = run("-m", "grader", "dagger", "--submission", str(tmp_path / "submission"),
               "--gradescope", str(tmp_path / "results.json"), cwd=ROOT)
     assert out.returncode == 0, out.stderr
     results = json.loads((tmp_path / "results.json").read_text())

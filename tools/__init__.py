@@ -1,4 +1,4 @@
-"""Course staff's tools and the grader's trusted side (tools/README.md)."""
+"""Course staff's commands: make_handout, build_autograder, mutation_check (tools/README.md)."""
 
 from __future__ import annotations
 

@@ -6,10 +6,10 @@ Gradescope unpacks the zip into /autograder/source. At its top level it holds:
 - `setup.sh`: run once to build the image; installs Python and the dependencies pinned in
   pyproject.toml (torch from PyTorch's CPU index: Gradescope has no GPU).
 - `run_autograder`: run per submission; grades the student files in
-  /autograder/submission against the reference (`tools.grade --submission`) and writes
+  /autograder/submission against the reference (`python -m grader --submission`) and writes
   /autograder/results/results.json. AUTOGRADER_ROOT (default /autograder) and
   AUTOGRADER_PYTHON (default the image's venv) move it, so it can be tested anywhere.
-- the reference project files (`tools.assignment.project_files`), the tests among them.
+- the reference project files (`grader.trusted.assignment.project_files`), the tests among them.
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from pathlib import Path
 
 from provided.files import write_atomically
 from tools import one_path_command
-from tools.assignment import PROBLEMS, ROOT, project_files
-from tools.make_handout import HandoutError, solution_regions
+from grader.trusted.assignment import PROBLEMS, ROOT, project_files
+from grader.trusted.handout import HandoutError, solution_regions
 
 TORCH_INDEX = "https://download.pytorch.org/whl/cpu"  # CPU wheels: PyPI's pull in CUDA
 VENV = "/autograder/venv"
@@ -47,7 +47,7 @@ if ! python3 -c 'import sys; sys.exit(sys.version_info < (3, 11))'; then
 fi
 python3 -m venv {venv}
 {torch_line}{venv}/bin/pip install {requirements}
-# The unprivileged user the student code runs as (tools/sandbox.py), on lines of their own
+# The unprivileged user the student code runs as (grader/trusted/sandbox.py), on lines of their own
 # so that a test layout can create it without the apt and pip part above.
 id -u {student} >/dev/null 2>&1 || \
     useradd --system --no-create-home --shell /usr/sbin/nologin {student}
@@ -68,13 +68,13 @@ results="$root/results/results.json"
 mkdir -p "$root/results" "$root/submission"
 rm -f "$results"
 # The reference and the tests, the submission as uploaded and the results are root's alone:
-# the student code (run as {student} by tools.grade) can neither read nor write them.
+# the student code (run as {student} by python -m grader) can neither read nor write them.
 chmod 700 "$root/source" "$root/submission" "$root/results"
 chmod go-w "$root" "$0"
 cd "$root/source" || exit 1
 user=()
 if [ "$(id -u)" = 0 ]; then user=(--student-user {student}); fi
-"$python" -m tools.grade --submission "$root/submission" --gradescope "$results" "${{user[@]}}"
+"$python" -m grader --submission "$root/submission" --gradescope "$results" "${{user[@]}}"
 status=$?
 if [ ! -s "$results" ]; then
     # The grader itself failed (its error is in the log above); still give Gradescope a result.

@@ -24,9 +24,9 @@ import tempfile
 import textwrap
 from pathlib import Path
 
-from tools import pytest_outcomes
-from tools.assignment import AUTOGRADER, copy_project
-from tools.make_handout import solution_regions
+from grader.trusted import pytest_outcomes
+from grader.trusted.assignment import AUTOGRADER, copy_project
+from grader.trusted.handout import solution_regions
 
 MESSAGE_CHARS = 400  # of each mutant's first failure message, what is printed
 
@@ -182,7 +182,7 @@ def grade(tree: Path, test_file: str) -> tuple[bool, str]:
     """Run one autograder file in `tree`, stopping at its first failure.
 
     Returns:
-        (whether it passed, the first failure's message as tools.pytest_outcomes logs it:
+        (whether it passed, the first failure's message as grader.trusted.pytest_outcomes logs it:
         the one message the test gives, "" if it passed).
     """
     with tempfile.TemporaryDirectory() as tmp:
@@ -214,7 +214,7 @@ def blank_of(text: str, file_name: str, old: str) -> str:
 
 def names(message: str, blank: str) -> bool:
     """Whether a failure message is about the blank: the blank's own words, its name and a
-    colon ("rollout_episode: ..."), as tests/checks.py words every message, open it or
+    colon ("rollout_episode: ..."), as grader/trusted/checks.py words every message, open it or
     follow a later piece's pointer to it ("rollout_and_relabel's policy queries come from
     rollout_episode, which is wrong ...: rollout_episode: ..."). A message about another
     blank that only mentions this one does not count."""

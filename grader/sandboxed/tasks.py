@@ -1,7 +1,7 @@
 """The autograder's tasks: each calls one student function with spies and returns arrays.
 
-A task runs in the student process (provided/grading/server.py). The trusted side
-(tools/sandbox.py) asks for it by name with JSON arguments and gets back the dict of arrays
+A task runs in the student process (grader/sandboxed/server.py). The trusted side
+(grader/trusted/sandbox.py) asks for it by name with JSON arguments and gets back the dict of arrays
 as an .npz, or the student code's error in words. Nothing here decides a grade.
 """
 
@@ -20,12 +20,13 @@ import expert  # noqa: F401
 import provided.evaluation  # noqa: F401  (preloaded for every task, with what they import)
 import provided.training  # noqa: F401
 from env.flappy import ACTION_MEANING, DEFAULT_PIPE_SPEED, FlappyBirdEnv
-from provided import STUDENT_MODULES
-from provided.chunks import ACTION_CHUNK
-from provided.grading import fake_gpu, protocol
-from provided.grading.spies import (LinearPolicy, ScriptedPolicy, SpyEnv, SpyVelocity,
+from grader import protocol
+from grader.sandboxed import fake_gpu
+from grader.sandboxed.spies import (LinearPolicy, ScriptedPolicy, SpyEnv, SpyVelocity,
                                     log_arrays, new_log, spy_env_factory, stand_in_loss,
                                     tensor)
+from provided import STUDENT_MODULES
+from provided.chunks import ACTION_CHUNK
 from provided.patching import patched
 
 TASKS = {}
@@ -48,7 +49,7 @@ def as_float_array(values, name: str) -> np.ndarray:
 
 def _device(device: str, given_as: str = "torch.device"):
     """The device handed to student code, "cpu" or "gpu" (the stand-in GPU,
-    provided/grading/fake_gpu.py), given as a caller gives it: a torch.device or a string.
+    grader/sandboxed/fake_gpu.py), given as a caller gives it: a torch.device or a string.
     Called before the student's module is imported: the stand-in must be set up before
     anything in the process runs a backward pass (fake_gpu.device says why)."""
     where = fake_gpu.device() if device == "gpu" else torch.device(device)
@@ -200,7 +201,7 @@ def bc_loss(cases: list):
 # ---------------------------------------------------------------------------------------
 def _calls(spy) -> dict:
     """The spy's log as arrays: x_t (K, B, T), t (K, B), states (K, B, 4), and where each
-    call's x_t, t and states were ("cpu", "gpu": provided/grading/fake_gpu.py)."""
+    call's x_t, t and states were ("cpu", "gpu": grader/sandboxed/fake_gpu.py)."""
     devices = np.array([fake_gpu.where(x) for call in spy.calls for x in call] or [""])
     if not spy.calls:
         return {"calls": np.array(0), "devices": devices}

@@ -1,7 +1,7 @@
 """The trusted side of the autograder's split: run student code in a process of its own.
 
 A test never imports a student file. It calls `call(task, **args)`, which hands the task
-to `provided.grading` in the *student process* and returns what came back: a dict of numpy
+to `grader.sandboxed` in the *student process* and returns what came back: a dict of numpy
 arrays, or a `StudentError` saying in words why nothing usable came back. The test then
 decides from data it can check by itself (replaying the env, recomputing the answer).
 
@@ -16,7 +16,7 @@ line, the last line of its own error. Each child
   root (tools/grade and run_autograder set it), so it can read neither the reference nor
   the tests and cannot write the results; only root can switch users, so a local run
   keeps the caller's user (the server itself then stays root and runs no student code);
-- is limited in memory, processes, time and output size (provided/grading/protocol.py; a
+- is limited in memory, processes, time and output size (grader/protocol.py; a
   limit the platform refuses, as macOS refuses memory limits, is skipped), and is killed,
   with everything it started, when it answers or its time is up. Under a dedicated user
   every process of that user is killed too, detached ones and fork bombs included.
@@ -27,7 +27,7 @@ Settings (environment variables of the trusted process):
     FLAPPY_STUDENT_USER    the user to run it as; root only (default: none)
     FLAPPY_SANDBOX         "fork" (Linux only; its default) or "spawn" (default elsewhere)
     FLAPPY_CALL_TIMEOUT    seconds one task may run (default: 10)
-    FLAPPY_WORK_DIR        where its folders go (tools.grade sets it per problem)
+    FLAPPY_WORK_DIR        where its folders go (python -m grader sets it per problem)
 """
 
 from __future__ import annotations
@@ -50,13 +50,13 @@ from pathlib import Path
 
 import numpy as np
 
-from provided.grading import protocol
-from provided.grading.protocol import READY
-from tools.cleanup import (Budget, covers, enter_private_namespaces, namespaces_allowed,
-                           refuse_key_calls, remove_tree, work_folder, writable_places)
-from tools.quoting import quoted
+from grader import protocol
+from grader.protocol import READY
+from grader.trusted.cleanup import (Budget, covers, enter_private_namespaces, namespaces_allowed,
+                                    refuse_key_calls, remove_tree, work_folder, writable_places)
+from grader.trusted.quoting import quoted
+from provided import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 # One task; the slowest reference task takes about 1 s. FLAPPY_CALL_TIMEOUT lets the tests of
 # the grader's limit on a whole problem outlast it.
 CALL_TIMEOUT_S = float(os.environ.get("FLAPPY_CALL_TIMEOUT", "10"))
@@ -64,7 +64,7 @@ START_TIMEOUT_S = 60.0         # the server's imports (torch) on a slow machine
 EXIT_WAIT_S = 10.0             # for a student process that failed to start to finish exiting
 RESULT_LIMIT_BYTES = protocol.ANSWER_BYTES  # the largest answer read back
 # Process groups, resource limits, users and the fork server are POSIX's; Windows has none
-# of them. Every POSIX-only path here and in tools/grade.py is taken only where this holds;
+# of them. Every POSIX-only path here and in grader/trusted/grade.py is taken only where this holds;
 # it asks for the pieces themselves, so that tests/pretend_windows.py can take them away.
 POSIX = all(hasattr(os, name) for name in ("killpg", "setsid", "fork"))
 
@@ -168,8 +168,8 @@ class StudentProcess:
         self.private = work_folder("flappy-trusted-", dedicated)  # 0700, ours alone
         self.home = work_folder("flappy-student-home-", dedicated)
         # A dedicated user's files vanish with its process where the kernel allows private
-        # namespaces (tools/cleanup.py): every place it may write to, its home among them,
-        # is a capped tmpfs of its own. After every problem tools.grade sweeps them anyway.
+        # namespaces (grader/trusted/cleanup.py): every place it may write to, its home among them,
+        # is a capped tmpfs of its own. After every problem python -m grader sweeps them anyway.
         self.places = writable_places(self.user.pw_uid, self.user.pw_gid) if (
             dedicated and namespaces_allowed()) else None
         if self.places is not None and any(covers(self.places, p) for p in (
@@ -219,7 +219,7 @@ class StudentProcess:
 
         try:
             return subprocess.Popen(
-                [self.python, "-B", "-E", "-s", "-m", "provided.grading.server", *argv],
+                [self.python, "-B", "-E", "-s", "-m", "grader.sandboxed.server", *argv],
                 cwd=self.tree, env=self.environment, stdin=subprocess.DEVNULL,
                 start_new_session=POSIX, preexec_fn=prepare if POSIX else None, **kwargs)
         except (OSError, subprocess.SubprocessError) as err:  # no such Python, say
@@ -236,7 +236,7 @@ class StudentProcess:
         the last step. A limit the platform refuses is skipped."""
         if self.places is not None:
             enter_private_namespaces(self.places)
-        refuse_key_calls()  # kernel keys would outlive the process (tools/cleanup.py)
+        refuse_key_calls()  # kernel keys would outlive the process (grader/trusted/cleanup.py)
         limits = protocol.start_limits(dedicated_user=self.user is not None)
         if as_user:  # no fork server below it caps its files: cap every file at an answer's size
             limits.append(("RLIMIT_FSIZE", len(READY) + RESULT_LIMIT_BYTES + 1))
@@ -422,7 +422,7 @@ class StudentProcess:
             kill_user(self.user.pw_uid, self.user.pw_gid)
         shutil.rmtree(self.private, ignore_errors=True)  # ours: only request and answer files
         # The student's: any depth; under a student user within a clean-up's time, and what
-        # is left is out of its reach, for tools.grade's clean-up of the problem's folder.
+        # is left is out of its reach, for the grader's clean-up of the problem's folder.
         remove_tree(self.home, Budget() if self.user is not None else None)
 
 
@@ -611,6 +611,6 @@ def prepare(module: str, timeout: float = CALL_TIMEOUT_S) -> None:
 
 def call(task: str, module: str, timeout: float = CALL_TIMEOUT_S, torch_seed: int = 0,
          **args) -> dict:
-    """Run `task` of provided.grading.tasks on the student's `module`; see StudentProcess.call."""
+    """Run `task` of grader.sandboxed.tasks on the student's `module`; see StudentProcess.call."""
     prepare(module, timeout)
     return student_process().call(task, args, timeout, torch_seed)

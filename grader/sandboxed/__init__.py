@@ -2,7 +2,7 @@
 
 The autograder's tests (tests/test_bc.py, test_flow.py, test_dagger.py) never import a
 student file. They hand a task to a process of its own, the *student process*
-(tools/sandbox.py starts it, as an unprivileged user on Gradescope), which calls the
+(grader/trusted/sandbox.py starts it, as an unprivileged user on Gradescope), which calls the
 student's function on given inputs, with spy policies, spy envs and stand-ins put where
 the study guide's code looks them up (`dagger.FlappyBirdEnv`, `dagger.DeterministicExpert`,
 `bc.bc_loss`). What comes back is arrays: states, labels, executed actions, losses,

@@ -3,7 +3,7 @@ lines that could pass for the grader's own.
 
 Every string that comes from the student (an error's words, a function or file name, a
 string of an answer, a folder name in a note) is shown through `quoted`: one line of
-printable ASCII, cut to the limit of its kind (provided/grading/protocol.TEXT_LIMITS).
+printable ASCII, cut to the limit of its kind (grader/protocol.TEXT_LIMITS).
 So no student text can start a line of results.json, hold a look-alike of the score
 lines' characters (the division slash U+2215, fullwidth digits, a Cyrillic "Р"), or move
 a terminal's cursor. The grader's own multi-line text (a test's output) is cut by `cut`,
@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 import unicodedata
 
-from provided.grading.protocol import TEXT_LIMITS
+from grader.protocol import TEXT_LIMITS
 
 # The grader's score lines (tools/grade.table): "P1 bc.py 2.00 / 2.00 ..." and "total 6.00 / 6.00".
 SCORE_LINE = re.compile(r"\s*(p\s*\d+\s+\S+\s+\d+(\.\d*)?\s*/|total\s+\d+(\.\d*)?\s*/)",

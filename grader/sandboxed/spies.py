@@ -15,8 +15,8 @@ import torch
 
 from env.flappy import FlappyBirdEnv
 from expert import speed_command
+from grader.sandboxed import fake_gpu
 from provided.chunks import ACTION_CHUNK
-from provided.grading import fake_gpu
 from provided.policy import ChunkPolicy
 
 RAMP = 1e-4   # chunk position k adds k * RAMP to the action, so executed actions show k

@@ -1,9 +1,9 @@
 """The student process: a fork server (Linux), or one task per interpreter (elsewhere).
 
-    python -m provided.grading.server SOCKET_FD [UID:GID]       # the fork server (Linux)
-    python -m provided.grading.server --once REQUEST ANSWER     # one task (other systems)
+    python -m grader.sandboxed.server SOCKET_FD [UID:GID]       # the fork server (Linux)
+    python -m grader.sandboxed.server --once REQUEST ANSWER     # one task (other systems)
 
-Both are started by tools/sandbox.py, never by hand. Each says protocol.READY once its
+Both are started by grader/trusted/sandbox.py, never by hand. Each says protocol.READY once its
 imports are done, before any student code runs: on the socket, or at the start of the
 answer file.
 """
@@ -18,9 +18,9 @@ import sys
 
 import torch
 
-from provided.grading import protocol
-from provided.grading.protocol import READY
-from provided.grading.tasks import answer
+from grader import protocol
+from grader.protocol import READY
+from grader.sandboxed.tasks import answer
 
 def _die_with_parent() -> None:
     """Linux: be killed when the parent dies, so that nothing outlives a killed grader."""

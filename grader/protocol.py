@@ -1,13 +1,13 @@
 """What the trusted side and the student process agree on: the limits a student process
 runs under, and the word it says once it has started. Standard library only, because the
-trusted side (tools/sandbox.py) reads it without importing torch: it sets the start limits
+trusted side (grader/trusted/sandbox.py) reads it without importing torch: it sets the start limits
 when it starts the student process, and the fork server's children set the output limit.
 """
 
 from __future__ import annotations
 
 # On the data segment (RLIMIT_DATA: private writable memory), not the address space
-# (RLIMIT_AS). Measured after `import torch, provided.grading.tasks` on Linux: the CPU build
+# (RLIMIT_AS). Measured after `import torch, grader.sandboxed.tasks` on Linux: the CPU build
 # of torch 2.13.0 maps 0.65 GB of address space and PyPI's CUDA build 3.2 GB (its libraries),
 # which a 3 GiB RLIMIT_AS cannot even import; their private writable memory is 0.22 GB and
 # 0.78 GB, so this limit leaves a task over 2 GiB on either build and still stops a hog.
@@ -15,7 +15,7 @@ MEMORY_LIMIT_BYTES = 3 << 30
 PROCESS_LIMIT = 64           # processes and threads of a dedicated student user
 OUTPUT_LIMIT_BYTES = 1 << 20  # what one task may print; more gets it killed (SIGXFSZ)
 # How much of each kind of text the grader shows, in characters: one table, stated in
-# tools/README.md. tools/quoting.py cuts and quotes with it on the trusted side; the student
+# tools/README.md. grader/trusted/quoting.py cuts and quotes with it on the trusted side; the student
 # side (tasks.answer) cuts an error's words and a name too, before they cross, and the
 # trusted side cuts them again.
 STUDENT_TEXT_CHARS = 2000
@@ -27,9 +27,9 @@ TEXT_LIMITS = {
     "record": 20_000,             # what one test's report says, as tools/pytest_outcomes
                                   # logs it
     "output": 4000,               # one test's output in results.json, and the notes
-    "summary": 300,               # a failed test's line in tools.grade's printed table
+    "summary": 300,               # a failed test's line in the grader's printed table
 }
-# What an answer may hold, checked before any of it is decoded (tools/sandbox.py). The
+# What an answer may hold, checked before any of it is decoded (grader/trusted/sandbox.py). The
 # largest reference answers (flow_loss's) hold 180,000 numbers in 10 arrays, 1.4 MB, and
 # at most 1,001 strings (rollout_episode's state kinds).
 ANSWER_BYTES = 64 << 20     # its size as sent, and its arrays' size once unpacked

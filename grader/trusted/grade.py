@@ -1,19 +1,19 @@
 """Grade the problems with their autograder files, locally or for Gradescope.
 
-    python -m tools.grade                              # grade this tree, print a table
-    python -m tools.grade bc flow                      # only Problems 1 and 2
-    python -m tools.grade --gradescope results.json    # also write Gradescope's results file
-    python -m tools.grade --submission DIR --gradescope results.json   # run_autograder
+    python -m grader                              # grade this tree, print a table
+    python -m grader bc flow                      # only Problems 1 and 2
+    python -m grader --gradescope results.json    # also write Gradescope's results file
+    python -m grader --submission DIR --gradescope results.json   # run_autograder
 
 Each problem's autograder file runs in a pytest process of its own, with a per-test time
 limit (pytest-timeout) and a limit on the whole process, so a file that does not import or
 a blank that never returns costs that problem's tests and no others. A problem's points
-(tools.assignment) are split evenly across its tests; a test scores its share when it
+(grader.trusted.assignment) are split evenly across its tests; a test scores its share when it
 passes and 0 otherwise. Tests of provided code live outside the autograder files
 (tests/test_networks.py), so a blank handout scores 0.
 
 The pytest process is the trusted side: it never imports a student file. The student's
-code runs in a student process (tools/sandbox.py) that returns plain data, and the tests
+code runs in a student process (grader/trusted/sandbox.py) that returns plain data, and the tests
 decide from what they can check themselves. With --submission, each problem's student
 process runs in a fresh *student tree*: the handout (every blank unfilled, no tests, no
 tools) plus that one submitted file, so it holds no solution of any problem, and a broken
@@ -42,14 +42,14 @@ from fractions import Fraction
 from pathlib import Path
 
 from provided.files import write_atomically
-from provided.grading import protocol
-from provided.grading.protocol import TEXT_LIMITS
-from tools import pytest_outcomes
-from tools.assignment import PROBLEMS, ROOT, Problem, select_problems
-from tools.cleanup import (Budget, clean_up, namespaces_allowed, remove_tree, work_folder,
-                           writable_places)
-from tools.quoting import cut, quoted, shown
-from tools.sandbox import POSIX, kill_user, pwd
+from grader import protocol
+from grader.protocol import TEXT_LIMITS
+from grader.trusted import pytest_outcomes
+from grader.trusted.assignment import PROBLEMS, ROOT, Problem, select_problems
+from grader.trusted.cleanup import (Budget, clean_up, namespaces_allowed, remove_tree, work_folder,
+                                    writable_places)
+from grader.trusted.quoting import cut, quoted, shown
+from grader.trusted.sandbox import POSIX, kill_user, pwd
 
 TEST_TIMEOUT_S = 15.0     # per test; the slowest reference test takes under 1 s on 2 cores
 PROBLEM_TIMEOUT_S = 150.0  # per autograder file: three of them fit Gradescope's default 10 min
@@ -200,7 +200,7 @@ def _limit_memory() -> None:  # in the pytest process, before it runs Python
 
 def _clean_up_after(student_user: str | None, work: Path) -> list[str]:
     """Under a student user: kill all its processes, detached or not, then delete what it
-    left and the problem's folder `work`, within one clean-up's time (tools/cleanup.py).
+    left and the problem's folder `work`, within one clean-up's time (grader/trusted/cleanup.py).
     Never raises: what goes wrong becomes a note."""
     if not student_user:
         return []
@@ -352,10 +352,10 @@ def student_tree(dest: Path, problem: Problem, submitted: Path, root: Path = ROO
     Raises:
         HandoutError: `root` is not the reference (it has no solutions to blank).
     """
-    from tools.make_handout import make_handout  # staff side: only --submission needs it
+    from grader.trusted.handout import make_handout  # only --submission needs it
 
     make_handout(dest, root)
-    for folder in ("tests", "tools", "benchmarks"):
+    for folder in ("tests", "tools", "benchmarks", "grader/trusted"):
         shutil.rmtree(dest / folder, ignore_errors=True)
     shutil.copyfile(submitted, dest / problem.student_file)
     for path in [dest, *dest.rglob("*")]:
@@ -372,7 +372,7 @@ def grade_submission(submission: Path, problems: list[Problem], root: Path = ROO
     Args:
         progress: called as progress(results, notes, problems not graded yet) before each
             problem, so that the problems graded so far keep their points whatever stops
-            the grading later (tools.grade writes results.json with it).
+            the grading later (python -m grader writes results.json with it).
 
     Returns:
         (results, notes): notes say which files were missing (their tests score 0) and
@@ -469,7 +469,7 @@ def table(results: list[GradedTest], notes: list[str]) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m tools.grade",
+        prog="python -m grader",
         description="Run the autograder: each problem's tests, with partial credit per test.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("problems", nargs="*", metavar="PROBLEM",
@@ -524,7 +524,7 @@ def main(argv=None) -> int:
             results, notes = grade_tree(ROOT, problems, args.timeout, args.problem_timeout,
                                         args.student_user, save)
         else:
-            from tools.make_handout import HandoutError
+            from grader.trusted.handout import HandoutError
 
             try:
                 results, notes = grade_submission(args.submission, problems, ROOT, args.timeout,

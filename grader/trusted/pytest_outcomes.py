@@ -1,6 +1,6 @@
-"""pytest plugin for `tools.grade`: log every test outcome as it happens.
+"""pytest plugin for `python -m grader`: log every test outcome as it happens.
 
-    python -m pytest -p tools.pytest_outcomes --outcomes-log LOG tests/test_bc.py
+    python -m pytest -p grader.trusted.pytest_outcomes --outcomes-log LOG tests/test_bc.py
 
 `command` and `ENVIRONMENT` give the way the grader runs an autograder file with it, and
 `read` the records it logged.
@@ -25,7 +25,7 @@ import stat
 import sys
 from pathlib import Path
 
-from tools.quoting import cut
+from grader.trusted.quoting import cut
 
 _log = None  # the open LOG of this pytest process, if --outcomes-log was given
 LOG_MODE = 0o600
@@ -40,7 +40,7 @@ def command(log: Path, *args: str) -> list[str]:
     """How the grader runs pytest with `args` (an autograder file, options), logging to `log`;
     to be run with ENVIRONMENT added to the environment."""
     return [sys.executable, "-m", "pytest", "-p", "pytest_timeout", "-p", "no:cacheprovider",
-            "-p", "tools.pytest_outcomes", "--outcomes-log", str(log), *args]
+            "-p", "grader.trusted.pytest_outcomes", "--outcomes-log", str(log), *args]
 
 
 class UntrustedLog(Exception):
@@ -113,7 +113,7 @@ def _record(line: str) -> dict | None:
 
 def pytest_addoption(parser):
     parser.addoption("--outcomes-log", metavar="LOG", default=None,
-                     help="append one JSON line per test report to LOG (tools.grade)")
+                     help="append one JSON line per test report to LOG (python -m grader)")
 
 
 def pytest_configure(config):

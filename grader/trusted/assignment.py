@@ -1,8 +1,8 @@
 """What the assignment is: its problems, their files and points, and which project files
 travel to students and to the grader.
 
-One home for these facts: `tools.make_handout`, `tools.grade`, `tools.build_autograder`
-and `tools.mutation_check` all read them here.
+One home for these facts: the grader (`python -m grader`), `tools.make_handout`,
+`tools.build_autograder` and `tools.mutation_check` all read them here.
 """
 
 from __future__ import annotations
@@ -12,7 +12,8 @@ from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from provided import ROOT
+
 
 
 @dataclass(frozen=True)
@@ -45,13 +46,11 @@ PROBLEMS = (
 AUTOGRADER = {p.student_file: p.test_file for p in PROBLEMS}
 
 # The project files, as glob patterns relative to the root. Students get these (with the
-# blanks) and the grader runs on these (with the reference). Not the development tools:
-# tools/mutation_check.py spells out the reference lines it mutates.
+# blanks) and the grader runs on these (with the reference). Not the staff commands of
+# tools/: tools/mutation_check.py spells out the reference lines it mutates.
 PROJECT_FILES = ("*.py", "pyproject.toml", "README.md", ".gitignore", "env/*.py", "provided/*.py",
-                 "provided/*/*.py", "tests/*.py", "benchmarks/*.py",
-                 "tools/__init__.py", "tools/assignment.py", "tools/grade.py",
-                 "tools/make_handout.py", "tools/pytest_outcomes.py", "tools/sandbox.py",
-                 "tools/cleanup.py", "tools/quoting.py")
+                 "provided/*/*.py", "grader/*.py", "grader/*/*.py", "tests/*.py",
+                 "benchmarks/*.py")
 # A file with this line (on its own) is for course staff and stays out of the handout and
 # the Gradescope bundle: tests/test_tools.py, which tests tools that neither carries.
 STAFF_ONLY = "# STAFF ONLY: tools.make_handout leaves this file out of the student handout."

@@ -41,7 +41,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from tools.quoting import quoted
+from grader.trusted.quoting import quoted
 
 # Pseudo file systems that hold no files a user can leave behind.
 PSEUDO_FILE_SYSTEMS = {"proc", "sysfs", "cgroup", "cgroup2", "devpts", "debugfs", "tracefs",
@@ -162,7 +162,7 @@ def work_folder(prefix: str, for_student_user: bool) -> Path:
     nor the private tmpfs touches it, and a student who fills /tmp cannot stop the grader
     from writing its own files.
     """
-    # tools.grade names a folder of its own per problem, which it deletes after the problem
+    # python -m grader names a folder of its own per problem, which it deletes after the problem
     # even if the pytest process that made these folders was killed.
     base = os.environ.get("FLAPPY_WORK_DIR") or (work_base() if for_student_user else None)
     return Path(tempfile.mkdtemp(prefix=prefix, dir=base))
