@@ -55,7 +55,7 @@ class GapTrackingExpert:
     Args:
         commit_dist: commit to a gap once the observed pipe distance (obs[3]) is below this.
             The lesson's timing rule rests on it (the rule's one home, checked by
-            tests/test_expert.py from the constants, so that a change of EXECUTE_STEPS, the
+            tests/provided/test_expert.py from the constants, so that a change of EXECUTE_STEPS, the
             pipe speed or this distance that breaks it fails there): the policies' first
             re-plan after the expert commits comes no earlier than the last moment to
             commit, so a policy that averaged the gaps until then cannot turn in time. Today

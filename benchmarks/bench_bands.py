@@ -16,7 +16,7 @@ Every number is a mean episode length over 100 held-out evaluation episodes.
 The runs, their seeds, their instruction sets and their bands are provided/bands.py's.
 Prints the matrix and each run's verdict; asserts nothing. With --record it also writes
 each run's figures into benchmarks/measured_bands.py, with the constants and default
-settings they rest on (`conditions`), which tests/test_health.py and tests/test_bands.py
+settings they rest on (`conditions`), which tests/runs/test_health.py and tests/provided/test_bands.py
 read: a change of those fails test_bands until the figures are measured again.
 """
 
@@ -77,7 +77,7 @@ def conditions() -> dict:
     """What the figures rest on that a TA may change: the constants of the env, the experts
     and the chunks (not drift's own, which no band uses), the experts' commitment and
     smoothing, and each band's default settings. Figures recorded under other conditions
-    are stale (tests/test_bands.py says so)."""
+    are stale (tests/provided/test_bands.py says so)."""
     import env.flappy
     import expert
     import provided.chunks

@@ -5,7 +5,7 @@ one measured in the same run (issue #21: each within 10 s of the honest grading)
     python -m benchmarks.bench_cleanup namespaces         # or sweep: one way
 
 Needs root, the user `student` and a Python it can run (AUTOGRADER_PYTHON, default
-/opt/flappy-student-python/bin/python): running tests/test_sandbox.py once as root makes both.
+/opt/flappy-student-python/bin/python): running tests/staff/test_sandbox.py once as root makes both.
 Each grading is `python -m grader --submission DIR --student-user student` on the reference
 bc.py, flow.py and dagger.py: first as they are, then with a bc.py that also makes
 folders in its home at every import (at most 4 s of making per import, so that no task
@@ -125,7 +125,7 @@ def main(args: list[str]) -> None:
                             PYTHON, "-c", "import torch"], capture_output=True)
     if check.returncode != 0:
         raise SystemExit(f"bench_cleanup: the user {USER} cannot run {PYTHON} with torch; set "
-                         f"AUTOGRADER_PYTHON, or run tests/test_sandbox.py once as root")
+                         f"AUTOGRADER_PYTHON, or run tests/staff/test_sandbox.py once as root")
     ways = [a for a in args if a in ("namespaces", "sweep")] or ["namespaces", "sweep"]
     unit = unit_seconds()
     print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}; unit {unit:.2f} s; "

@@ -15,7 +15,7 @@ build, pytest's count of passed and failed tests and the grade's total, with wal
 seconds and in units (benchmarks/bench_units.py, measured here at the start).
 
 As root the suite also runs the grader's attack tests; their student side runs on the
-Python that tests/gradescope.py builds from the operating system's python3 (an unprivileged
+Python that tests/staff/gradescope.py builds from the operating system's python3 (an unprivileged
 user cannot run a pyenv Python inside root's home). Not part of CI: it takes about ten
 minutes per version. Prints the figures; asserts nothing.
 """

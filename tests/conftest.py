@@ -11,9 +11,12 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+if str(Path(__file__).resolve().parent.parent) not in sys.path:  # the project, from anywhere
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from provided import ROOT  # noqa: E402  (importable now)
+from grader.trusted.score import (pytest_collectreport, pytest_runtest_logreport,  # noqa: E402,F401
+                                  pytest_unconfigure)  # the score at the end (a plugin)
 
 # Settings small enough that a run takes a second: the numbers mean nothing, the files do.
 TINY = ["--eval-episodes", "2", "--demo-episodes", "2", "--steps", "5", "--no-progress",
@@ -45,10 +48,11 @@ def _seeded():
     torch.set_num_threads(1)
 
 
-def run_cli(*args, timeout=300) -> subprocess.CompletedProcess:
-    """`python main.py *args` in a process of its own, from the project root."""
-    return subprocess.run([sys.executable, str(ROOT / "main.py"), *args], capture_output=True,
-                          text=True, cwd=ROOT, timeout=timeout)
+def run_cli(*args, cwd=ROOT, env=None, timeout=300) -> subprocess.CompletedProcess:
+    """`python main.py *args` in a process of its own, the main.py of the project `cwd`
+    (default: this one), with the environment `env` (default: this one's)."""
+    return subprocess.run([sys.executable, str(Path(cwd) / "main.py"), *args], capture_output=True,
+                          text=True, cwd=cwd, env=env, timeout=timeout)
 
 
 def interrupt_once_written(args: list, path: Path) -> tuple[int, str]:
@@ -78,35 +82,3 @@ def has_colour(image, colour, tolerance=12) -> bool:
     pixels = (iio.imread(image) if isinstance(image, (str, Path)) else image)[..., :3].astype(int)
     want = np.array(matplotlib.colors.to_rgb(colour)) * 255
     return bool((np.abs(pixels - want).max(axis=-1) <= tolerance).any())
-
-
-_records = []  # every test report of this session, as grader/trusted/pytest_outcomes.py logs them
-
-
-def pytest_collectreport(report):
-    if report.failed:
-        from grader.trusted.pytest_outcomes import record
-
-        _records.append(record(report, "collect"))
-
-
-def pytest_runtest_logreport(report):
-    from grader.trusted.pytest_outcomes import record
-
-    _records.append(record(report, report.when))
-
-
-def pytest_unconfigure(config):
-    """End with the score of every autograder file that ran whole, as python -m grader counts it,
-    after pytest's own summary, so that the student's test command shows it last whether
-    tests fail or not."""
-    reporter = config.pluginmanager.get_plugin("terminalreporter")
-    if reporter is None or not _records:
-        return
-    from grader.trusted.grade import session_score, table
-
-    results = session_score(_records)
-    if results:
-        reporter.write_line("score, as python -m grader counts it:")
-        for line in table(results, []).splitlines():
-            reporter.write_line(line)

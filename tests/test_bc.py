@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from grader.trusted.checks import check, fail, number, same
-from grader.trusted.sandbox import StudentError, call, prepare, shaped
+from grader.trusted.checks import check, number, same, student_answer
+from grader.trusted.sandbox import prepare
 
 prepare("bc")  # start the student process before any test's clock runs
 
@@ -18,11 +18,9 @@ prepare("bc")  # start the student process before any test's clock runs
 def student(cases):
     """Each case's loss, its dimension, whether it has a graph, and the policy's gradients."""
     n, chunk = len(cases), len(cases[0]["bias"])
-    try:
-        return shaped(call("bc_loss", "bc", cases=cases), losses=(n,), dims=(n,), graphs=(n,),
-                      weight_grads=(n, 4, chunk), bias_grads=(n, chunk))
-    except StudentError as err:
-        fail(f"bc_loss: {err.reason}")  # said once, unchained
+    return student_answer("bc_loss", "bc", "bc_loss", dict(
+        losses=(n,), dims=(n,), graphs=(n,), weight_grads=(n, 4, chunk), bias_grads=(n, chunk)),
+        cases=cases)
 
 
 def make_case(seed, batch=7, chunk=20):

@@ -22,15 +22,15 @@ import numpy as np
 import pytest
 import torch
 
-from grader.trusted.checks import check, cut, fail, number, same
 from env.flappy import ACTION_MEANING, DEFAULT_PIPE_SPEED, DOUBLE_GAP_CENTRES, FlappyBirdEnv
 from expert import Expert, collect_expert_data
-from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS, window_chunks
-from provided.evaluation import rollout_batch
 from grader.sandboxed.spies import ScriptedPolicy
 from grader.sandboxed.tasks import LEARNER_GAP
+from grader.trusted.checks import check, cut, fail, number, same, student_answer
+from grader.trusted.sandbox import prepare
+from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS, window_chunks
+from provided.evaluation import rollout_batch
 from provided.seeds import demo_seed
-from grader.trusted.sandbox import StudentError, call, prepare, shaped
 
 prepare("dagger")  # start the student process before any test's clock runs
 
@@ -46,16 +46,7 @@ QUOTED_CHARS = 600  # of a prerequisite's failure message, what a later test quo
 def student(task, shapes: dict, **args):
     """Run a task on dagger.py in the student process and check the shapes of its answer;
     a failure there fails the test, with the function it ran as the message's first word."""
-    try:
-        answer = call(task, "dagger", **args)
-    except StudentError as err:
-        failure = pytest.fail.Exception(cut(f"{BLANK[task]}: {err.reason}"), pytrace=False)
-        failure.raised_in = err.raised_in  # where it raised; None: no answer (stopped, killed)
-        raise failure from None  # said once, unchained
-    try:
-        return shaped(answer, **shapes)
-    except StudentError as err:
-        fail(f"{BLANK[task]}: {err.reason}")
+    return student_answer(task, "dagger", BLANK[task], shapes, **args)
 
 
 # ---- what a failure blames ------------------------------------------------------------

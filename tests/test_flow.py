@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 import torch
 
-from grader.trusted.checks import (check, check_fits, fail, noise_words, normal_cdf, number, numbers, same,
-                                   time_words, uniform_cdf)
-from provided.chunks import ACTION_CHUNK
+from grader.trusted.checks import (check, check_fits, fail, noise_words, normal_cdf, number,
+                                   numbers, same, student_answer, time_words, uniform_cdf)
 from grader.trusted.sandbox import StudentError, call, prepare, shaped
+from provided.chunks import ACTION_CHUNK
 
 prepare("flow")  # start the student process before any test's clock runs
 
@@ -25,15 +25,12 @@ FUNCTION = {"flow_loss": "flow_matching_loss", "euler": "euler_sample"}  # task 
 
 
 def student(task, **args):
-    try:
-        return call(task, "flow", **args)
-    except StudentError as err:
-        fail(f"{FUNCTION[task]}: {err.reason}")  # said once, unchained
+    return student_answer(task, "flow", FUNCTION[task], **args)
 
 
-def answer_shapes(answer, blank, **shapes):
+def answer_shapes(got, blank, **shapes):
     try:
-        shaped(answer, **shapes)
+        shaped(got, **shapes)
     except StudentError as err:
         fail(f"{blank}: {err.reason}")  # said once, unchained
 
@@ -48,7 +45,7 @@ def inputs(seed, rows):
 
 # Draws for the goodness-of-fit tests (grader/trusted/checks.py): a correct solution fails each with
 # probability at most FALSE_FAILURE = 1e-7, whatever its seed. A wrong draw passes with
-# probability at most (DKW-Massart; tests/test_checks.py recomputes these, tools/README.md
+# probability at most (DKW-Massart; tests/grader/test_checks.py recomputes these, tools/README.md
 # lists them): noise, 80,000 draws (4000 rows of 20; the loss test keeps the rows with
 # t < 0.99, 76,000 or more but for one seed in 10^70): U[-sqrt 3, sqrt 3] (unit variance)
 # 2e-143, N(0.1, 1) 7e-57, 0.9 * N(0, 1) 6e-15, U[-1, 1], U[0, 1] (torch.rand),

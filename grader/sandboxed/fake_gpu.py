@@ -28,7 +28,7 @@ from torch.utils.backend_registration import _setup_privateuseone_for_python_bac
 # rewriting the tensor's strides (or shares its memory under another shape or dtype), and
 # those that change a tensor's shape in place the same way. The stand-in's tensors are
 # always laid out contiguously and hold no memory of their own (the twin has it), so these
-# must run on the twin too. A staff test (tests/test_fake_gpu.py) checks the list against
+# must run on the twin too. A staff test (tests/grader/test_fake_gpu.py) checks the list against
 # torch's registry. detach and alias keep shape and dtype: they find the twin by storage.
 VIEW_OPERATORS = ("diagonal", "expand", "permute", "select.int", "slice.Tensor",
                   "split.Tensor", "split_with_sizes", "squeeze", "squeeze.dim",

@@ -49,11 +49,13 @@ AUTOGRADER = {p.student_file: p.test_file for p in PROBLEMS}
 # blanks) and the grader runs on these (with the reference). Not the staff commands of
 # tools/: tools/mutation_check.py spells out the reference lines it mutates.
 PROJECT_FILES = ("*.py", "pyproject.toml", "README.md", ".gitignore", "env/*.py", "provided/*.py",
-                 "provided/*/*.py", "grader/*.py", "grader/*/*.py", "tests/*.py",
+                 "provided/*/*.py", "grader/*.py", "grader/*/*.py", "tests/*.py", "tests/*/*.py",
                  "benchmarks/*.py")
-# A file with this line (on its own) is for course staff and stays out of the handout and
-# the Gradescope bundle: tests/test_tools.py, which tests tools that neither carries.
-STAFF_ONLY = "# STAFF ONLY: tools.make_handout leaves this file out of the student handout."
+# The folder of the staff's own tests (the grader's attacks as root, the staff commands',
+# the house's layers), which test what neither the handout nor the bundle carries: they stay
+# out of both. Every other test ships: the autograder files at the top of tests/, the tests
+# of the code students build on in its subfolders.
+STAFF_TESTS = "tests/staff"
 
 
 def select_problems(stems: list[str]) -> list[Problem]:
@@ -70,17 +72,14 @@ def select_problems(stems: list[str]) -> list[Problem]:
 
 
 def project_files(root: Path = ROOT) -> list[str]:
-    """The PROJECT_FILES present under `root`, minus STAFF_ONLY files, as sorted relative paths."""
+    """The PROJECT_FILES present under `root`, but for STAFF_TESTS, as sorted relative paths."""
     found = set()
     for pattern in PROJECT_FILES:
         for path in root.glob(pattern):
-            if path.is_file() and STAFF_ONLY not in _stripped_lines(path):
-                found.add(path.relative_to(root).as_posix())
+            rel = path.relative_to(root).as_posix()
+            if path.is_file() and not rel.startswith(STAFF_TESTS + "/"):
+                found.add(rel)
     return sorted(found)
-
-
-def _stripped_lines(path: Path) -> set[str]:
-    return {line.strip() for line in path.read_text(encoding="utf-8").splitlines()}
 
 
 def copy_project(dest: Path, root: Path = ROOT) -> None:

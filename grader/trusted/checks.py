@@ -15,6 +15,8 @@ import numpy as np
 import pytest
 import torch
 
+from grader.trusted.sandbox import StudentError, call, shaped
+
 MESSAGE_CHARS = 1500  # the longest failure message a test gives
 VALUES_SHOWN = 8      # of a list of student values, how many a message quotes
 
@@ -28,6 +30,25 @@ def fail(message: str):
     """Fail the test with exactly `message`: no traceback, no assert rewriting, and (from
     None) no exception it was raised while handling."""
     raise pytest.fail.Exception(cut(message), pytrace=False) from None
+
+
+def student_answer(task: str, module: str, blank: str, shapes: dict | None = None,
+                   **args) -> dict:
+    """Run `task` on the student's `module` in the student process and check the shapes of
+    its answer (grader/trusted/sandbox.py). A failure there fails the test, said once and
+    unchained, with `blank`, the function it ran, as the message's first word; the failure's
+    `raised_in` says where the student code raised (None: it gave no answer).
+    """
+    try:
+        got = call(task, module, **args)
+    except StudentError as err:
+        failure = pytest.fail.Exception(cut(f"{blank}: {err.reason}"), pytrace=False)
+        failure.raised_in = err.raised_in
+        raise failure from None
+    try:
+        return shaped(got, **(shapes or {}))
+    except StudentError as err:
+        fail(f"{blank}: {err.reason}")
 
 
 def check(condition, message: str) -> None:
@@ -107,7 +128,7 @@ def same(got, want, message: str, *, atol: float = 0.0, rtol: float = 0.0,
 # with Massart's constant, P(D > d) <= 2 exp(-2 n d^2), which holds for every n: a correct
 # solution, whatever its seed, fails one such check with probability at most
 # FALSE_FAILURE (at these sizes the exact Kolmogorov tail there is 0.99e-7, scipy.stats.kstwo;
-# tests/test_checks.py compares both with scipy). The same inequality, around a wrong
+# tests/grader/test_checks.py compares both with scipy). The same inequality, around a wrong
 # distribution at distance d_wrong, bounds the chance that a wrong draw passes by
 # 2 exp(-2 n (d_wrong - critical)^2): `missed_at_most`.
 FALSE_FAILURE = 1e-7

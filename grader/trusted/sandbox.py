@@ -65,7 +65,7 @@ EXIT_WAIT_S = 10.0             # for a student process that failed to start to f
 RESULT_LIMIT_BYTES = protocol.ANSWER_BYTES  # the largest answer read back
 # Process groups, resource limits, users and the fork server are POSIX's; Windows has none
 # of them. Every POSIX-only path here and in grader/trusted/grade.py is taken only where this holds;
-# it asks for the pieces themselves, so that tests/pretend_windows.py can take them away.
+# it asks for the pieces themselves, so that tests/staff/pretend_windows.py can take them away.
 POSIX = all(hasattr(os, name) for name in ("killpg", "setsid", "fork"))
 
 try:

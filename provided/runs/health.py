@@ -13,7 +13,7 @@ Two kinds of check:
   upper gap.
 
 A line that starts with "likely bug:" names the blank to look at. A healthy run never
-gets one (tests/test_health.py checks the runs benchmarks/measured_bands.py records).
+gets one (tests/runs/test_health.py checks the runs benchmarks/measured_bands.py records).
 """
 
 from __future__ import annotations

@@ -2,19 +2,18 @@
 
 import dataclasses
 import os
-import subprocess
 import sys
 from pathlib import Path
 
 import torch
 
 import bc
+from grader.trusted.assignment import copy_project
 from provided.runs import jobs
 from provided.runs.checkpoints import CheckpointError
 from provided.settings import settings_for
-from grader.trusted.assignment import copy_project
 
-from conftest import TINY as TINY_ARGS
+from conftest import TINY as TINY_ARGS, run_cli
 
 TINY = {"demo_episodes": 2, "steps": 5, "eval_episodes": 2}
 
@@ -63,9 +62,8 @@ def test_a_pool_worker_shows_the_students_prints_and_names_the_file_of_a_blank(t
                 "    raise NotImplementedError('bc_loss: return the mean squared error')\n")
     # Block-buffered output, as on a student's machine: the pool terminates its workers.
     quiet = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
-    out = subprocess.run([sys.executable, "main.py", "--method", "dagger", "--seeds", "0", "1",
-                          "--workers", "2", *TINY_ARGS], cwd=tmp_path, capture_output=True,
-                         text=True, timeout=300, env=quiet)
+    out = run_cli("--method", "dagger", "--seeds", "0", "1", "--workers", "2", *TINY_ARGS,
+                  cwd=tmp_path, env=quiet)
     assert out.returncode == 1 and "Traceback" not in out.stderr, out.stderr
     assert out.stderr.endswith(" (bc.py); python -m pytest tests/test_bc.py checks it\n"), (
         out.stderr)

@@ -2,15 +2,15 @@
 and every figure the benchmark recorded (benchmarks/measured_bands.py) lies in them."""
 
 import re
-from pathlib import Path
 
 import pytest
 
 from benchmarks.bench_bands import conditions
 from benchmarks.measured_bands import MEASURED, MEASURED_WITH
+from provided import ROOT
 from provided.bands import BANDS, ISAS, band_of
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+README = ROOT / "README.md"
 
 
 def readme_bands() -> dict:

@@ -9,7 +9,6 @@ process's limits in the child it forks from this process, before exec, so refusi
 here is what that child meets. Each refusal is appended to the file $PRETEND_MACOS_LOG, if
 set, so that a test can check the refusal was met and not merely allowed for.
 """
-# STAFF ONLY: tools.make_handout leaves this file out of the student handout.
 
 import os
 import resource

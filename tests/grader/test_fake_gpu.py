@@ -63,7 +63,7 @@ def test_it_refuses_to_mix_devices_as_a_gpu_does(gpu):
 
 
 def test_its_draws_are_the_cpus(gpu):
-    # Its backward passes are checked in a student process (tests/test_tasks.py): this one
+    # Its backward passes are checked in a student process (tests/grader/test_tasks.py): this one
     # ran backward passes before it set the stand-in up, which the autograd engine refuses.
     torch.manual_seed(3)
     on_gpu = torch.randn(5, device=gpu).cpu()

@@ -1,12 +1,12 @@
 """The house in its layers (../shared/DESIGN.md): no import runs from a lower layer to a
 higher one, env/ and expert.py need no torch, and every provided module has a test file."""
-# STAFF ONLY: tools.make_handout leaves this file out of the student handout.
 
 import ast
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from provided import ROOT
+
 # From the bottom up; a module may import its own layer and the ones below.
 LAYERS = (
     ("grader.protocol",),                       # what both sides of the grader agree on: stdlib
@@ -86,10 +86,27 @@ def test_the_env_and_the_experts_need_no_torch():
         assert not {n for n in imported(path) if n.split(".")[0] == "torch"}, path
 
 
+# Where the tests of a folder's modules live: tests/ mirrors the code by what it tests.
+TEST_FOLDERS = {"provided": "tests/provided", "provided/runs": "tests/runs",
+                "grader/sandboxed": "tests/grader", "grader": "tests/grader"}
+
+
 def test_every_provided_module_has_a_test_file():
-    missing = [p.relative_to(ROOT).as_posix() for p in ROOT.glob("provided/**/*.py")
-               if p.name != "__init__.py" and not (ROOT / "tests" / f"test_{p.stem}.py").exists()]
-    assert not missing, f"no tests/test_<module>.py for {missing}"
+    missing = []
+    for folder, tests in TEST_FOLDERS.items():
+        for path in (ROOT / folder).glob("*.py"):
+            if path.name not in ("__init__.py", "__main__.py") and not (
+                    ROOT / tests / f"test_{path.stem}.py").exists():
+                missing.append(f"{path.relative_to(ROOT).as_posix()} (no {tests}/test_{path.stem}.py)")
+    assert not missing, f"modules without a test file: {missing}"
+
+
+def test_every_test_lies_in_the_folder_of_what_it_tests():
+    """At the top of tests/ only the autograder files; each other test in a subfolder."""
+    top = sorted(p.name for p in (ROOT / "tests").glob("*.py"))
+    assert top == ["conftest.py", "test_bc.py", "test_dagger.py", "test_flow.py"], top
+    folders = {p.name for p in (ROOT / "tests").iterdir() if p.is_dir() and p.name != "__pycache__"}
+    assert folders == {"env", "provided", "runs", "grader", "staff"}, folders
 
 
 def test_the_top_level_is_the_design_cards():

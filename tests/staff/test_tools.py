@@ -4,7 +4,6 @@ The handout tests run on one fresh handout, made by the command course staff run
 look at it as a student does. The bundle tests unpack the Gradescope zip into a folder laid
 out like Gradescope's and run its run_autograder there.
 """
-# STAFF ONLY: tools.make_handout leaves this file out of the student handout.
 
 import json
 import os
@@ -19,7 +18,7 @@ from xml.etree import ElementTree
 import pytest
 
 from conftest import TINY
-from grader.trusted.assignment import PROBLEMS, ROOT, STAFF_ONLY, project_files
+from grader.trusted.assignment import PROBLEMS, ROOT, STAFF_TESTS, project_files
 from tools.build_autograder import BundleError, build_autograder, pinned_requirements
 from grader.trusted.grade import CHECKING_MEMORY_BYTES, list_tests
 from grader.trusted.handout import (BEGIN, END, HandoutError, Region, placeholder,
@@ -27,16 +26,11 @@ from grader.trusted.handout import (BEGIN, END, HandoutError, Region, placeholde
 from tools.mutation_check import MUTANTS, names
 from grader.trusted.quoting import passes_for_a_score_line
 
+from commands import built_handout, run
 from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
 
 STUDENT_FILES = [p.student_file for p in PROBLEMS]
 AUTOGRADER_FILES = [p.test_file for p in PROBLEMS]
-
-
-def run(*args, cwd, env=None, timeout=300):
-    """Run `python *args` in `cwd`."""
-    return subprocess.run([sys.executable, *args], cwd=cwd, capture_output=True, text=True,
-                          env=env, timeout=timeout)
 
 
 def reference(name):
@@ -79,10 +73,7 @@ def mutant(label):
 
 @pytest.fixture(scope="module")
 def handout(tmp_path_factory):
-    out = tmp_path_factory.mktemp("tools") / "handout"
-    made = run("-m", "tools.make_handout", str(out), cwd=ROOT)
-    assert made.returncode == 0, made.stderr
-    return out
+    return built_handout(tmp_path_factory.mktemp("tools") / "handout")
 
 
 # ---- the handout ----------------------------------------------------------------------
@@ -145,13 +136,14 @@ def test_a_blank_in_a_function_without_a_to_do_paragraph_is_an_error():
 def test_handout_has_the_project_files_without_tools_results_or_staff_only_files(handout):
     files = sorted(p.relative_to(handout).as_posix() for p in handout.rglob("*") if p.is_file())
     assert files == project_files(ROOT)
-    for rel in ("tools/mutation_check.py", "tools/build_autograder.py", "tests/test_tools.py",
-                "tests/test_sandbox.py", "tests/gradescope.py"):
+    for rel in ("tools/mutation_check.py", "tools/build_autograder.py", "tests/staff/test_tools.py",
+                "tests/staff/test_sandbox.py", "tests/staff/gradescope.py"):
         assert rel not in files
     assert not any(f.startswith(("results/", ".git/", "tools/")) for f in files)
     assert {"grader/__main__.py", "grader/trusted/grade.py", "grader/sandboxed/server.py",
             *STUDENT_FILES, *AUTOGRADER_FILES} <= set(files)
-    assert STAFF_ONLY in reference("tests/test_tools.py")
+    assert not any(f.startswith(STAFF_TESTS + "/") for f in files)
+    assert {"tests/env/test_env.py", "tests/provided/test_chunks.py", "tests/conftest.py"} <= set(files)
 
 
 def test_no_solution_line_appears_in_the_handout(handout):
@@ -312,7 +304,7 @@ def test_grade_stops_a_problem_past_its_limit_and_keeps_the_tests_that_finished(
     before = set(Path(tempfile.gettempdir()).glob("flappy-*"))
     out = run("-m", "grader", "flow", "--submission", str(submission), "--timeout", "100",
               "--problem-timeout", "12", "--gradescope", str(tmp_path / "results.json"), cwd=ROOT,
-              env={**os.environ, "FLAPPY_CALL_TIMEOUT": "100"})
+              env={"FLAPPY_CALL_TIMEOUT": "100"})
     assert out.returncode == 0, out.stderr
     assert set(Path(tempfile.gettempdir()).glob("flappy-*")) <= before, (
         "the killed pytest's folders are deleted with the problem")
@@ -394,7 +386,7 @@ def test_grade_loads_no_pytest_plugin_that_happens_to_be_installed(tmp_path):
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: failing-plugin\nVersion: 1.0\n")
     (info / "entry_points.txt").write_text("[pytest11]\nfailing = failing_plugin\n")
     (tmp_path / "test_anything.py").write_text("def test_anything():\n    pass\n")
-    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    env = {"PYTHONPATH": str(tmp_path)}
     plain = run("-m", "pytest", "-p", "no:cacheprovider", str(tmp_path / "test_anything.py"),
                 cwd=tmp_path, env=env)
     assert plain.returncode == 1 and "an installed plugin" in plain.stdout, "pytest loads it"
@@ -433,7 +425,7 @@ def test_bundle_has_executable_scripts_and_installs_every_pin(tmp_path):
         bundle.extractall(tmp_path / "source")
     assert modes["setup.sh"] == modes["run_autograder"] == 0o755
     assert {"grader/trusted/grade.py", *STUDENT_FILES, *AUTOGRADER_FILES} <= set(modes)
-    assert "tools/mutation_check.py" not in modes and "tests/test_tools.py" not in modes
+    assert "tools/mutation_check.py" not in modes and "tests/staff/test_tools.py" not in modes
     for requirement in pinned_requirements(ROOT):
         assert f" {requirement}" in setup, f"setup.sh does not install {requirement}"
     assert "useradd" in setup.split("# The unprivileged user")[1], (

@@ -4,7 +4,6 @@ As root, run_autograder runs the student code as the unprivileged user setup.sh 
 the Python it names must be one that user can run: AUTOGRADER_PYTHON, or one built here
 once with the OS's python3 in /opt (root's home is closed to other users).
 """
-# STAFF ONLY: tools.make_handout leaves this file out of the student handout.
 
 import json
 import os

@@ -3,16 +3,15 @@ machines students have, and the attacks a student could submit against the Grade
 
 The first tests run anywhere: a student process that cannot start, one that dies, a memory
 hog, and the local autograder rehearsed on macOS (which refuses memory limits) and on Windows
-(which has no POSIX pieces) by the plugins tests/pretend_macos.py and pretend_windows.py.
+(which has no POSIX pieces) by the plugins tests/staff/pretend_macos.py and pretend_windows.py.
 
 The attack tests need root. Under run_autograder, as root, the student process is the
 unprivileged user setup.sh creates. Each attack is an unfilled handout file with an
 attack appended (mostly dagger.py), submitted to run_autograder in a folder laid out as
-Gradescope lays out /autograder (tests/gradescope.py), under umask 000. Every one must
+Gradescope lays out /autograder (tests/staff/gradescope.py), under umask 000. Every one must
 leave its problem at 0, and the honest bc.py and flow.py submitted beside the attacks that
 look for their traces keep full marks.
 """
-# STAFF ONLY: tools.make_handout leaves this file out of the student handout.
 
 import io
 import json
@@ -26,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from commands import built_handout, run
 from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
 from grader import protocol
 from grader.protocol import TEXT_LIMITS
@@ -40,12 +40,6 @@ needs_root = pytest.mark.skipif(os.name != "posix" or os.geteuid() != 0,
                                 reason="needs root, to create and become the student user")
 TESTS = Path(__file__).resolve().parent
 LOST = ("Traceback", "ConnectionResetError", "BrokenPipeError", "IndexError")
-
-
-def run(*args, env=None, timeout=300):
-    """`python *args` in the project root, with `env` added to this environment."""
-    return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True,
-                          env={**os.environ, **(env or {})}, timeout=timeout)
 
 
 # ---- the student process on the machines students have ---------------------------------
@@ -97,7 +91,7 @@ def test_an_autograder_run_starts_the_student_process_before_pytest_imports_torc
     assert out.returncode == 0, out.stdout
     assert marker.read_text().strip() == "no", "the student process started after torch loaded"
     marker.unlink()
-    out = run("-m", "pytest", "-p", "no:cacheprovider", "--collect-only", "tests/test_env.py",
+    out = run("-m", "pytest", "-p", "no:cacheprovider", "--collect-only", "tests/env/test_env.py",
               env=env)
     assert out.returncode == 0 and not marker.exists(), "no autograder file, no student process"
 
@@ -163,10 +157,7 @@ def test_the_local_autograder_takes_no_posix_only_path_on_windows(tmp_path):
 @pytest.fixture(scope="module")
 def handout(tmp_path_factory):
     """The handout's student files, {name: text}: every blank unfilled."""
-    out = tmp_path_factory.mktemp("sandbox") / "handout"
-    made = subprocess.run([sys.executable, "-m", "tools.make_handout", str(out)], cwd=ROOT,
-                          capture_output=True, text=True)
-    assert made.returncode == 0, made.stderr
+    out = built_handout(tmp_path_factory.mktemp("sandbox") / "handout")
     return {name: (out / name).read_text() for name in ("bc.py", "flow.py", "dagger.py")}
 
 

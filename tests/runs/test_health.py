@@ -1,12 +1,10 @@
 """Health checks after a run (provided/runs/health.py): never a bug for a healthy run, and
 the right blank named for the known mistakes."""
 
-import subprocess
-import sys
 
 import pytest
 
-from conftest import TINY_DAGGER
+from conftest import TINY_DAGGER, run_cli
 from benchmarks.measured_bands import MEASURED
 from provided.bands import BANDS
 from provided.runs.health import check_results
@@ -71,9 +69,8 @@ def test_other_settings_get_no_verdict_from_the_expected_figures(tmp_path):
 
 
 def run_tiny_dagger(tree, results) -> list[str]:
-    out = subprocess.run([sys.executable, "main.py", "--method", "dagger", "--rounds", "2",
-                          "--results-dir", str(results), *TINY_DAGGER], cwd=tree,
-                         capture_output=True, text=True, timeout=300)
+    out = run_cli("--method", "dagger", "--rounds", "2", "--results-dir", str(results),
+                  *TINY_DAGGER, cwd=tree)
     assert out.returncode == 0, out.stderr
     return [line for line in out.stdout.splitlines() if line.startswith("health")]
 

@@ -1,6 +1,6 @@
 """Rehearse the local autograder on Windows, as far as Linux can: without POSIX's pieces.
 
-    python tests/pretend_windows.py -m grader bc        # the grader itself
+    python tests/staff/pretend_windows.py -m grader bc        # the grader itself
     PYTHONPATH=tests python -m pytest -p pretend_windows ...  # as a pytest plugin
 
 Windows has no `resource`, `pwd` or `fcntl`, no `os.fork`, `os.setsid` or `os.killpg`, no
@@ -15,7 +15,6 @@ Run as a script, it pretends and then runs `-m MODULE ARGS...` like the interpre
 so that FLAPPY_STUDENT_PYTHON can name a wrapper that calls it: then the student process
 pretends too.
 """
-# STAFF ONLY: tools.make_handout leaves this file out of the student handout.
 
 import builtins
 import os

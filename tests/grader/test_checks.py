@@ -4,7 +4,6 @@ tests/test_flow.py names is rejected with the margin tools/README.md states."""
 
 import ast
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,8 +11,9 @@ from scipy import stats
 
 from grader.trusted.checks import (FALSE_FAILURE, ks_critical, ks_distance, missed_at_most, noise_words,
                                    normal_cdf, time_words, uniform_cdf)
+from provided import ROOT
 
-FLOW_TESTS = Path(__file__).with_name("test_flow.py")
+FLOW_TESTS = ROOT / "tests" / "test_flow.py"
 
 
 def flow_constant(name: str):
