@@ -34,8 +34,8 @@ from pathlib import Path
 
 from benchmarks.bench_units import unit_seconds
 from grader.trusted.cleanup import CLEANUP_SECONDS, TMPFS_INODES, Budget, clean_up, work_folder
+from provided import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 USER = "student"
 PYTHON = os.environ.get("AUTOGRADER_PYTHON", "/opt/flappy-student-python/bin/python")
 COUNTS = (20_000, 200_000)

@@ -28,6 +28,9 @@ TEXT_LIMITS = {
                                   # logs it
     "output": 4000,               # one test's output in results.json, and the notes
     "summary": 300,               # a failed test's line in the grader's printed table
+    "message": 1500,              # a failure message of the autograder files' checks
+    "prerequisite": 600,          # of an earlier test's message, what a later test quotes
+    "mutant": 400,                # of a mutant's first failure, what mutation_check prints
 }
 # What an answer may hold, checked before any of it is decoded (grader/trusted/sandbox.py). The
 # largest reference answers (flow_loss's) hold 180,000 numbers in 10 arrays, 1.4 MB, and

@@ -40,7 +40,6 @@ ACT = "DeterministicExpert.act"
 RUN_DAGGER = "run_dagger (provided)"
 BLANK = {"deterministic_expert": ACT, "rollout_episode": "rollout_episode",
          "rollout_and_relabel": "rollout_and_relabel", "run_dagger": RUN_DAGGER}  # task -> blank
-QUOTED_CHARS = 600  # of a prerequisite's failure message, what a later test quotes
 
 
 def student(task, shapes: dict, **args):
@@ -111,7 +110,7 @@ def wrong_piece(pieces) -> str | None:
         for name in names:
             said = verdict(name)
             if said is not None:
-                return f"{phrase}: see {name} ({cut(said, QUOTED_CHARS)})"
+                return f"{phrase}: see {name} ({cut(said, 'prerequisite')})"
     return None
 
 
@@ -696,7 +695,7 @@ def episode_problem(labeller: str = "student") -> str | None:
                   "rollout_episode (the ablations put another labeller there)")
     except pytest.fail.Exception as err:
         return (f"rollout_and_relabel's labels come from rollout_episode, which is wrong: "
-                f"{cut(err.msg, QUOTED_CHARS)}")
+                f"{cut(err.msg, 'prerequisite')}")
     return None
 
 

@@ -24,11 +24,12 @@ import tempfile
 import textwrap
 from pathlib import Path
 
+from grader.protocol import TEXT_LIMITS
 from grader.trusted import pytest_outcomes
 from grader.trusted.assignment import AUTOGRADER, copy_project
 from grader.trusted.handout import solution_regions
+from grader.trusted.quoting import cut
 
-MESSAGE_CHARS = 400  # of each mutant's first failure message, what is printed
 
 # (file, exact reference text, wrong replacement, name)
 MUTANTS = [
@@ -195,7 +196,7 @@ def grade(tree: Path, test_file: str) -> tuple[bool, str]:
         return True, ""
     failed = [r for r in records if r.get("outcome") == "failed"]  # as they ran: in file order
     return False, (failed[0]["text"] if failed else
-                   "(no failure was logged; pytest said: " + result.stdout[-MESSAGE_CHARS:] + ")")
+                   "(no failure was logged; pytest said: " + result.stdout[-TEXT_LIMITS["mutant"]:] + ")")
 
 
 def blank_of(text: str, file_name: str, old: str) -> str:
@@ -246,12 +247,11 @@ def apply_each(tree: Path, changes: list):
         yield label, blank, passed, message
 
 
-def shown(message: str) -> str:
-    """A first failure message as printed under its mutant: indented, cut to MESSAGE_CHARS."""
-    message = " ".join(message.split())
-    if len(message) > MESSAGE_CHARS:
-        message = message[:MESSAGE_CHARS - 3] + "..."
-    return textwrap.indent(textwrap.fill(message, 92), "           ")
+def indented_failure(message: str) -> str:
+    """A first failure message as printed under its mutant: on lines of its own, indented,
+    cut to TEXT_LIMITS["mutant"] with the grader's one note (grader/trusted/quoting.py)."""
+    return textwrap.indent(textwrap.fill(cut(" ".join(message.split()), "mutant"), 92),
+                           "           ")
 
 
 def main(only: list[str]) -> int:
@@ -275,7 +275,7 @@ def main(only: list[str]) -> int:
                 verdict = "SURVIVED" if survived else "killed  " if well_named else "MISNAMED"
                 print(f"{verdict} {file_name}: {label} (in {blank})", flush=True)
                 if not survived:
-                    print(shown(message), flush=True)
+                    print(indented_failure(message), flush=True)
             passed = 0
             for (file_name, *_), (label, _, ok, message) in zip(variants,
                                                                  apply_each(tree, variants)):
@@ -283,7 +283,7 @@ def main(only: list[str]) -> int:
                 print(f"{'passed  ' if ok else 'REJECTED'} {file_name}: correct variant {label}",
                       flush=True)
                 if not ok:
-                    print(shown(message), flush=True)
+                    print(indented_failure(message), flush=True)
         except ValueError as err:
             print(f"mutant or variant {err}")
             return 1

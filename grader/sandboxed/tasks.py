@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import functools
 import io
-import sys
 import traceback
 
 import numpy as np
@@ -25,7 +24,7 @@ from grader.sandboxed import fake_gpu
 from grader.sandboxed.spies import (LinearPolicy, ScriptedPolicy, SpyEnv, SpyVelocity,
                                     log_arrays, new_log, spy_env_factory, stand_in_loss,
                                     tensor)
-from provided import STUDENT_MODULES
+from provided import tracebacks
 from provided.chunks import ACTION_CHUNK
 from provided.patching import patched
 
@@ -276,13 +275,10 @@ def euler(seed: int, rows: int, num_steps: int, velocity: float, action_chunk: i
 
 def raised_in(err: BaseException) -> str:
     """The student function an error was raised in, "DeterministicExpert.act", from the
-    innermost frame of a student file in its traceback; "" if none. For the messages only."""
-    files = {getattr(sys.modules.get(name), "__file__", None): name for name in STUDENT_MODULES}
-    found = ""
-    for frame, _ in traceback.walk_tb(err.__traceback__):
-        if frame.f_code.co_filename in files:
-            found = getattr(frame.f_code, "co_qualname", frame.f_code.co_name)
-    return found
+    innermost frame of a student file in its traceback (provided.tracebacks, the one walker);
+    "" if none. For the messages only."""
+    frame = tracebacks.raised_in(err)
+    return frame.function if frame is not None else ""
 
 
 def answer(request: dict) -> bytes:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
-from provided import ROOT
+from provided import ROOT, STUDENT_MODULES
 
 
 
@@ -38,11 +38,10 @@ class Problem:
         return Path(self.student_file).stem
 
 
-PROBLEMS = (
-    Problem("P1", "bc.py", "tests/test_bc.py"),
-    Problem("P2", "flow.py", "tests/test_flow.py"),
-    Problem("P3", "dagger.py", "tests/test_dagger.py"),
-)
+# One problem per student file of provided.STUDENT_MODULES, in order: P1 bc.py, graded by
+# tests/test_bc.py, and so on.
+PROBLEMS = tuple(Problem(f"P{number}", f"{module}.py", f"tests/test_{module}.py")
+                 for number, module in enumerate(STUDENT_MODULES, start=1))
 AUTOGRADER = {p.student_file: p.test_file for p in PROBLEMS}
 
 # The project files, as glob patterns relative to the root. Students get these (with the

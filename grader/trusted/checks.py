@@ -3,7 +3,7 @@ and what to check, and never dumps arrays.
 
 Used by the autograder files (test_bc.py, test_flow.py, test_dagger.py). Every message
 starts with the blank it is about ("rollout_episode: ..."), quotes at most a few student
-values and is cut to MESSAGE_CHARS, so that whatever a submission returns, the first
+values and is cut to TEXT_LIMITS["message"], so that whatever a submission returns, the first
 line a student reads names the function to fix.
 """
 
@@ -15,15 +15,16 @@ import numpy as np
 import pytest
 import torch
 
+from grader.trusted import quoting
 from grader.trusted.sandbox import StudentError, call, shaped
 
-MESSAGE_CHARS = 1500  # the longest failure message a test gives
 VALUES_SHOWN = 8      # of a list of student values, how many a message quotes
 
 
-def cut(text: str, limit: int = MESSAGE_CHARS) -> str:
-    """`text` at most `limit` characters long, with a note where it was cut."""
-    return text if len(text) <= limit else text[:limit - 12] + " [... cut]"
+def cut(text: str, kind: str = "message") -> str:
+    """`text` at most TEXT_LIMITS[kind] characters long (grader/protocol.py), with the one
+    note of grader/trusted/quoting.py where it was cut."""
+    return quoting.cut(text, kind)
 
 
 def fail(message: str):
