@@ -33,7 +33,8 @@ import time
 from pathlib import Path
 
 from benchmarks.bench_units import unit_seconds
-from grader.trusted.cleanup import CLEANUP_SECONDS, TMPFS_INODES, Budget, clean_up, work_folder
+from grader.trusted.cleanup import CLEANUP_SECONDS, Budget, clean_up
+from grader.trusted.places import TMPFS_INODES, work_folder
 from provided import ROOT
 
 USER = "student"

@@ -32,7 +32,7 @@ TEXT_LIMITS = {
     "prerequisite": 600,          # of an earlier test's message, what a later test quotes
     "mutant": 400,                # of a mutant's first failure, what mutation_check prints
 }
-# What an answer may hold, checked before any of it is decoded (grader/trusted/sandbox.py). The
+# What an answer may hold, checked before any of it is decoded (grader/trusted/answers.py). The
 # largest reference answers (flow_loss's) hold 180,000 numbers in 10 arrays, 1.4 MB, and
 # at most 1,001 strings (rollout_episode's state kinds).
 ANSWER_BYTES = 64 << 20     # its size as sent, and its arrays' size once unpacked

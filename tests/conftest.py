@@ -29,7 +29,7 @@ def pytest_configure(config):
     a second or more) then overlap this process's, which come with the test files, instead
     of following them. That is why this file imports torch only inside its fixtures."""
     from grader.trusted.assignment import PROBLEMS
-    from grader.trusted.sandbox import student_process
+    from grader.trusted.session import student_process
 
     files = [ROOT / p.test_file for p in PROBLEMS]
     for arg in config.args:

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from grader.trusted.checks import check, number, same, student_answer
-from grader.trusted.sandbox import prepare
+from grader.trusted.session import prepare
 
 prepare("bc")  # start the student process before any test's clock runs
 

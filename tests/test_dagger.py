@@ -27,7 +27,7 @@ from expert import Expert, collect_expert_data
 from grader.sandboxed.spies import ScriptedPolicy
 from grader.sandboxed.tasks import LEARNER_GAP
 from grader.trusted.checks import check, cut, fail, number, same, student_answer
-from grader.trusted.sandbox import prepare
+from grader.trusted.session import prepare
 from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS, window_chunks
 from provided.evaluation import rollout_batch
 from provided.seeds import demo_seed

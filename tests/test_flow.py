@@ -16,7 +16,8 @@ import torch
 
 from grader.trusted.checks import (check, check_fits, fail, noise_words, normal_cdf, number,
                                    numbers, same, student_answer, time_words, uniform_cdf)
-from grader.trusted.sandbox import StudentError, call, prepare, shaped
+from grader.trusted.answers import StudentError, shaped
+from grader.trusted.session import call, prepare
 from provided.chunks import ACTION_CHUNK
 
 prepare("flow")  # start the student process before any test's clock runs

@@ -87,3 +87,9 @@ def copy_project(dest: Path, root: Path = ROOT) -> None:
         target = dest / rel
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(root / rel, target)
+
+
+TEST_TIMEOUT_S = 15.0     # per test; the slowest reference test takes under 1 s on 2 cores
+
+
+PROBLEM_TIMEOUT_S = 150.0  # per autograder file: three of them fit Gradescope's default 10 min

@@ -16,7 +16,8 @@ import pytest
 import torch
 
 from grader.trusted import quoting
-from grader.trusted.sandbox import StudentError, call, shaped
+from grader.trusted.answers import StudentError, shaped
+from grader.trusted.session import call
 
 VALUES_SHOWN = 8      # of a list of student values, how many a message quotes
 
@@ -36,7 +37,7 @@ def fail(message: str):
 def student_answer(task: str, module: str, blank: str, shapes: dict | None = None,
                    **args) -> dict:
     """Run `task` on the student's `module` in the student process and check the shapes of
-    its answer (grader/trusted/sandbox.py). A failure there fails the test, said once and
+    its answer (grader/trusted/session.py). A failure there fails the test, said once and
     unchained, with `blank`, the function it ran, as the message's first word; the failure's
     `raised_in` says where the student code raised (None: it gave no answer).
     """

@@ -26,29 +26,21 @@ the sweep where they would run; FLAPPY_CLEANUP_SECONDS sets the budget.
 
 from __future__ import annotations
 
-import ctypes
 import errno
-import functools
 import itertools
 import math
 import os
-import platform
 import secrets
 import shutil
 import stat
-import sys
 import tempfile
 import time
-from pathlib import Path
 
+from grader.trusted.kernel_objects import remove_ipc, remove_keys
+from grader.trusted.places import (CLONE_NEWNS, MS_PRIVATE, MS_REC, c_library, checked, mounts,
+                                   unshare_works, work_base, writable_places)
 from grader.trusted.quoting import quoted
 
-# Pseudo file systems that hold no files a user can leave behind.
-PSEUDO_FILE_SYSTEMS = {"proc", "sysfs", "cgroup", "cgroup2", "devpts", "debugfs", "tracefs",
-                       "securityfs", "pstore", "bpf", "configfs", "fusectl", "binfmt_misc",
-                       "autofs", "hugetlbfs", "nsfs", "rpc_pipefs", "selinuxfs", "efivarfs"}
-TMPFS_BYTES = 64 << 20     # per private tmpfs: more than a task needs, less than a full disk
-TMPFS_INODES = 20_000      # per private tmpfs: files and folders
 # Seconds one clean-up may spend deleting what it has put out of the student's reach; the
 # rest waits for the next clean-up (Budget). Three problems' clean-ups then cost a grading
 # under 10 s more than an honest one, however much the student made (benchmarks/README.md).
@@ -56,175 +48,10 @@ CLEANUP_SECONDS = float(os.environ.get("FLAPPY_CLEANUP_SECONDS", "2"))
 LEFTOVERS = ".flappy-leftovers-"  # the name of a folder of what a clean-up did not finish
 # Below this much free room on their file system, leftovers are deleted whatever the budget.
 ROOM_INODES, ROOM_BYTES = 10_000, 256 << 20
-# Folders that are root's, not writable by anyone else, and that every user may pass
-# through: where the grader's folders go under a student user (the first that exists).
-WORK_BASES = ("/var/lib", "/run", "/var/cache", "/opt")
-CLONE_NEWNS, CLONE_NEWIPC = 0x00020000, 0x08000000
-MS_NOSUID, MS_NODEV, MS_REC, MS_PRIVATE = 2, 4, 16384, 1 << 18
-IPC_RMID = 0
-IPC_TABLES = {"shm": "shmctl", "sem": "semctl", "msg": "msgctl"}  # /proc/sysvipc/<name>
 # What the deletions need: entries found relative to an open folder (POSIX, not Windows).
 FOLDERS_BY_DESCRIPTOR = (all(hasattr(os, name) for name in ("geteuid", "fchown", "fchmod",
                                                              "O_DIRECTORY", "O_NOFOLLOW"))
                          and os.unlink in os.supports_dir_fd)
-
-
-def _libc():
-    return ctypes.CDLL(None, use_errno=True)
-
-
-def _check(result: int, what: str) -> None:
-    if result != 0:
-        err = ctypes.get_errno()
-        raise OSError(err, f"{what}: {os.strerror(err)}")
-
-
-def _mounts() -> list[tuple[str, str, list[str]]]:
-    """(mount point, file system type, options) of every mount this process sees."""
-    mounts = []
-    with open("/proc/self/mounts") as table:
-        for line in table:
-            _, point, fstype, options = line.split()[:4]
-            mounts.append((point.encode().decode("unicode_escape"), fstype, options.split(",")))
-    return mounts
-
-
-@functools.cache
-def writable_places(uid: int, gid: int) -> tuple[str, ...]:
-    """Every folder user `uid` (group `gid`, no others) can create entries in, on the
-    writable file systems: world-writable, or its own or its group's and writable so.
-
-    One scan of the file systems, made before any student code runs (the student user can
-    add places only inside these, where its own entries go anyway). Directories whose link
-    count says they hold no subfolders are not listed, which skips most of a Python
-    installation (0.3 s for 180,000 entries here).
-    """
-    places, seen = [], set()
-    for point, fstype, options in _mounts():
-        if fstype in PSEUDO_FILE_SYSTEMS or "rw" not in options:
-            continue
-        try:
-            top = os.lstat(point)
-        except OSError:
-            continue
-        if (top.st_dev, top.st_ino) in seen:
-            continue
-        seen.add((top.st_dev, top.st_ino))
-        stack = [point]
-        while stack:
-            folder = stack.pop()
-            try:
-                with os.scandir(folder) as entries:
-                    for entry in entries:
-                        if not entry.is_dir(follow_symlinks=False):
-                            continue
-                        info = entry.stat(follow_symlinks=False)
-                        if info.st_dev != top.st_dev:
-                            continue  # another mount: scanned in its own turn
-                        if _user_may_write(info, uid, gid):
-                            places.append(entry.path)
-                        if info.st_nlink != 2:  # 2: "." and its parent's entry, no subfolders
-                            stack.append(entry.path)
-            except OSError:
-                continue
-        if _user_may_write(top, uid, gid):
-            places.append(point)
-    return tuple(sorted(set(places)))
-
-
-def _user_may_write(info: os.stat_result, uid: int, gid: int) -> bool:
-    mode = info.st_mode
-    return bool(mode & stat.S_IWOTH or (info.st_uid == uid and mode & stat.S_IWUSR)
-                or (info.st_gid == gid and mode & stat.S_IWGRP))
-
-
-def outermost(places) -> list[str]:
-    """The places that do not lie inside another one."""
-    kept = []
-    for place in sorted(places):
-        if not covers(kept, place):
-            kept.append(place)
-    return kept
-
-
-def covers(places, path) -> bool:
-    """Whether `path` lies in one of `places` (a private tmpfs there would hide it)."""
-    path = os.path.realpath(path)
-    return any(path == p or path.startswith(p.rstrip("/") + "/") for p in places)
-
-
-def work_folder(prefix: str, for_student_user: bool) -> Path:
-    """A new folder for the grader's files, 0700 (chmod it to share it).
-
-    In FLAPPY_WORK_DIR if it is set; else, for a local run, in the usual temporary folder,
-    and under a student user in a folder of root's that no one else may write to
-    (WORK_BASES), outside every place the student can write to, so that neither the sweep
-    nor the private tmpfs touches it, and a student who fills /tmp cannot stop the grader
-    from writing its own files.
-    """
-    # python -m grader names a folder of its own per problem, which it deletes after the problem
-    # even if the pytest process that made these folders was killed.
-    base = os.environ.get("FLAPPY_WORK_DIR") or (work_base() if for_student_user else None)
-    return Path(tempfile.mkdtemp(prefix=prefix, dir=base))
-
-
-def work_base() -> Path | None:
-    """Where the grader's folders go under a student user: flappy-grader/ in the first of
-    WORK_BASES that is root's alone (made 0755 so that the student can reach its tree and
-    home there); None if there is none."""
-    for base in WORK_BASES:
-        info = os.stat(base) if os.path.isdir(base) else None
-        if info and info.st_uid == 0 and not info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-            folder = Path(base) / "flappy-grader"
-            folder.mkdir(mode=0o755, exist_ok=True)
-            folder.chmod(0o755)
-            return folder
-    return None
-
-
-# ---- private namespaces ------------------------------------------------------------------
-
-def enter_private_namespaces(places) -> None:
-    """In a child before it runs the student process: private mount and IPC namespaces
-    in which every outermost place is a fresh, capped tmpfs with the place's own mode and
-    owner. Raises OSError where the kernel refuses."""
-    libc = _libc()
-    _check(libc.unshare(CLONE_NEWNS | CLONE_NEWIPC), "unshare")
-    # Mounts made from here on must not reach the rest of the system.
-    _check(libc.mount(None, b"/", None, MS_REC | MS_PRIVATE, None), "mount --make-rprivate /")
-    for place in outermost(places):
-        info = os.stat(place)
-        options = (f"size={TMPFS_BYTES},nr_inodes={TMPFS_INODES},mode={info.st_mode & 0o7777:o},"
-                   f"uid={info.st_uid},gid={info.st_gid}")
-        _check(libc.mount(b"tmpfs", place.encode(), b"tmpfs", MS_NOSUID | MS_NODEV,
-                          options.encode()), f"mount tmpfs on {place}")
-
-
-def namespaces_allowed() -> bool:
-    """Whether the student process runs in private namespaces here: the kernel lets root
-    unshare, and FLAPPY_NAMESPACES=0 does not switch them off (to test the sweep alone)."""
-    return os.environ.get("FLAPPY_NAMESPACES", "1") != "0" and unshare_works()
-
-
-@functools.cache
-def unshare_works() -> bool:
-    """Whether root may make mount and IPC namespaces here: Linux, root, and a child that
-    tries it succeeds (Docker's default profile refuses it)."""
-    if not sys.platform.startswith("linux") or os.geteuid() != 0:
-        return False
-    probe = tempfile.mkdtemp(prefix="flappy-namespace-probe-")
-    try:
-        pid = os.fork()
-        if pid == 0:  # only system calls here, then out
-            try:
-                enter_private_namespaces([probe])
-                os._exit(0)
-            except BaseException:
-                os._exit(1)
-        _, status = os.waitpid(pid, 0)
-        return os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
-    finally:
-        os.rmdir(probe)
 
 
 # ---- the owner sweep ---------------------------------------------------------------------
@@ -484,42 +311,21 @@ def _free_name(folder_fd: int, names) -> str:
             return name
 
 
-def remove_ipc(uid: int) -> list[str]:
-    """Remove the SysV shared memory, semaphores and message queues user `uid` made or owns.
-    (POSIX message queues are files of an mqueue file system: `sweep` deletes those.)"""
-    libc, notes = _libc(), []
-    for table, call in IPC_TABLES.items():
-        try:
-            lines = Path(f"/proc/sysvipc/{table}").read_text().splitlines()[1:]
-        except OSError:
-            continue
-        header = Path(f"/proc/sysvipc/{table}").read_text().split("\n", 1)[0].split()
-        for line in lines:
-            row = dict(zip(header, line.split()))
-            if str(uid) in (row.get("uid"), row.get("cuid")):
-                ipc_id = int(row[header[1]])  # shmid, semid or msqid
-                args = (ipc_id, 0, IPC_RMID) if call == "semctl" else (ipc_id, IPC_RMID, None)
-                if getattr(libc, call)(*args) != 0:
-                    notes.append(f"the clean-up could not remove a SysV {table} object "
-                                 f"({os.strerror(ctypes.get_errno())})")
-    return notes
-
-
 def remove_hidden_message_queues(uid: int) -> list[str]:
     """POSIX message queues of user `uid` where no mqueue file system is mounted to show
     them (`sweep` deletes them where one is): a child mounts one in a mount namespace of
     its own, which root may do here but not in Docker (there /dev/mqueue is mounted)."""
-    if any(fstype == "mqueue" for _, fstype, _ in _mounts()) or not unshare_works():
+    if any(fstype == "mqueue" for _, fstype, _ in mounts()) or not unshare_works():
         return []
     view = tempfile.mkdtemp(prefix="flappy-mqueue-")
     try:
         pid = os.fork()
         if pid == 0:  # only system calls here, then out
             try:
-                libc = _libc()
-                _check(libc.unshare(CLONE_NEWNS), "unshare")
-                _check(libc.mount(None, b"/", None, MS_REC | MS_PRIVATE, None), "mount")
-                _check(libc.mount(b"mqueue", view.encode(), b"mqueue", 0, None), "mount mqueue")
+                libc = c_library()
+                checked(libc.unshare(CLONE_NEWNS), "unshare")
+                checked(libc.mount(None, b"/", None, MS_REC | MS_PRIVATE, None), "mount")
+                checked(libc.mount(b"mqueue", view.encode(), b"mqueue", 0, None), "mount mqueue")
                 os._exit(1 if sweep(uid, [view]) else 0)
             except BaseException:
                 os._exit(1)
@@ -528,131 +334,6 @@ def remove_hidden_message_queues(uid: int) -> list[str]:
         os.rmdir(view)
     ok = os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
     return [] if ok else ["the clean-up could not remove the student's POSIX message queues"]
-
-
-# ---- kernel keys ---------------------------------------------------------------------------
-# A key the student adds to its user keyring, its user session keyring or its persistent
-# keyring outlives its processes (a persistent keyring by up to 3 days). The student
-# process cannot make any (`refuse_key_calls`), and what it made anyway goes after every
-# problem (`remove_keys`).
-KEY_SYSCALLS = {  # machine: [(audit architecture, (add_key, request_key, keyctl)), ...]
-    "x86_64": [(0xC000003E, (248, 249, 250)),   # and x32 code: these with X32_BIT set
-               (0x40000003, (286, 287, 288))],  # 32-bit code on a 64-bit kernel
-    "aarch64": [(0xC00000B7, (217, 218, 219))],
-}
-X32_BIT = 0x40000000
-SECCOMP_RET_ALLOW, SECCOMP_RET_EPERM = 0x7FFF0000, 0x00050000 | 1  # ERRNO | EPERM
-PR_SET_NO_NEW_PRIVS, PR_SET_SECCOMP, SECCOMP_MODE_FILTER = 38, 22, 2
-KEYCTL_GET_KEYRING_ID, KEYCTL_CLEAR, KEYCTL_INVALIDATE, KEYCTL_GET_PERSISTENT = 0, 7, 21, 22
-KEY_SPEC_PROCESS_KEYRING, KEY_SPEC_USER_KEYRING, KEY_SPEC_USER_SESSION_KEYRING = -2, -4, -5
-
-
-def key_filter(machine: str) -> list[tuple[int, int, int, int]]:
-    """The seccomp program that refuses the key calls on `machine`, as classic BPF
-    instructions (code, jump if true, jump if false, k). For each architecture the
-    kernel may be called with: load it; if it matches, load the call's number and refuse
-    the three key calls; allow everything else."""
-    ld_abs, jeq, ret, and_k = 0x20, 0x15, 0x06, 0x54
-    source = []  # (code, k, label to jump to if true, if false), or a label
-    for n, (arch, numbers) in enumerate(KEY_SYSCALLS[machine]):
-        source += [(ld_abs, 4, None, None), (jeq, arch, None, f"next{n}"),  # seccomp_data.arch
-                   (ld_abs, 0, None, None)]                                 # seccomp_data.nr
-        if arch == 0xC000003E:
-            source.append((and_k, 0xFFFFFFFF & ~X32_BIT, None, None))
-        source += [(jeq, nr, "refuse", None) for nr in numbers]
-        source += [(ret, SECCOMP_RET_ALLOW, None, None), f"next{n}"]
-    source += [(ret, SECCOMP_RET_ALLOW, None, None), "refuse", (ret, SECCOMP_RET_EPERM, None, None)]
-    at, index = {}, 0
-    for item in source:
-        if isinstance(item, str):
-            at[item] = index
-        else:
-            index += 1
-    program = []
-    for item in source:
-        if not isinstance(item, str):
-            code, k, true, false = item
-            here = len(program) + 1  # jumps count from the next instruction
-            program.append((code, at[true] - here if true else 0,
-                            at[false] - here if false else 0, k))
-    return program
-
-
-def refuse_key_calls() -> bool:
-    """In a child before it runs the student process: make add_key, request_key and keyctl
-    fail with EPERM in it and in everything it starts (a seccomp filter, as in Docker's
-    default profile), and let nothing it runs gain privileges (no_new_privs: no setuid
-    program). Whether the filter is in place (not on other systems and machines)."""
-    if not sys.platform.startswith("linux") or platform.machine() not in KEY_SYSCALLS:
-        return False
-
-    class Instruction(ctypes.Structure):
-        _fields_ = [("code", ctypes.c_ushort), ("jt", ctypes.c_ubyte), ("jf", ctypes.c_ubyte),
-                    ("k", ctypes.c_uint32)]
-
-    class Program(ctypes.Structure):
-        _fields_ = [("len", ctypes.c_ushort), ("filter", ctypes.POINTER(Instruction))]
-
-    instructions = key_filter(platform.machine())
-    table = (Instruction * len(instructions))(*[Instruction(*i) for i in instructions])
-    program = Program(len(instructions), table)
-    libc, ulong = _libc(), ctypes.c_ulong
-    return (libc.prctl(PR_SET_NO_NEW_PRIVS, ulong(1), ulong(0), ulong(0), ulong(0)) == 0 and
-            libc.prctl(PR_SET_SECCOMP, ulong(SECCOMP_MODE_FILTER), ctypes.byref(program),
-                       ulong(0), ulong(0)) == 0)
-
-
-def _keyctl(libc, *args: int) -> int:
-    number = KEY_SYSCALLS.get(platform.machine(), [(0, (0, 0, -1))])[0][1][2]
-    return libc.syscall(ctypes.c_long(number), *(ctypes.c_long(a) for a in args))
-
-
-def remove_keys(uid: int, gid: int) -> list[str]:
-    """Remove the kernel keys of user `uid`: a child becomes the user, empties its user,
-    user session and persistent keyrings and invalidates them, so that nothing in them
-    outlives the problem (where the student process could make keys at all). Linux only."""
-    if not sys.platform.startswith("linux") or platform.machine() not in KEY_SYSCALLS \
-            or not os.path.exists("/proc/key-users"):
-        return []
-    pid = os.fork()
-    if pid == 0:  # only system calls here, then out
-        try:
-            os.setgroups([])
-            os.setgid(gid)
-            os.setuid(uid)
-            libc = _libc()
-            # Found without being made: a keyring that does not exist stays so.
-            rings = [_keyctl(libc, KEYCTL_GET_KEYRING_ID, spec, 0)
-                     for spec in (KEY_SPEC_USER_KEYRING, KEY_SPEC_USER_SESSION_KEYRING)]
-            with open("/proc/keys") as keys:
-                if f"_persistent.{uid}:" in keys.read():
-                    rings.append(_keyctl(libc, KEYCTL_GET_PERSISTENT, uid,
-                                         KEY_SPEC_PROCESS_KEYRING))
-            for ring in (r for r in rings if r > 0):
-                _keyctl(libc, KEYCTL_CLEAR, ring)
-                _keyctl(libc, KEYCTL_INVALIDATE, ring)
-        finally:
-            os._exit(0)
-    os.waitpid(pid, 0)
-    for _ in range(100):  # the kernel collects invalidated keys a moment later
-        left = keys_of(uid)
-        if not left:
-            return []
-        time.sleep(0.01)
-    return [f"the clean-up could not remove {left} kernel keys of the student's"]
-
-
-def keys_of(uid: int) -> int:
-    """How many kernel keys user `uid` owns (/proc/key-users; 0 where there is none)."""
-    try:
-        with open("/proc/key-users") as users:
-            for line in users:
-                owner, _, rest = line.partition(":")
-                if owner.strip() == str(uid):
-                    return int(rest.split()[1].split("/")[0])
-    except OSError:
-        pass
-    return 0
 
 
 def clean_up(uid: int, gid: int, trees=(), budget: Budget | None = None) -> list[str]:

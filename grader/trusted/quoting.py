@@ -18,7 +18,7 @@ import unicodedata
 
 from grader.protocol import TEXT_LIMITS
 
-# The grader's score lines (tools/grade.table): "P1 bc.py 2.00 / 2.00 ..." and "total 6.00 / 6.00".
+# The grader's score lines (grader/trusted/grades.table): "P1 bc.py 2.00 / 2.00 ..." and "total 6.00 / 6.00".
 SCORE_LINE = re.compile(r"\s*(p\s*\d+\s+\S+\s+\d+(\.\d*)?\s*/|total\s+\d+(\.\d*)?\s*/)",
                         re.IGNORECASE)
 NOT_A_SCORE = "(quoted, not a score) "

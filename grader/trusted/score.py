@@ -31,7 +31,7 @@ def pytest_unconfigure(config):
     reporter = config.pluginmanager.get_plugin("terminalreporter")
     if reporter is None or not _records:
         return
-    from grader.trusted.grade import session_score, table
+    from grader.trusted.grades import session_score, table
 
     results = session_score(_records)
     if results:

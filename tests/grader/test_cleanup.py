@@ -9,8 +9,9 @@ import sys
 import pytest
 
 from grader.trusted.assignment import ROOT
-from grader.trusted.cleanup import (KEY_SYSCALLS, Budget, covers, keys_of, outermost, remove_keys,
-                                    remove_tree, survivors, sweep, work_folder, writable_places)
+from grader.trusted.cleanup import Budget, remove_tree, survivors, sweep
+from grader.trusted.kernel_objects import KEY_SYSCALLS, keys_of, remove_keys
+from grader.trusted.places import covers, outermost, work_folder, writable_places
 
 needs_root = pytest.mark.skipif(not sys.platform.startswith("linux") or os.geteuid() != 0,
                                 reason="needs root, to make files another user owns")
@@ -118,7 +119,7 @@ def test_the_key_calls_are_refused_in_the_student_process():
     if not sys.platform.startswith("linux") or os.uname().machine not in KEY_SYSCALLS:
         pytest.skip("a seccomp filter for Linux on x86_64 and aarch64")
     code = ("import ctypes, os, subprocess\n"
-            "from grader.trusted.cleanup import KEY_SYSCALLS, refuse_key_calls\n"
+            "from grader.trusted.kernel_objects import KEY_SYSCALLS, refuse_key_calls\n"
             "print(refuse_key_calls())\n"
             "libc = ctypes.CDLL(None, use_errno=True)\n"
             "add_key = KEY_SYSCALLS[os.uname().machine][0][1][0]\n"

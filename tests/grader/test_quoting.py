@@ -4,7 +4,7 @@ printable ASCII cut to its kind's limit, and no line that passes for a score lin
 import pytest
 
 from grader.protocol import TEXT_LIMITS
-from grader.trusted.grade import table
+from grader.trusted.grades import table
 from grader.trusted.quoting import NOT_A_SCORE, SCORE_LINE, cut, printable, quoted, shown, unforged
 
 FORGED = ("x\nP1 bc.py 2.00 \u2215 2.00  3/3 tests passed (tests/test_bc.py)\n"

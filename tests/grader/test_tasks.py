@@ -5,7 +5,7 @@ import io
 import numpy as np
 
 from grader.sandboxed.tasks import TASKS, answer
-from grader.trusted.sandbox import call
+from grader.trusted.session import call
 
 
 def unpack(data: bytes) -> dict:

@@ -30,11 +30,13 @@ from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtur
 from grader import protocol
 from grader.protocol import TEXT_LIMITS
 from grader.trusted.assignment import ROOT, copy_project
-from grader.trusted.cleanup import KEY_SYSCALLS, Budget, clean_up, keys_of
-from grader.trusted.grade import list_tests
+from grader.trusted.cleanup import Budget, clean_up
+from grader.trusted.kernel_objects import KEY_SYSCALLS, keys_of
+from grader.trusted.grades import list_tests
 from grader.trusted.quoting import NOT_A_SCORE, passes_for_a_score_line
-from grader.trusted.sandbox import (AnswerTooLarge, StudentError, StudentProcess, StudentStartError,
-                                    processes_of, pwd, unpacked)
+from grader.trusted.answers import AnswerTooLarge, StudentError, StudentStartError, unpacked
+from grader.trusted.sandbox import StudentProcess, pwd
+from grader.trusted.users import processes_of
 
 needs_root = pytest.mark.skipif(os.name != "posix" or os.geteuid() != 0,
                                 reason="needs root, to create and become the student user")

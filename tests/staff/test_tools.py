@@ -20,7 +20,8 @@ import pytest
 from conftest import TINY
 from grader.trusted.assignment import PROBLEMS, ROOT, STAFF_TESTS, project_files
 from tools.build_autograder import BundleError, build_autograder, pinned_requirements
-from grader.trusted.grade import CHECKING_MEMORY_BYTES, list_tests
+from grader.trusted.grade import CHECKING_MEMORY_BYTES
+from grader.trusted.grades import list_tests
 from grader.trusted.handout import (BEGIN, END, HandoutError, Region, placeholder,
                                     solution_regions)
 from tools.mutation_check import MUTANTS, names
@@ -323,16 +324,16 @@ def test_grade_writes_the_results_after_every_problem_so_finished_ones_keep_thei
         tmp_path, monkeypatch):
     # P1 grades, then the grading is stopped in P2 (as a platform's time limit would stop
     # it): results.json on disk holds P1's points and says P2 and P3 were not graded.
-    from grader.trusted import grade
+    from grader.trusted import grade, grades
 
-    def run_problem(problem, *args):
+    def grade_problem(problem, *args):
         if problem.name != "P1":
             raise KeyboardInterrupt  # stopped here
-        names = grade.list_tests(ROOT, problem.test_file)
-        return [grade.GradedTest(problem, n, share, share, "passed")
-                for n, share in grade.shares(problem, names).items()], []
+        names = grades.list_tests(ROOT, problem.test_file)
+        return [grades.GradedTest(problem, n, share, share, "passed")
+                for n, share in grades.shares(problem, names).items()], []
 
-    monkeypatch.setattr(grade, "run_problem", run_problem)
+    monkeypatch.setattr(grade, "grade_problem", grade_problem)
     submission = write_submission(tmp_path / "submission", {n: reference(n) for n in STUDENT_FILES})
     umask = os.umask(0o022)  # grade.main sets its own: give this process's back after it
     try:
@@ -345,7 +346,7 @@ def test_grade_writes_the_results_after_every_problem_so_finished_ones_keep_thei
     tests = by_problem(results)
     assert results["score"] == 2.0 and all(t["output"] == "passed" for t in tests["P1"].values())
     for problem in ("P2", "P3"):
-        assert tests[problem] and all(t["score"] == 0 and t["output"] == grade.NOT_GRADED
+        assert tests[problem] and all(t["score"] == 0 and t["output"] == grades.NOT_GRADED
                                       for t in tests[problem].values())
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json", "submission"]
 

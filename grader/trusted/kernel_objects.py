@@ -1,0 +1,164 @@
+"""What a student user leaves in the kernel, where no file sweep finds it: SysV IPC objects
+and kernel keys (the keys' calls refused up front by a seccomp filter). Its POSIX message
+queues are files of an mqueue file system, which the sweep deletes (grader/trusted/cleanup.py).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+from grader.trusted.places import c_library
+
+IPC_RMID = 0
+IPC_TABLES = {"shm": "shmctl", "sem": "semctl", "msg": "msgctl"}  # /proc/sysvipc/<name>
+
+
+def remove_ipc(uid: int) -> list[str]:
+    """Remove the SysV shared memory, semaphores and message queues user `uid` made or owns.
+    (POSIX message queues are files of an mqueue file system: `sweep` deletes those.)"""
+    libc, notes = c_library(), []
+    for table, call in IPC_TABLES.items():
+        try:
+            lines = Path(f"/proc/sysvipc/{table}").read_text().splitlines()[1:]
+        except OSError:
+            continue
+        header = Path(f"/proc/sysvipc/{table}").read_text().split("\n", 1)[0].split()
+        for line in lines:
+            row = dict(zip(header, line.split()))
+            if str(uid) in (row.get("uid"), row.get("cuid")):
+                ipc_id = int(row[header[1]])  # shmid, semid or msqid
+                args = (ipc_id, 0, IPC_RMID) if call == "semctl" else (ipc_id, IPC_RMID, None)
+                if getattr(libc, call)(*args) != 0:
+                    notes.append(f"the clean-up could not remove a SysV {table} object "
+                                 f"({os.strerror(ctypes.get_errno())})")
+    return notes
+
+
+# ---- kernel keys ---------------------------------------------------------------------------
+# A key the student adds to its user keyring, its user session keyring or its persistent
+# keyring outlives its processes (a persistent keyring by up to 3 days). The student
+# process cannot make any (`refuse_key_calls`), and what it made anyway goes after every
+# problem (`remove_keys`).
+KEY_SYSCALLS = {  # machine: [(audit architecture, (add_key, request_key, keyctl)), ...]
+    "x86_64": [(0xC000003E, (248, 249, 250)),   # and x32 code: these with X32_BIT set
+               (0x40000003, (286, 287, 288))],  # 32-bit code on a 64-bit kernel
+    "aarch64": [(0xC00000B7, (217, 218, 219))],
+}
+X32_BIT = 0x40000000
+SECCOMP_RET_ALLOW, SECCOMP_RET_EPERM = 0x7FFF0000, 0x00050000 | 1  # ERRNO | EPERM
+PR_SET_NO_NEW_PRIVS, PR_SET_SECCOMP, SECCOMP_MODE_FILTER = 38, 22, 2
+KEYCTL_GET_KEYRING_ID, KEYCTL_CLEAR, KEYCTL_INVALIDATE, KEYCTL_GET_PERSISTENT = 0, 7, 21, 22
+KEY_SPEC_PROCESS_KEYRING, KEY_SPEC_USER_KEYRING, KEY_SPEC_USER_SESSION_KEYRING = -2, -4, -5
+
+
+def key_filter(machine: str) -> list[tuple[int, int, int, int]]:
+    """The seccomp program that refuses the key calls on `machine`, as classic BPF
+    instructions (code, jump if true, jump if false, k). For each architecture the
+    kernel may be called with: load it; if it matches, load the call's number and refuse
+    the three key calls; allow everything else."""
+    ld_abs, jeq, ret, and_k = 0x20, 0x15, 0x06, 0x54
+    source = []  # (code, k, label to jump to if true, if false), or a label
+    for n, (arch, numbers) in enumerate(KEY_SYSCALLS[machine]):
+        source += [(ld_abs, 4, None, None), (jeq, arch, None, f"next{n}"),  # seccomp_data.arch
+                   (ld_abs, 0, None, None)]                                 # seccomp_data.nr
+        if arch == 0xC000003E:
+            source.append((and_k, 0xFFFFFFFF & ~X32_BIT, None, None))
+        source += [(jeq, nr, "refuse", None) for nr in numbers]
+        source += [(ret, SECCOMP_RET_ALLOW, None, None), f"next{n}"]
+    source += [(ret, SECCOMP_RET_ALLOW, None, None), "refuse", (ret, SECCOMP_RET_EPERM, None, None)]
+    at, index = {}, 0
+    for item in source:
+        if isinstance(item, str):
+            at[item] = index
+        else:
+            index += 1
+    program = []
+    for item in source:
+        if not isinstance(item, str):
+            code, k, true, false = item
+            here = len(program) + 1  # jumps count from the next instruction
+            program.append((code, at[true] - here if true else 0,
+                            at[false] - here if false else 0, k))
+    return program
+
+
+def refuse_key_calls() -> bool:
+    """In a child before it runs the student process: make add_key, request_key and keyctl
+    fail with EPERM in it and in everything it starts (a seccomp filter, as in Docker's
+    default profile), and let nothing it runs gain privileges (no_new_privs: no setuid
+    program). Whether the filter is in place (not on other systems and machines)."""
+    if not sys.platform.startswith("linux") or platform.machine() not in KEY_SYSCALLS:
+        return False
+
+    class Instruction(ctypes.Structure):
+        _fields_ = [("code", ctypes.c_ushort), ("jt", ctypes.c_ubyte), ("jf", ctypes.c_ubyte),
+                    ("k", ctypes.c_uint32)]
+
+    class Program(ctypes.Structure):
+        _fields_ = [("len", ctypes.c_ushort), ("filter", ctypes.POINTER(Instruction))]
+
+    instructions = key_filter(platform.machine())
+    table = (Instruction * len(instructions))(*[Instruction(*i) for i in instructions])
+    program = Program(len(instructions), table)
+    libc, ulong = c_library(), ctypes.c_ulong
+    return (libc.prctl(PR_SET_NO_NEW_PRIVS, ulong(1), ulong(0), ulong(0), ulong(0)) == 0 and
+            libc.prctl(PR_SET_SECCOMP, ulong(SECCOMP_MODE_FILTER), ctypes.byref(program),
+                       ulong(0), ulong(0)) == 0)
+
+
+def _keyctl(libc, *args: int) -> int:
+    number = KEY_SYSCALLS.get(platform.machine(), [(0, (0, 0, -1))])[0][1][2]
+    return libc.syscall(ctypes.c_long(number), *(ctypes.c_long(a) for a in args))
+
+
+def remove_keys(uid: int, gid: int) -> list[str]:
+    """Remove the kernel keys of user `uid`: a child becomes the user, empties its user,
+    user session and persistent keyrings and invalidates them, so that nothing in them
+    outlives the problem (where the student process could make keys at all). Linux only."""
+    if not sys.platform.startswith("linux") or platform.machine() not in KEY_SYSCALLS \
+            or not os.path.exists("/proc/key-users"):
+        return []
+    pid = os.fork()
+    if pid == 0:  # only system calls here, then out
+        try:
+            os.setgroups([])
+            os.setgid(gid)
+            os.setuid(uid)
+            libc = c_library()
+            # Found without being made: a keyring that does not exist stays so.
+            rings = [_keyctl(libc, KEYCTL_GET_KEYRING_ID, spec, 0)
+                     for spec in (KEY_SPEC_USER_KEYRING, KEY_SPEC_USER_SESSION_KEYRING)]
+            with open("/proc/keys") as keys:
+                if f"_persistent.{uid}:" in keys.read():
+                    rings.append(_keyctl(libc, KEYCTL_GET_PERSISTENT, uid,
+                                         KEY_SPEC_PROCESS_KEYRING))
+            for ring in (r for r in rings if r > 0):
+                _keyctl(libc, KEYCTL_CLEAR, ring)
+                _keyctl(libc, KEYCTL_INVALIDATE, ring)
+        finally:
+            os._exit(0)
+    os.waitpid(pid, 0)
+    for _ in range(100):  # the kernel collects invalidated keys a moment later
+        left = keys_of(uid)
+        if not left:
+            return []
+        time.sleep(0.01)
+    return [f"the clean-up could not remove {left} kernel keys of the student's"]
+
+
+def keys_of(uid: int) -> int:
+    """How many kernel keys user `uid` owns (/proc/key-users; 0 where there is none)."""
+    try:
+        with open("/proc/key-users") as users:
+            for line in users:
+                owner, _, rest = line.partition(":")
+                if owner.strip() == str(uid):
+                    return int(rest.split()[1].split("/")[0])
+    except OSError:
+        pass
+    return 0

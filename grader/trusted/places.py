@@ -1,0 +1,194 @@
+"""Where a student user may write, and the private namespaces that cover those places with
+a capped tmpfs of its own (grader/trusted/cleanup.py says why and when).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import os
+import stat
+import sys
+import tempfile
+from pathlib import Path
+
+
+# Pseudo file systems that hold no files a user can leave behind.
+PSEUDO_FILE_SYSTEMS = {"proc", "sysfs", "cgroup", "cgroup2", "devpts", "debugfs", "tracefs",
+                       "securityfs", "pstore", "bpf", "configfs", "fusectl", "binfmt_misc",
+                       "autofs", "hugetlbfs", "nsfs", "rpc_pipefs", "selinuxfs", "efivarfs"}
+
+
+TMPFS_BYTES = 64 << 20     # per private tmpfs: more than a task needs, less than a full disk
+
+
+TMPFS_INODES = 20_000      # per private tmpfs: files and folders
+
+
+# Folders that are root's, not writable by anyone else, and that every user may pass
+# through: where the grader's folders go under a student user (the first that exists).
+WORK_BASES = ("/var/lib", "/run", "/var/cache", "/opt")
+
+
+CLONE_NEWNS, CLONE_NEWIPC = 0x00020000, 0x08000000
+
+
+MS_NOSUID, MS_NODEV, MS_REC, MS_PRIVATE = 2, 4, 16384, 1 << 18
+
+
+def c_library():
+    """The C library, for the calls Python has no function for."""
+    return ctypes.CDLL(None, use_errno=True)
+
+
+def checked(result: int, what: str) -> None:
+    """Raise OSError, with `what` and errno's words, unless a C call returned 0."""
+    if result != 0:
+        err = ctypes.get_errno()
+        raise OSError(err, f"{what}: {os.strerror(err)}")
+
+
+def mounts() -> list[tuple[str, str, list[str]]]:
+    """(mount point, file system type, options) of every mount this process sees."""
+    mounts = []
+    with open("/proc/self/mounts") as table:
+        for line in table:
+            _, point, fstype, options = line.split()[:4]
+            mounts.append((point.encode().decode("unicode_escape"), fstype, options.split(",")))
+    return mounts
+
+
+@functools.cache
+def writable_places(uid: int, gid: int) -> tuple[str, ...]:
+    """Every folder user `uid` (group `gid`, no others) can create entries in, on the
+    writable file systems: world-writable, or its own or its group's and writable so.
+
+    One scan of the file systems, made before any student code runs (the student user can
+    add places only inside these, where its own entries go anyway). Directories whose link
+    count says they hold no subfolders are not listed, which skips most of a Python
+    installation (0.3 s for 180,000 entries here).
+    """
+    places, seen = [], set()
+    for point, fstype, options in mounts():
+        if fstype in PSEUDO_FILE_SYSTEMS or "rw" not in options:
+            continue
+        try:
+            top = os.lstat(point)
+        except OSError:
+            continue
+        if (top.st_dev, top.st_ino) in seen:
+            continue
+        seen.add((top.st_dev, top.st_ino))
+        stack = [point]
+        while stack:
+            folder = stack.pop()
+            try:
+                with os.scandir(folder) as entries:
+                    for entry in entries:
+                        if not entry.is_dir(follow_symlinks=False):
+                            continue
+                        info = entry.stat(follow_symlinks=False)
+                        if info.st_dev != top.st_dev:
+                            continue  # another mount: scanned in its own turn
+                        if _user_may_write(info, uid, gid):
+                            places.append(entry.path)
+                        if info.st_nlink != 2:  # 2: "." and its parent's entry, no subfolders
+                            stack.append(entry.path)
+            except OSError:
+                continue
+        if _user_may_write(top, uid, gid):
+            places.append(point)
+    return tuple(sorted(set(places)))
+
+
+def _user_may_write(info: os.stat_result, uid: int, gid: int) -> bool:
+    mode = info.st_mode
+    return bool(mode & stat.S_IWOTH or (info.st_uid == uid and mode & stat.S_IWUSR)
+                or (info.st_gid == gid and mode & stat.S_IWGRP))
+
+
+def outermost(places) -> list[str]:
+    """The places that do not lie inside another one."""
+    kept = []
+    for place in sorted(places):
+        if not covers(kept, place):
+            kept.append(place)
+    return kept
+
+
+def covers(places, path) -> bool:
+    """Whether `path` lies in one of `places` (a private tmpfs there would hide it)."""
+    path = os.path.realpath(path)
+    return any(path == p or path.startswith(p.rstrip("/") + "/") for p in places)
+
+
+def work_folder(prefix: str, for_student_user: bool) -> Path:
+    """A new folder for the grader's files, 0700 (chmod it to share it).
+
+    In FLAPPY_WORK_DIR if it is set; else, for a local run, in the usual temporary folder,
+    and under a student user in a folder of root's that no one else may write to
+    (WORK_BASES), outside every place the student can write to, so that neither the sweep
+    nor the private tmpfs touches it, and a student who fills /tmp cannot stop the grader
+    from writing its own files.
+    """
+    # python -m grader names a folder of its own per problem, which it deletes after the problem
+    # even if the pytest process that made these folders was killed.
+    base = os.environ.get("FLAPPY_WORK_DIR") or (work_base() if for_student_user else None)
+    return Path(tempfile.mkdtemp(prefix=prefix, dir=base))
+
+
+def work_base() -> Path | None:
+    """Where the grader's folders go under a student user: flappy-grader/ in the first of
+    WORK_BASES that is root's alone (made 0755 so that the student can reach its tree and
+    home there); None if there is none."""
+    for base in WORK_BASES:
+        info = os.stat(base) if os.path.isdir(base) else None
+        if info and info.st_uid == 0 and not info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+            folder = Path(base) / "flappy-grader"
+            folder.mkdir(mode=0o755, exist_ok=True)
+            folder.chmod(0o755)
+            return folder
+    return None
+
+
+def enter_private_namespaces(places) -> None:
+    """In a child before it runs the student process: private mount and IPC namespaces
+    in which every outermost place is a fresh, capped tmpfs with the place's own mode and
+    owner. Raises OSError where the kernel refuses."""
+    libc = c_library()
+    checked(libc.unshare(CLONE_NEWNS | CLONE_NEWIPC), "unshare")
+    # Mounts made from here on must not reach the rest of the system.
+    checked(libc.mount(None, b"/", None, MS_REC | MS_PRIVATE, None), "mount --make-rprivate /")
+    for place in outermost(places):
+        info = os.stat(place)
+        options = (f"size={TMPFS_BYTES},nr_inodes={TMPFS_INODES},mode={info.st_mode & 0o7777:o},"
+                   f"uid={info.st_uid},gid={info.st_gid}")
+        checked(libc.mount(b"tmpfs", place.encode(), b"tmpfs", MS_NOSUID | MS_NODEV,
+                          options.encode()), f"mount tmpfs on {place}")
+
+
+def namespaces_allowed() -> bool:
+    """Whether the student process runs in private namespaces here: the kernel lets root
+    unshare, and FLAPPY_NAMESPACES=0 does not switch them off (to test the sweep alone)."""
+    return os.environ.get("FLAPPY_NAMESPACES", "1") != "0" and unshare_works()
+
+
+@functools.cache
+def unshare_works() -> bool:
+    """Whether root may make mount and IPC namespaces here: Linux, root, and a child that
+    tries it succeeds (Docker's default profile refuses it)."""
+    if not sys.platform.startswith("linux") or os.geteuid() != 0:
+        return False
+    probe = tempfile.mkdtemp(prefix="flappy-namespace-probe-")
+    try:
+        pid = os.fork()
+        if pid == 0:  # only system calls here, then out
+            try:
+                enter_private_namespaces([probe])
+                os._exit(0)
+            except BaseException:
+                os._exit(1)
+        _, status = os.waitpid(pid, 0)
+        return os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
+    finally:
+        os.rmdir(probe)

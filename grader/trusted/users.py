@@ -1,0 +1,59 @@
+"""The student user's processes (Linux, as root): found in /proc, and killed all at once.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+
+def _status(path: str) -> dict:
+    with open(path) as f:
+        return dict(line.split(":", 1) for line in f.read().splitlines() if ":" in line)
+
+
+def processes_of(uid: int) -> list[int]:
+    """The live pids whose real user is `uid`, read from /proc.
+
+    A zombie is dead (it waits only for a parent, perhaps init, to collect its exit
+    status), unless it is a thread-group leader whose main thread exited while other
+    threads of it run on: that process lives, and counts.
+    """
+    pids = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            if _status(f"/proc/{entry}/status").get("Uid", "").split()[:1] != [str(uid)]:
+                continue
+            states = [_status(f"/proc/{entry}/task/{task}/status").get("State", "").strip()
+                      for task in os.listdir(f"/proc/{entry}/task")]
+        except OSError:
+            continue
+        if any(not state.startswith(("Z", "X")) for state in states):
+            pids.append(int(entry))
+    return pids
+
+
+def kill_user(uid: int, gid: int) -> None:
+    """SIGKILL every process of user `uid`, detached ones and fork bombs included.
+
+    A helper becomes the user and signals -1: the kernel then kills every process of that
+    user at once, which a loop over /proc cannot do against processes that keep forking.
+    It signals at least once, whatever /proc shows, and again while any process lives.
+    """
+    for attempt in range(50):
+        if attempt and not processes_of(uid):
+            return
+        pid = os.fork()
+        if pid == 0:  # only system calls here, then out
+            try:
+                os.setgroups([])
+                os.setgid(gid)
+                os.setuid(uid)
+                os.kill(-1, signal.SIGKILL)
+            finally:
+                os._exit(0)
+        os.waitpid(pid, 0)
+        time.sleep(0.01)
