@@ -17,6 +17,7 @@ blank and all variants pass.
 
 from __future__ import annotations
 
+import argparse
 import os
 import subprocess
 import sys
@@ -26,7 +27,7 @@ from pathlib import Path
 
 from grader.protocol import TEXT_LIMITS
 from grader.trusted import pytest_outcomes
-from grader.trusted.assignment import AUTOGRADER, copy_project
+from grader.trusted.assignment import AUTOGRADER, PROBLEMS, copy_project
 from grader.trusted.handout import solution_regions
 from grader.trusted.quoting import cut
 
@@ -254,7 +255,27 @@ def indented_failure(message: str) -> str:
                            "           ")
 
 
-def main(only: list[str]) -> int:
+def parser() -> argparse.ArgumentParser:
+    """The command line: which student files' mutants and variants to apply."""
+    stems = [p.stem for p in PROBLEMS]
+    parser = argparse.ArgumentParser(
+        prog="python -m tools.mutation_check",
+        description="Check that the autograder rejects every known-wrong solution with a first "
+                    "failure that names its blank, and passes every correct variant. Prints "
+                    "killed K/N, named N2/N and variants passed P/Q; exits 1 unless all hold.")
+    parser.add_argument("only", nargs="*", metavar="FILE",
+                        help=f"only the mutants and variants of these student files "
+                             f"({', '.join(stems)}); default: all")
+    return parser
+
+
+def main(argv=None) -> int:
+    cli = parser()
+    only = cli.parse_args(argv).only
+    unknown = [name for name in only if name not in {p.stem for p in PROBLEMS}]
+    if unknown:
+        cli.error(f"unknown file {unknown[0]!r}; choose from "
+                  f"{', '.join(p.stem for p in PROBLEMS)}")
     mutants = [m for m in MUTANTS if not only or Path(m[0]).stem in only]
     variants = [v for v in VARIANTS if not only or Path(v[0]).stem in only]
     with tempfile.TemporaryDirectory() as tmp:
@@ -294,4 +315,4 @@ def main(only: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    sys.exit(main())
