@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from grader.trusted.checks import check, number, same, student_answer
+from grader.trusted.checks import check, check_close, number_words, student_answer
 from grader.trusted.session import prepare
 
 prepare("bc")  # start the student process before any test's clock runs
@@ -60,7 +60,7 @@ def test_bc_loss_does_not_depend_on_batch_size_or_chunk_length():
     answer = student([small, big])
     check(float(answer["losses"][0]) == pytest.approx(float(answer["losses"][1]), rel=1e-6),
           f"bc_loss: repeating the batch 3 times changed the loss from "
-          f"{number(answer['losses'][0])} to {number(answer['losses'][1])}: use the mean over "
+          f"{number_words(answer['losses'][0])} to {number_words(answer['losses'][1])}: use the mean over "
           f"all entries, not a sum")
     losses = [*answer["losses"], *student([short])["losses"]]
     for loss, case in zip(losses, (small, big, short)):
@@ -82,9 +82,9 @@ def test_bc_loss_calls_the_policy_on_the_given_states_and_has_gradients():
     check(np.abs(answer["weight_grads"][0]).sum() > 0,
           "bc_loss: no gradient reached the policy: do not detach or convert to numpy inside "
           "bc_loss")
-    same(answer["weight_grads"][0], weight_grad, "bc_loss: the gradient of the loss with "
+    check_close(answer["weight_grads"][0], weight_grad, "bc_loss: the gradient of the loss with "
          "respect to the policy's weights is not that of the mean squared error of "
          "policy(states) against action_chunks", rtol=1e-4, atol=1e-7, at="weight row")
-    same(answer["bias_grads"][0], bias_grad, "bc_loss: the gradient of the loss with respect "
+    check_close(answer["bias_grads"][0], bias_grad, "bc_loss: the gradient of the loss with respect "
          "to the policy's bias is not that of the mean squared error of policy(states) against "
          "action_chunks", rtol=1e-4, atol=1e-7, at="bias entry")

@@ -26,7 +26,8 @@ from env.flappy import ACTION_MEANING, DEFAULT_PIPE_SPEED, DOUBLE_GAP_CENTRES, F
 from expert import Expert, collect_expert_data
 from grader.sandboxed.spies import ScriptedPolicy
 from grader.sandboxed.tasks import LEARNER_GAP
-from grader.trusted.checks import check, cut, fail, number, same, student_answer
+from grader.trusted.blame import Blame
+from grader.trusted.checks import check, check_close, cut, fail, number_words, student_answer
 from grader.trusted.session import prepare
 from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS, window_chunks
 from provided.evaluation import rollout_batch
@@ -50,68 +51,9 @@ def student(task, shapes: dict, **args):
 
 # ---- what a failure blames ------------------------------------------------------------
 
-RESULTS = {}  # test name -> None if it passed, else what it said; filled as the tests run
-
-
-def needs(blank, *pieces):
-    """Decorate a test of `blank` whose checks build on earlier pieces.
-
-    Each piece is (phrase, names of that piece's tests), most basic first, or a function
-    that returns a message (the piece is wrong) or None. When the test fails, unless the
-    student code raised in `blank` itself, gave no answer at all (stopped, killed), the
-    test ran out of time, or the failure already names the piece to blame (`blame_act`),
-    all of which are said as they are, the first piece that is wrong is what the failure says: "<phrase>: see <its
-    failing test> (<what that test said>)". Every test records its outcome in RESULTS, so a
-    piece's tests, which run earlier in this file, are not run again.
-    """
-    def wrap(test):
-        @functools.wraps(test)
-        def run():
-            try:
-                test()
-            except pytest.fail.Exception as err:
-                raised_in = getattr(err, "raised_in", "")
-                said_as_it_is = (raised_in is None or raised_in == blank
-                                 or getattr(err, "attributed", False)
-                                 or str(err.msg).startswith("Timeout"))  # pytest-timeout's
-                referral = None if said_as_it_is else wrong_piece(pieces)
-                RESULTS[test.__name__] = referral or str(err.msg)
-                if referral:
-                    raise pytest.fail.Exception(cut(referral), pytrace=False) from None
-                raise
-            except Exception as err:  # a bug of this file's: recorded, never blamed on a piece
-                RESULTS[test.__name__] = f"{type(err).__name__}: {err}"
-                raise
-            RESULTS[test.__name__] = None
-        return run
-    return wrap
-
-
-def verdict(name: str) -> str | None:
-    """None if the test `name` of this file passes, else what it says; run now only if it
-    has not run yet in this session (a test picked with -k, say)."""
-    if name not in RESULTS:
-        try:
-            globals()[name]()
-        except BaseException as err:  # recorded by needs(); KeyboardInterrupt goes on
-            if isinstance(err, KeyboardInterrupt):
-                raise
-    return RESULTS.get(name)
-
-
-def wrong_piece(pieces) -> str | None:
-    for piece in pieces:
-        if callable(piece):
-            said = piece()
-            if said:
-                return said
-            continue
-        phrase, names = piece
-        for name in names:
-            said = verdict(name)
-            if said is not None:
-                return f"{phrase}: see {name} ({cut(said, 'prerequisite')})"
-    return None
+# What a failure blames (grader/trusted/blame.py): the first earlier piece that is wrong.
+blame = Blame(globals())
+needs, verdict = blame.needs, blame.verdict
 
 
 ACT_TESTS = ("test_deterministic_expert_commits_to_gap_one_every_time",
@@ -221,9 +163,9 @@ def check_executed(executed, wanted, blank, episode, hint, labels=None):
     if wrong.size:
         t = int(wrong[0])
         fail(f"{blank}: step {t} of episode {episode + 1} executed "
-             f"{number(executed[t], wanted[t])}, but position {t % EXECUTE_STEPS} of the "
+             f"{number_words(executed[t], wanted[t])}, but position {t % EXECUTE_STEPS} of the "
              f"policy's chunk queried at step {t - t % EXECUTE_STEPS} is "
-             f"{number(wanted[t], executed[t])} ({wrong.size} of {len(executed)} steps "
+             f"{number_words(wanted[t], executed[t])} ({wrong.size} of {len(executed)} steps "
              f"differ): {hint}")
 
 
@@ -328,8 +270,8 @@ def blame_act(states, what="rollout_episode's labels"):
         t = int(wrong[0])
         see = next((name for name in ACT_TESTS if verdict(name) is not None), None)
         blame(f"{what} come from {ACT}, which is wrong: at step {t} of this episode a freshly "
-              f"made DeterministicExpert says {number(labels[t], want[t])} where it must say "
-              f"{number(want[t], labels[t])}, as expert.Expert choosing gap 1 does; fix {ACT} "
+              f"made DeterministicExpert says {number_words(labels[t], want[t])} where it must say "
+              f"{number_words(want[t], labels[t])}, as expert.Expert choosing gap 1 does; fix {ACT} "
               f"first" + (f": see {see}" if see else ""))
 
 
@@ -348,7 +290,7 @@ def check_labels(labels, executed, replayed, expected, after_reset=""):
     if len(labels) > 1 and np.allclose(labels[:-1], reference_labels(replayed[1:]), atol=1e-7):
         fail("rollout_episode: label t is the expert's action for the observation after step "
              "t: call expert.act(obs) on the observation the policy acts on, before env.step")
-    same(labels, expected, after_reset or (
+    check_close(labels, expected, after_reset or (
         "rollout_episode: the labels are not what a freshly reset DeterministicExpert says at "
         "the visited states, in order: label each state before stepping, reset the expert "
         "first, and call expert.act exactly once per step"), atol=1e-7, at="step", of="labels")
@@ -408,12 +350,12 @@ def test_deterministic_expert_commits_to_gap_one_every_time():
     labels = answer["labels"]
     check(labels[0] == pytest.approx(0.5 * (UPPER + LOWER), abs=1e-6),
           f"{ACT}: far from the pipe the target must be the midpoint between the gaps "
-          f"({0.5 * (UPPER + LOWER):.3f}), got {number(labels[0])}")
+          f"({0.5 * (UPPER + LOWER):.3f}), got {number_words(labels[0])}")
     check(labels[1] == pytest.approx(UPPER, abs=1e-6),
           f"{ACT}: once committed the DeterministicExpert must target gap 1 ({UPPER}), got "
-          f"{number(labels[1], UPPER)}: the raw target is the upper gap on every pipe, never "
+          f"{number_words(labels[1], UPPER)}: the raw target is the upper gap on every pipe, never "
           f"gap 2, a random gap or the midpoint")
-    same(labels[1::2], np.full(25, UPPER), f"{ACT}: the committed target must be gap 1 "
+    check_close(labels[1::2], np.full(25, UPPER), f"{ACT}: the committed target must be gap 1 "
          f"({UPPER}) every time, never a random gap", atol=1e-6, rtol=1e-7, at="commitment",
          of="committed targets")
     check(bool(answer["all_floats"]), f"{ACT}: act must return a Python float")
@@ -424,7 +366,7 @@ def test_deterministic_expert_is_expert_always_choosing_gap_one():
     # States from the provided evaluator, so that this grades DeterministicExpert.act alone.
     states = rollout_batch(ScriptedPolicy(2), "hard", [0], record_states=True)[1][0]
     answer = student("deterministic_expert", {"labels": (len(states),)}, states=states.tolist())
-    same(answer["labels"], reference_labels(states), f"{ACT}: it must act exactly like "
+    check_close(answer["labels"], reference_labels(states), f"{ACT}: it must act exactly like "
          f"expert.Expert with a coin that always says gap 1, step by step through an episode: "
          f"set raw_target and let the given _smooth_target line smooth it", atol=1e-9,
          at="step", of="labels")
@@ -434,8 +376,8 @@ def test_deterministic_expert_is_expert_always_choosing_gap_one():
     want = 0.2 * 0.5 * (UPPER + LOWER) + 0.8 * UPPER
     check(smoothed == pytest.approx(want, abs=1e-6),
           f"{ACT}: the committed target must still be smoothed (EMA) like Expert's: after the "
-          f"midpoint, then gap 1, it must say {number(want, smoothed)}, got "
-          f"{number(smoothed, want)}; return self._smooth_target(raw_target)")
+          f"midpoint, then gap 1, it must say {number_words(want, smoothed)}, got "
+          f"{number_words(smoothed, want)}; return self._smooth_target(raw_target)")
 
 
 # ---- rollout_episode ------------------------------------------------------------------
@@ -518,7 +460,7 @@ def test_labels_belong_to_the_state_before_the_step():
     check(len(states) > 0 and np.array_equal(states[0], replayed[0]),
           "rollout_episode: the first stored state must be the observation returned by "
           "env.reset")
-    same(states, replayed, "rollout_episode: stored states are shifted: store the observation "
+    check_close(states, replayed, "rollout_episode: stored states are shifted: store the observation "
          "the action was chosen for, not the one returned after env.step", rows="states",
          at="step")
 
@@ -548,7 +490,7 @@ def test_states_are_copied_when_the_env_reuses_its_observation_buffer():
     check(len({s.tobytes() for s in stored}) > len(stored) // 2,
           "rollout_episode: all stored states are the same array: the env reuses its "
           "observation buffer, so append obs.copy(), not obs")
-    same(stored, replayed, "rollout_episode: the stored states are not the observations seen "
+    check_close(stored, replayed, "rollout_episode: the stored states are not the observations seen "
          "before each step: append obs.copy() before env.step", rows="states", at="step")
 
 
@@ -561,7 +503,7 @@ def test_rollout_episode_matches_the_vectorised_evaluator():
               f"rollout_episode: the episode on seed {seed} stored {len(answer['states'])} "
               f"states where the provided evaluator plays {lengths[0]} steps with the same "
               f"policy")
-        same(answer["states"], batch_states[0], f"rollout_episode: on seed {seed} the stored "
+        check_close(answer["states"], batch_states[0], f"rollout_episode: on seed {seed} the stored "
              f"states are not those the provided evaluator sees with the same policy",
              rows="states", at="step")
 
@@ -569,7 +511,7 @@ def test_rollout_episode_matches_the_vectorised_evaluator():
 @needs("rollout_episode")
 def test_rollout_episode_stores_float32_arrays():
     answer, replayed = play()
-    same(answer["states"], replayed, "rollout_episode: the stored states are not the "
+    check_close(answer["states"], replayed, "rollout_episode: the stored states are not the "
          "observations seen before each step", rows="states", at="step")
     bad = [k for k in answer["state_kinds"] if str(k) != "ndarray float32 (4,)"]
     check(not bad, f"rollout_episode: stored states must be float32 (4,) arrays (obs.copy()), "
@@ -619,9 +561,9 @@ def test_rollout_and_relabel_windows_each_episode_separately():
     answer, replayed = relabel(2, seed=10)
     states, actions = as_windows(answer, replayed=replayed)
     want_states, want_actions = expected_windows(replayed)
-    same(states, want_states, "rollout_and_relabel: window i must start at state i of its "
+    check_close(states, want_states, "rollout_and_relabel: window i must start at state i of its "
          "episode, episodes in order with seeds seed + ep", rows="windows", at="window")
-    same(actions, want_actions, f"rollout_and_relabel: chunk i must be the expert labels "
+    check_close(actions, want_actions, f"rollout_and_relabel: chunk i must be the expert labels "
          f"i .. i + action_chunk - 1 of the same episode, for the window that starts at "
          f"state i", atol=1e-7, rows="windows", at="window")
 
@@ -630,7 +572,7 @@ def test_rollout_and_relabel_windows_each_episode_separately():
 def test_rollout_and_relabel_plays_the_policy_it_is_given():
     answer, replayed = relabel(2, seed=30)  # relabel() checks every executed action
     states, _ = as_windows(answer, replayed=replayed)
-    same(states, expected_windows(replayed)[0], "rollout_and_relabel: the windows are not "
+    check_close(states, expected_windows(replayed)[0], "rollout_and_relabel: the windows are not "
          "those of the episodes played: window each episode's states with window_chunks",
          rows="windows", at="window")
 
@@ -660,9 +602,9 @@ def test_rollout_and_relabel_plays_in_the_env_it_is_asked_for():
         states, actions = as_windows(answer, replayed=replayed)
         want_states, want_actions = expected_windows(replayed, difficulty=difficulty)
         mode = f"in {difficulty} mode at pipe_speed={pipe_speed:g}"
-        same(states, want_states, f"rollout_and_relabel: {mode} the windows are not those of "
+        check_close(states, want_states, f"rollout_and_relabel: {mode} the windows are not those of "
              f"the episodes played", rows="windows", at="window")
-        same(actions, want_actions, f"rollout_and_relabel: {mode} the chunks are not the labels "
+        check_close(actions, want_actions, f"rollout_and_relabel: {mode} the chunks are not the labels "
              f"of a DeterministicExpert() made as dagger.py names it (in drift mode it commands "
              f"speeds): let rollout_episode make it", atol=1e-7, rows="windows", at="window")
 
@@ -674,7 +616,7 @@ def test_rollout_and_relabel_resets_the_expert_between_episodes():
     answer, replayed = relabel(2, seed=0, labeller="stale")
     _, actions = as_windows(answer, replayed=replayed)
     want = expected_windows(replayed[1:])[1]
-    same(actions[len(actions) - len(want):], want, "rollout_and_relabel: episode 2's labels "
+    check_close(actions[len(actions) - len(want):], want, "rollout_and_relabel: episode 2's labels "
          "depend on episode 1 or on what the expert saw before: every episode needs a freshly "
          "reset expert (rollout_episode makes one)", atol=1e-7, rtol=1e-7, rows="windows",
          at="window")
@@ -705,9 +647,9 @@ def test_rollout_and_relabel_labels_with_the_deterministic_expert_class():
     # The dagger_stochastic ablation swaps dagger.DeterministicExpert for another labeller.
     answer, replayed = relabel(2, seed=0, labeller="constant")
     states, actions = as_windows(answer, replayed=replayed)
-    same(states, expected_windows(replayed)[0], "rollout_and_relabel: the windows are not those "
+    check_close(states, expected_windows(replayed)[0], "rollout_and_relabel: the windows are not those "
          "of the episodes played", rows="windows", at="window")
-    same(actions, np.full(actions.shape, 0.123), "rollout_and_relabel: the labels are not those "
+    check_close(actions, np.full(actions.shape, 0.123), "rollout_and_relabel: the labels are not those "
          "of the DeterministicExpert class as dagger.py names it (the test put one there that "
          "always says 0.123): make the expert with DeterministicExpert(), as rollout_episode "
          "does (the ablations put another labeller there)", atol=1e-7, at="window")
@@ -726,9 +668,9 @@ def test_rollout_and_relabel_puts_float32_states_on_the_device():
             "tensor there"))
         states, actions = as_windows(answer, replayed=replayed)
         want_states, want_actions = expected_windows(replayed)
-        same(states, want_states, "rollout_and_relabel: the windows are not those of the "
+        check_close(states, want_states, "rollout_and_relabel: the windows are not those of the "
              "episodes played", rows="windows", at="window")
-        same(actions, want_actions, "rollout_and_relabel: chunk i must be the expert labels "
+        check_close(actions, want_actions, "rollout_and_relabel: chunk i must be the expert labels "
              "i .. i + action_chunk - 1 of the same episode", atol=1e-7, rows="windows",
              at="window")
 
@@ -747,7 +689,7 @@ def test_rollout_and_relabel_windows_with_the_given_chunk_length():
     check(actions.shape == want_actions.shape,
           f"rollout_and_relabel: with action_chunk=10 expected {len(want_actions)} chunks of 10, "
           f"got shape {actions.shape}: pass action_chunk on to the windowing")
-    same(actions, want_actions, "rollout_and_relabel: with action_chunk=10, chunk i must be the "
+    check_close(actions, want_actions, "rollout_and_relabel: with action_chunk=10, chunk i must be the "
          "expert labels i .. i + 9: pass action_chunk on to the windowing", atol=1e-7,
          rows="windows", at="window")
 
@@ -764,7 +706,7 @@ def test_rollout_and_relabel_drops_episodes_shorter_than_a_chunk():
     check(states.shape == (12, 4) and actions.shape == (12, ACTION_CHUNK),
           f"rollout_and_relabel: two 25-step episodes give 6 windows each (25 - {ACTION_CHUNK} "
           f"+ 1), got states of shape {states.shape} and chunks of shape {actions.shape}")
-    same(actions, expected_windows(replayed)[1], "rollout_and_relabel: chunk i must be the "
+    check_close(actions, expected_windows(replayed)[1], "rollout_and_relabel: chunk i must be the "
          "expert labels i .. i + action_chunk - 1 of the same 25-step episode", atol=1e-7,
          rows="windows", at="window")
 
@@ -788,9 +730,9 @@ def test_run_dagger_aggregates_every_round():
     check(len(replayed) == 2, f"{RUN_DAGGER}: expected one rollout_and_relabel episode per "
           f"round after the first (2), got {len(replayed)}")
     states, actions = expected_windows(replayed)
-    same(answer["states"], states, f"{RUN_DAGGER}: the data rollout_and_relabel returned is not "
+    check_close(answer["states"], states, f"{RUN_DAGGER}: the data rollout_and_relabel returned is not "
          f"the windows of the episodes it played", rows="windows", at="window")
-    same(answer["actions"], actions, f"{RUN_DAGGER}: the chunks rollout_and_relabel returned "
+    check_close(answer["actions"], actions, f"{RUN_DAGGER}: the chunks rollout_and_relabel returned "
          f"are not the expert labels of the episodes it played", atol=1e-7, rows="windows",
          at="window")
     demos = len(collect_expert_data("hard", 1, demo_seed(0))[0])

@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 import torch
 
-from grader.trusted.checks import (check, check_fits, fail, noise_words, normal_cdf, number,
-                                   numbers, same, student_answer, time_words, uniform_cdf)
+from grader.trusted.checks import (check, check_close, check_fits, fail, noise_words, normal_cdf,
+                                   number_words, student_answer, time_words, uniform_cdf,
+                                   values_words)
 from grader.trusted.answers import StudentError, shaped
 from grader.trusted.session import call, prepare
 from provided.chunks import ACTION_CHUNK
@@ -102,12 +103,12 @@ def check_flow_loss(answer, seed, rows, velocity, call_index=0):
     x_t, t = answer["x_t"][call_index], answer["t"][call_index]
     check(bool(answer["t_shapes"][call_index]),
           "flow_matching_loss: pass the model t as one time per row, shape (B,)")
-    same(answer["states"][call_index], states, "flow_matching_loss: the model was not given the "
+    check_close(answer["states"][call_index], states, "flow_matching_loss: the model was not given the "
          "states: condition it on the given states, as they are", atol=1e-7, rows="states")
     near_one = np.abs(1 - t) <= 1e-3  # x0 is recovered by dividing by 1 - t
     check(near_one.sum() <= 0.1 * rows + 2,
           f"flow_matching_loss: t must be drawn uniformly from [0, 1) for every row "
-          f"(torch.rand(B)); got t = {numbers(t, with_count=False)}{', ...' * (rows > 8)} "
+          f"(torch.rand(B)); got t = {values_words(t, with_count=False)}{', ...' * (rows > 8)} "
           f"with {len(np.unique(t))} distinct values among {rows} rows")
     x1 = 2 * actions - 1  # to_flow_space
     x0, error = recovered_noise(x_t, t, x1)
@@ -129,9 +130,9 @@ def check_flow_loss(answer, seed, rows, velocity, call_index=0):
             hint = ("check the interpolation x_t = (1 - t) * x0 + t * x1 (t = 0 is the noise, "
                     "t = 1 the data) with x1 = to_flow_space(action_chunks), the target x1 - x0 "
                     "and the mean squared error over all B * T entries of model(x_t, t, states)")
-        fail(f"flow_matching_loss: returned {number(loss, want)}, but the mean of "
+        fail(f"flow_matching_loss: returned {number_words(loss, want)}, but the mean of "
              f"(model(x_t, t, states) - (x1 - x0))^2 over what the model was given is "
-             f"{number(want, loss)}; {hint}")
+             f"{number_words(want, loss)}; {hint}")
     return x0, t, error
 
 
@@ -174,13 +175,13 @@ def check_euler(answer, num_steps, velocity, rows, chunk=ACTION_CHUNK, call_inde
           f"euler_sample: with num_steps={num_steps} the model must be called at "
           f"t = {fraction_list(num_steps)}, that is t = i * dt with dt = 1/{num_steps}, "
           f"forwards from the noise at t = 0; the last call is at t = 1 - dt = "
-          f"{Fraction(num_steps - 1, num_steps)}, not 1. It was called at t = {numbers(times)}: "
+          f"{Fraction(num_steps - 1, num_steps)}, not 1. It was called at t = {values_words(times)}: "
           f"{times_hint(times, num_steps)}")
     check(answer["t_shapes"][steps].all(),
           "euler_sample: pass t to the model as a (B,) tensor, one time per row")
     x0 = answer["x_t"][steps][0]  # whatever it was drawn from: a test of the draws checks that
     for i, x in enumerate(answer["x_t"][steps]):  # each step adds dt * v
-        same(x, x0 + i * velocity / num_steps, f"euler_sample: the x of model call {i + 1} is not "
+        check_close(x, x0 + i * velocity / num_steps, f"euler_sample: the x of model call {i + 1} is not "
              f"the noise plus {i} Euler steps of a constant velocity {velocity}; each step must "
              f"be x = x + dt * model(x, t, states) with dt = 1 / num_steps", atol=1e-5,
              rtol=1e-7)
@@ -200,7 +201,7 @@ def check_sample(answer, x0, velocity, call_index=0):
             hint = "it is not clamped: return from_flow_space(x).clamp(0, 1)"
         elif np.allclose(out, np.clip(x0 + velocity, 0, 1), atol=1e-5):
             hint = "x was not mapped back: return from_flow_space(x), clamped to [0, 1]"
-    same(out, want, f"euler_sample: with a constant velocity v the sample must be "
+    check_close(out, want, f"euler_sample: with a constant velocity v the sample must be "
          f"from_flow_space(x0 + v) clamped to [0, 1]; {hint}", atol=1e-5, rtol=1e-7)
 
 
@@ -226,7 +227,7 @@ def test_flow_loss_draws_t_uniformly_on_zero_one():
     answer = student("flow_loss", seed=1, rows=TIME_ROWS)
     _, t, _ = check_flow_loss(answer, 1, TIME_ROWS, 0.3)
     check(t.min() >= 0 and t.max() <= 1, f"flow_matching_loss: t must lie in [0, 1], got values "
-          f"from {number(t.min())} to {number(t.max())}")
+          f"from {number_words(t.min())} to {number_words(t.max())}")
     distinct = len(np.unique(t))
     check(distinct > 0.75 * TIME_ROWS, f"flow_matching_loss: draw a fresh t for every row "
           f"(torch.rand(B)); {TIME_ROWS} rows got {distinct} distinct values of t")
@@ -252,8 +253,8 @@ def test_flow_loss_has_gradients():
     want = 2 * (0.3 - (x1 - x0)).mean()  # d/d offset of mean((0.3 + offset - (x1 - x0))^2)
     got = float(answer["grads"][0])
     check(abs(got - want) <= 1e-3 * abs(want) + 1e-6 + 2 * error.mean(),
-          f"flow_matching_loss: the gradient that reached the model is {number(got, want)}, "
-          f"where that of the mean squared error to x1 - x0 is {number(want, got)}: compute the "
+          f"flow_matching_loss: the gradient that reached the model is {number_words(got, want)}, "
+          f"where that of the mean squared error to x1 - x0 is {number_words(want, got)}: compute the "
           f"loss from model(x_t, t, states) itself, without detaching it")
 
 
@@ -303,7 +304,7 @@ def test_euler_sample_clamps_to_the_action_range():
         out = out[0]
         check(out.max() <= 1.0 and out.min() >= 0.0,
               f"euler_sample: clamp the chunk to [0, 1]; with velocity {velocity:g} it returned "
-              f"values from {number(out.min())} to {number(out.max())}")
+              f"values from {number_words(out.min())} to {number_words(out.max())}")
         check_sample(answer, x0, velocity)
 
 

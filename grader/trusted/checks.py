@@ -59,7 +59,7 @@ def check(condition, message: str) -> None:
         fail(message)
 
 
-def number(value, other=None) -> str:
+def number_words(value, other=None) -> str:
     """A float with 3 decimals, or as many more as it takes to tell it from `other`."""
     value = float(value)
     if not np.isfinite(value):
@@ -71,10 +71,10 @@ def number(value, other=None) -> str:
     return f"{value:.10g}"
 
 
-def numbers(values, limit: int = VALUES_SHOWN, with_count: bool = True) -> str:
+def values_words(values, limit: int = VALUES_SHOWN, with_count: bool = True) -> str:
     """At most `limit` values of a list, 3 decimals each: "0.143, 0.286, ... (9 values)"."""
     values = np.asarray(values, dtype=np.float64).reshape(-1)
-    shown = ", ".join(number(v) for v in values[:limit])
+    shown = ", ".join(number_words(v) for v in values[:limit])
     if len(values) <= limit or not with_count:
         return shown  # without the count, "..." is the caller's to add
     return f"{shown}, ... ({len(values)} values)"
@@ -88,7 +88,7 @@ def shape_words(shape, rows: str | None) -> str:
     return f"shape {shape}"
 
 
-def same(got, want, message: str, *, atol: float = 0.0, rtol: float = 0.0,
+def check_close(got, want, message: str, *, atol: float = 0.0, rtol: float = 0.0,
          rows: str | None = None, at: str = "row", of: str = "entries") -> None:
     """Fail unless `got` and `want` have one shape and agree within atol + rtol * |want|.
 
@@ -119,7 +119,7 @@ def same(got, want, message: str, *, atol: float = 0.0, rtol: float = 0.0,
         where = f"{at} {first[0]}" + "".join(f", entry {i}" for i in first[1:]) if first else (
             "the value")
         fail(f"{blank}: {wrong.sum()} of {wrong.size} {of} differ, first at {where}: got "
-             f"{number(got[first], want[first])}, expected {number(want[first], got[first])}; "
+             f"{number_words(got[first], want[first])}, expected {number_words(want[first], got[first])}; "
              f"{rest}")
 
 
@@ -176,12 +176,12 @@ def noise_words(x) -> str:
         return "holds NaN or infinite values"
     mean, std, n = x.mean(), x.std(), len(x)
     if std < 1e-6:
-        return f"is the constant {number(mean)}, not random"
+        return f"is the constant {number_words(mean)}, not random"
     words = []
     kurtosis = float((((x - mean) / std) ** 4).mean() - 3)  # N: 0, uniform: -1.2
     if kurtosis < -0.6:
-        words.append(f"looks uniform, not normal: all of it lies in [{number(x.min())}, "
-                     f"{number(x.max())}], with no tails")
+        words.append(f"looks uniform, not normal: all of it lies in [{number_words(x.min())}, "
+                     f"{number_words(x.max())}], with no tails")
     elif kurtosis > 1:
         words.append("has heavier tails than a normal's")
     if abs(mean) > 6 / math.sqrt(n):  # 6 standard errors: said only when plainly so
@@ -198,7 +198,7 @@ def time_words(t) -> str:
     low, middle, high = (t < 0.25).mean(), ((t >= 0.25) & (t < 0.75)).mean(), (t >= 0.75).mean()
     plain = 6 * math.sqrt(0.25 / n)  # 6 standard errors of a fraction near 1/4 or 1/2
     if t.min() > 0.1 or t.max() < 0.9:
-        return f"it stays in [{number(t.min())}, {number(t.max())}]"
+        return f"it stays in [{number_words(t.min())}, {number_words(t.max())}]"
     if middle > 0.5 + plain:
         return (f"it piles up around 0.5: {middle:.0%} of the rows have t in [0.25, 0.75), "
                 f"where a uniform t puts 50%")
@@ -221,5 +221,5 @@ def check_fits(sample, cdf, message: str, slack: float = 0.0) -> None:
     distance, limit = ks_distance(sample, cdf), ks_critical(max(n, 1)) + slack
     if n == 0 or distance > limit:
         fail(f"{message} (over {n} draws its distribution function strays up to "
-             f"{number(distance)} from the specified one, where draws of that distribution "
-             f"stray at most {number(limit)} for all but one seed in {1 / FALSE_FAILURE:,.0f})")
+             f"{number_words(distance)} from the specified one, where draws of that distribution "
+             f"stray at most {number_words(limit)} for all but one seed in {1 / FALSE_FAILURE:,.0f})")

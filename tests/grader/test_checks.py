@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from grader.trusted.checks import (FALSE_FAILURE, ks_critical, ks_distance, missed_at_most, noise_words,
-                                   normal_cdf, time_words, uniform_cdf)
+from grader.trusted.checks import (FALSE_FAILURE, ks_critical, ks_distance, missed_at_most,
+                                   noise_words, normal_cdf, time_words, uniform_cdf)
 from provided import ROOT
 
 FLOW_TESTS = ROOT / "tests" / "test_flow.py"
