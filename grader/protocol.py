@@ -24,7 +24,7 @@ TEXT_LIMITS = {
     "error": STUDENT_TEXT_CHARS,  # the words of an exception the student code raised
     "name": STUDENT_NAME_CHARS,   # a student function's name, a submitted file's path, and
                                   # every other string of an answer (a state's kind, say)
-    "record": 20_000,             # what one test's report says, as tools/pytest_outcomes
+    "record": 20_000,             # what one test's report says, as grader/trusted/pytest_outcomes
                                   # logs it
     "output": 4000,               # one test's output in results.json, and the notes
     "summary": 300,               # a failed test's line in the grader's printed table

@@ -16,7 +16,7 @@ provided/ itself is the base the student files build on (no student file importe
     tracebacks   which student function an error was raised in
 
 provided/runs/ runs the student files: methods, ablations, results, figures
-grader/sandboxed/ is the autograder's student side: runs your function, returns its data
+(The autograder is a package of its own beside this one, grader/.)
 """
 
 from pathlib import Path
