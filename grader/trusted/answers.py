@@ -43,6 +43,29 @@ class AnswerTooLarge(ValueError):
     """An answer holds more than protocol.ANSWER_* allow; the message says what, in words."""
 
 
+def _within_its_end_record(data: bytes) -> bytes:
+    """The bytes of a zip up to its end record, once the record says its directory is small.
+
+    The zip's own end record, found as zipfile finds it, says how large its directory is:
+    checked before zipfile reads the directory. np.savez writes no comment and no zip64 end
+    record; the bytes are cut after the record, so that zipfile reads this one.
+
+    Raises:
+        AnswerTooLarge: a directory of more than protocol.ANSWER_ARRAYS arrays.
+        ValueError: no end record, or a zip64 one.
+    """
+    end = data.rfind(b"PK\x05\x06", max(0, len(data) - 22 - 0xFFFF))
+    if end < 0 or len(data) < end + 22 or data[end + 20:end + 22] != b"\0\0":
+        raise ValueError("no zip end record")
+    if data[max(0, end - 20):end - 16] == b"PK\x06\x07":
+        raise ValueError("a zip64 end record")
+    count = int.from_bytes(data[end + 10:end + 12], "little")
+    directory = int.from_bytes(data[end + 12:end + 16], "little")
+    if count > protocol.ANSWER_ARRAYS or directory > protocol.ANSWER_ARRAYS * 1024:
+        raise AnswerTooLarge(f"more than {protocol.ANSWER_ARRAYS} arrays")
+    return data[:end + 22]
+
+
 def unpacked(data: bytes) -> dict:
     """An answer's arrays, {name: np.ndarray}, from the bytes of an .npz.
 
@@ -55,20 +78,9 @@ def unpacked(data: bytes) -> dict:
         AnswerTooLarge: over a limit (its message says which, in words).
         ValueError, OSError, zipfile.BadZipFile: not an .npz of plain arrays.
     """
-    # The zip's own end record, found as zipfile finds it, says how large its directory is:
-    # checked before zipfile reads the directory. np.savez writes no comment and no zip64
-    # end record; the bytes are cut after the record, so that zipfile reads this one.
-    end = data.rfind(b"PK\x05\x06", max(0, len(data) - 22 - 0xFFFF))
-    if end < 0 or len(data) < end + 22 or data[end + 20:end + 22] != b"\0\0":
-        raise ValueError("no zip end record")
-    if data[max(0, end - 20):end - 16] == b"PK\x06\x07":
-        raise ValueError("a zip64 end record")
-    count = int.from_bytes(data[end + 10:end + 12], "little")
-    directory = int.from_bytes(data[end + 12:end + 16], "little")
-    if count > protocol.ANSWER_ARRAYS or directory > protocol.ANSWER_ARRAYS * 1024:
-        raise AnswerTooLarge(f"more than {protocol.ANSWER_ARRAYS} arrays")
+    zipped = _within_its_end_record(data)
     arrays, entries, strings = {}, 0, 0
-    with zipfile.ZipFile(io.BytesIO(data[:end + 22])) as archive:
+    with zipfile.ZipFile(io.BytesIO(zipped)) as archive:
         members = archive.infolist()
         if len(members) > protocol.ANSWER_ARRAYS:
             raise AnswerTooLarge(f"more than {protocol.ANSWER_ARRAYS} arrays")
@@ -93,7 +105,7 @@ def unpacked(data: bytes) -> dict:
                 raise AnswerTooLarge(f"more than {protocol.ANSWER_STRINGS:,} strings")
             if dtype.hasobject or size * dtype.itemsize > member.file_size:
                 raise ValueError(f"{member.filename!r} is not a plain array")
-        with np.load(io.BytesIO(data[:end + 22]), allow_pickle=False) as npz:
+        with np.load(io.BytesIO(zipped), allow_pickle=False) as npz:
             for name in npz.files:
                 arrays[name] = npz[name]
     return arrays

@@ -101,8 +101,9 @@ def test_every_provided_module_has_a_test_file():
     assert not missing, f"modules without a test file: {missing}"
 
 
-def test_every_test_lies_in_the_folder_of_what_it_tests():
-    """At the top of tests/ only the autograder files; each other test in a subfolder."""
+def test_only_the_autograder_files_lie_at_the_top_of_tests_and_the_rest_in_its_folders():
+    """At the top of tests/ only the autograder files (and conftest); every other test in
+    one of its folders, by what it tests."""
     top = sorted(p.name for p in (ROOT / "tests").glob("*.py"))
     assert top == ["conftest.py", "test_bc.py", "test_dagger.py", "test_flow.py"], top
     folders = {p.name for p in (ROOT / "tests").iterdir() if p.is_dir() and p.name != "__pycache__"}
