@@ -26,10 +26,10 @@ class StudentFrame(NamedTuple):
     function: str  # "DeterministicExpert.act" (from text: "act", a traceback prints no class)
 
 
-def student_files() -> dict[Path, str]:
-    """Every student file, resolved, with its module name: where it was imported from, and
-    where it lies in the project."""
-    files = {(ROOT / f"{module}.py").resolve(): module for module in STUDENT_MODULES}
+def imported_student_files() -> dict[Path, str]:
+    """The student files imported in this process, resolved, with their module names (a
+    file whose import failed is not among them)."""
+    files = {}
     for module in STUDENT_MODULES:
         path = getattr(sys.modules.get(module), "__file__", None)
         if path is not None:
@@ -37,14 +37,31 @@ def student_files() -> dict[Path, str]:
     return files
 
 
+def student_files() -> dict[Path, str]:
+    """Every student file, resolved, with its module name: where it was imported from, and
+    where it lies in the project."""
+    return {**{(ROOT / f"{module}.py").resolve(): module for module in STUDENT_MODULES},
+            **imported_student_files()}
+
+
+def frames_in(err: BaseException, files: dict[Path, str]) -> list[StudentFrame]:
+    """The frames of `err`'s traceback that lie in `files`, outermost first: the one walk."""
+    found = []
+    for frame, _ in traceback.walk_tb(err.__traceback__):
+        path = Path(frame.f_code.co_filename).resolve()
+        if path in files:
+            found.append(StudentFrame(files[path], getattr(frame.f_code, "co_qualname",
+                                                           frame.f_code.co_name)))
+    return found
+
+
 def raised_in(err: BaseException) -> StudentFrame | None:
     """The innermost frame in a student file that `err` (or, as text, its cause) passed
     through; None if it passed through none."""
-    frames = [(frame.f_code.co_filename, getattr(frame.f_code, "co_qualname", frame.f_code.co_name))
-              for frame, _ in traceback.walk_tb(err.__traceback__)]
-    if err.__cause__ is not None:
-        frames += FRAME_LINE.findall(str(err.__cause__))
     files = student_files()
-    found = [StudentFrame(files[Path(f).resolve()], name) for f, name in frames
-             if Path(f).resolve() in files]
+    found = frames_in(err, files)
+    if err.__cause__ is not None:
+        found += [StudentFrame(files[Path(f).resolve()], name)
+                  for f, name in FRAME_LINE.findall(str(err.__cause__))
+                  if Path(f).resolve() in files]
     return found[-1] if found else None

@@ -275,10 +275,10 @@ def euler(seed: int, rows: int, num_steps: int, velocity: float, action_chunk: i
 
 def raised_in(err: BaseException) -> str:
     """The student function an error was raised in, "DeterministicExpert.act", from the
-    innermost frame of a student file in its traceback (provided.tracebacks, the one walker);
-    "" if none. For the messages only."""
-    frame = tracebacks.raised_in(err)
-    return frame.function if frame is not None else ""
+    innermost frame in its traceback of a student file that imported (provided.tracebacks'
+    walk); "" if none, as for an error at import. For the messages only."""
+    frames = tracebacks.frames_in(err, tracebacks.imported_student_files())
+    return frames[-1].function if frames else ""
 
 
 def answer(request: dict) -> bytes:
