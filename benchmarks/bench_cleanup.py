@@ -5,8 +5,8 @@ one measured in the same run (issue #21: each within 10 s of the honest grading)
     python -m benchmarks.bench_cleanup namespaces         # or sweep: one way
 
 Needs root, the user `student` and a Python it can run (AUTOGRADER_PYTHON, default
-/opt/flappy-student-python/bin/python): running tests/test_sandbox.py once as root makes both.
-Each grading is `tools.grade --submission DIR --student-user student` on the reference
+/opt/flappy-student-python/bin/python): running tests/staff/test_sandbox.py once as root makes both.
+Each grading is `python -m grader --submission DIR --student-user student` on the reference
 bc.py, flow.py and dagger.py: first as they are, then with a bc.py that also makes
 folders in its home at every import (at most 4 s of making per import, so that no task
 times out), until it has made 20,000, then 200,000; each twice in turn, the smaller time
@@ -33,9 +33,10 @@ import time
 from pathlib import Path
 
 from benchmarks.bench_units import unit_seconds
-from tools.cleanup import CLEANUP_SECONDS, TMPFS_INODES, Budget, clean_up, work_folder
+from grader.trusted.cleanup import CLEANUP_SECONDS, Budget, clean_up
+from grader.trusted.places import TMPFS_INODES, work_folder
+from provided import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 USER = "student"
 PYTHON = os.environ.get("AUTOGRADER_PYTHON", "/opt/flappy-student-python/bin/python")
 COUNTS = (20_000, 200_000)
@@ -62,7 +63,7 @@ def grade(submission: Path, env: dict) -> tuple[float, float]:
     """(seconds, score) of grading `submission` as run_autograder does."""
     results = submission.parent / "results.json"
     start = time.monotonic()
-    out = subprocess.run([PYTHON, "-m", "tools.grade", "--submission", str(submission),
+    out = subprocess.run([PYTHON, "-m", "grader", "--submission", str(submission),
                           "--student-user", USER, "--gradescope", str(results)], cwd=ROOT,
                          env=env, capture_output=True, text=True)
     seconds = time.monotonic() - start
@@ -125,7 +126,7 @@ def main(args: list[str]) -> None:
                             PYTHON, "-c", "import torch"], capture_output=True)
     if check.returncode != 0:
         raise SystemExit(f"bench_cleanup: the user {USER} cannot run {PYTHON} with torch; set "
-                         f"AUTOGRADER_PYTHON, or run tests/test_sandbox.py once as root")
+                         f"AUTOGRADER_PYTHON, or run tests/staff/test_sandbox.py once as root")
     ways = [a for a in args if a in ("namespaces", "sweep")] or ["namespaces", "sweep"]
     unit = unit_seconds()
     print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}; unit {unit:.2f} s; "

@@ -25,7 +25,7 @@ import numpy as np
 
 from provided.runs.health import WALL_STEPS, check_results
 from provided.runs.results import read_results
-from tools.assignment import copy_project
+from grader.trusted.assignment import copy_project
 from tools.mutation_check import MUTANTS
 
 SEEDS = (0, 1, 2, 3, 4)

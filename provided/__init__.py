@@ -1,7 +1,7 @@
 """Provided code: the machinery around the three problems. Nothing here is a blank.
 
 Read it if you like; you edit only bc.py, flow.py and dagger.py (and their tests tell you
-what is wrong). A folder is a layer, and imports only point down (tests/test_layout.py):
+what is wrong). A folder is a layer, and imports only point down (tests/staff/test_layout.py):
 
 provided/ itself is the base the student files build on (no student file imported here):
     chunks       the chunk length, EXECUTE_STEPS and windowing (numpy only)
@@ -16,7 +16,7 @@ provided/ itself is the base the student files build on (no student file importe
     tracebacks   which student function an error was raised in
 
 provided/runs/ runs the student files: methods, ablations, results, figures
-provided/grading/ is the autograder's student side: runs your function, returns its data
+(The autograder is a package of its own beside this one, grader/.)
 """
 
 from pathlib import Path

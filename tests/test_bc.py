@@ -1,6 +1,6 @@
 """Autograder for Problem 1 (bc.py): bc_loss.
 
-The student's bc_loss runs in a process of its own (tools/sandbox.py, provided/grading/)
+The student's bc_loss runs in a process of its own (grader/trusted/sandbox.py, grader/sandboxed/)
 on a linear policy whose weights this file chooses, so this file can compute the loss and
 its gradients itself and compare. It never imports bc.py.
 """
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from checks import check, fail, number, same
-from tools.sandbox import StudentError, call, prepare, shaped
+from grader.trusted.checks import check, check_close, number_words, student_answer
+from grader.trusted.session import prepare
 
 prepare("bc")  # start the student process before any test's clock runs
 
@@ -18,11 +18,9 @@ prepare("bc")  # start the student process before any test's clock runs
 def student(cases):
     """Each case's loss, its dimension, whether it has a graph, and the policy's gradients."""
     n, chunk = len(cases), len(cases[0]["bias"])
-    try:
-        return shaped(call("bc_loss", "bc", cases=cases), losses=(n,), dims=(n,), graphs=(n,),
-                      weight_grads=(n, 4, chunk), bias_grads=(n, chunk))
-    except StudentError as err:
-        fail(f"bc_loss: {err.reason}")  # said once, unchained
+    return student_answer("bc_loss", "bc", "bc_loss", dict(
+        losses=(n,), dims=(n,), graphs=(n,), weight_grads=(n, 4, chunk), bias_grads=(n, chunk)),
+        cases=cases)
 
 
 def make_case(seed, batch=7, chunk=20):
@@ -79,7 +77,7 @@ def test_bc_loss_does_not_depend_on_batch_size_or_chunk_length():
     answer = student([small, big])
     check(float(answer["losses"][0]) == pytest.approx(float(answer["losses"][1]), rel=1e-6),
           f"bc_loss: repeating the batch 3 times changed the loss from "
-          f"{number(answer['losses'][0])} to {number(answer['losses'][1])}: use the mean over "
+          f"{number_words(answer['losses'][0])} to {number_words(answer['losses'][1])}: use the mean over "
           f"all entries, not a sum")
     losses = [*answer["losses"], *student([short])["losses"]]
     for loss, case in zip(losses, (small, big, short)):
@@ -101,9 +99,9 @@ def test_bc_loss_calls_the_policy_on_the_given_states_and_has_gradients():
     check(np.abs(answer["weight_grads"][0]).sum() > 0,
           "bc_loss: no gradient reached the policy: do not detach or convert to numpy inside "
           "bc_loss")
-    same(answer["weight_grads"][0], weight_grad, "bc_loss: the gradient of the loss with "
+    check_close(answer["weight_grads"][0], weight_grad, "bc_loss: the gradient of the loss with "
          "respect to the policy's weights is not that of the mean squared error of "
          "policy(states) against action_chunks", rtol=1e-4, atol=1e-7, at="weight row")
-    same(answer["bias_grads"][0], bias_grad, "bc_loss: the gradient of the loss with respect "
+    check_close(answer["bias_grads"][0], bias_grad, "bc_loss: the gradient of the loss with respect "
          "to the policy's bias is not that of the mean squared error of policy(states) against "
          "action_chunks", rtol=1e-4, atol=1e-7, at="bias entry")

@@ -17,6 +17,7 @@ blank and all variants pass.
 
 from __future__ import annotations
 
+import argparse
 import os
 import subprocess
 import sys
@@ -24,11 +25,12 @@ import tempfile
 import textwrap
 from pathlib import Path
 
-from tools import pytest_outcomes
-from tools.assignment import AUTOGRADER, copy_project
-from tools.make_handout import solution_regions
+from grader.protocol import TEXT_LIMITS
+from grader.trusted import pytest_outcomes
+from grader.trusted.assignment import AUTOGRADER, PROBLEMS, copy_project
+from grader.trusted.handout import solution_regions
+from grader.trusted.quoting import cut
 
-MESSAGE_CHARS = 400  # of each mutant's first failure message, what is printed
 
 # (file, exact reference text, wrong replacement, name)
 MUTANTS = [
@@ -183,7 +185,7 @@ def grade(tree: Path, test_file: str) -> tuple[bool, str]:
     """Run one autograder file in `tree`, stopping at its first failure.
 
     Returns:
-        (whether it passed, the first failure's message as tools.pytest_outcomes logs it:
+        (whether it passed, the first failure's message as grader.trusted.pytest_outcomes logs it:
         the one message the test gives, "" if it passed).
     """
     with tempfile.TemporaryDirectory() as tmp:
@@ -196,7 +198,7 @@ def grade(tree: Path, test_file: str) -> tuple[bool, str]:
         return True, ""
     failed = [r for r in records if r.get("outcome") == "failed"]  # as they ran: in file order
     return False, (failed[0]["text"] if failed else
-                   "(no failure was logged; pytest said: " + result.stdout[-MESSAGE_CHARS:] + ")")
+                   "(no failure was logged; pytest said: " + result.stdout[-TEXT_LIMITS["mutant"]:] + ")")
 
 
 def blank_of(text: str, file_name: str, old: str) -> str:
@@ -215,7 +217,7 @@ def blank_of(text: str, file_name: str, old: str) -> str:
 
 def names(message: str, blank: str) -> bool:
     """Whether a failure message is about the blank: the blank's own words, its name and a
-    colon ("rollout_episode: ..."), as tests/checks.py words every message, open it or
+    colon ("rollout_episode: ..."), as grader/trusted/checks.py words every message, open it or
     follow a later piece's pointer to it ("rollout_and_relabel's policy queries come from
     rollout_episode, which is wrong ...: rollout_episode: ..."). A message about another
     blank that only mentions this one does not count."""
@@ -247,15 +249,34 @@ def apply_each(tree: Path, changes: list):
         yield label, blank, passed, message
 
 
-def shown(message: str) -> str:
-    """A first failure message as printed under its mutant: indented, cut to MESSAGE_CHARS."""
-    message = " ".join(message.split())
-    if len(message) > MESSAGE_CHARS:
-        message = message[:MESSAGE_CHARS - 3] + "..."
-    return textwrap.indent(textwrap.fill(message, 92), "           ")
+def indented_failure(message: str) -> str:
+    """A first failure message as printed under its mutant: on lines of its own, indented,
+    cut to TEXT_LIMITS["mutant"] with the grader's one note (grader/trusted/quoting.py)."""
+    return textwrap.indent(textwrap.fill(cut(" ".join(message.split()), "mutant"), 92),
+                           "           ")
 
 
-def main(only: list[str]) -> int:
+def parser() -> argparse.ArgumentParser:
+    """The command line: which student files' mutants and variants to apply."""
+    stems = [p.stem for p in PROBLEMS]
+    parser = argparse.ArgumentParser(
+        prog="python -m tools.mutation_check",
+        description="Check that the autograder rejects every known-wrong solution with a first "
+                    "failure that names its blank, and passes every correct variant. Prints "
+                    "killed K/N, named N2/N and variants passed P/Q; exits 1 unless all hold.")
+    parser.add_argument("only", nargs="*", metavar="FILE",
+                        help=f"only the mutants and variants of these student files "
+                             f"({', '.join(stems)}); default: all")
+    return parser
+
+
+def main(argv=None) -> int:
+    cli = parser()
+    only = cli.parse_args(argv).only
+    unknown = [name for name in only if name not in {p.stem for p in PROBLEMS}]
+    if unknown:
+        cli.error(f"unknown file {unknown[0]!r}; choose from "
+                  f"{', '.join(p.stem for p in PROBLEMS)}")
     mutants = [m for m in MUTANTS if not only or Path(m[0]).stem in only]
     variants = [v for v in VARIANTS if not only or Path(v[0]).stem in only]
     with tempfile.TemporaryDirectory() as tmp:
@@ -276,7 +297,7 @@ def main(only: list[str]) -> int:
                 verdict = "SURVIVED" if survived else "killed  " if well_named else "MISNAMED"
                 print(f"{verdict} {file_name}: {label} (in {blank})", flush=True)
                 if not survived:
-                    print(shown(message), flush=True)
+                    print(indented_failure(message), flush=True)
             passed = 0
             for (file_name, *_), (label, _, ok, message) in zip(variants,
                                                                  apply_each(tree, variants)):
@@ -284,7 +305,7 @@ def main(only: list[str]) -> int:
                 print(f"{'passed  ' if ok else 'REJECTED'} {file_name}: correct variant {label}",
                       flush=True)
                 if not ok:
-                    print(shown(message), flush=True)
+                    print(indented_failure(message), flush=True)
         except ValueError as err:
             print(f"mutant or variant {err}")
             return 1
@@ -295,4 +316,4 @@ def main(only: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    sys.exit(main())

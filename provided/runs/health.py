@@ -17,8 +17,8 @@ Two kinds of check:
   episodes (do almost all of a round's die at one step: a wall, not bad luck).
 
 A line that starts with "likely bug:" names the blank to look at. A healthy run never
-gets one (tests/test_health.py checks the runs benchmarks/measured_bands.py records, and
-the reference runs recorded in tests/health_records.py).
+gets one (tests/runs/test_health.py checks the runs benchmarks/measured_bands.py records,
+and the reference runs recorded in tests/runs/health_records.py).
 """
 
 from __future__ import annotations

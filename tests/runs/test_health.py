@@ -1,0 +1,168 @@
+"""Health checks after a run (provided/runs/health.py): never a bug for a healthy run, and
+the right blank named for the known mistakes."""
+
+
+import numpy as np
+import pytest
+
+from conftest import TINY_DAGGER, run_cli
+from benchmarks.measured_bands import MEASURED
+from provided.bands import BANDS
+from provided.runs.health import check_results
+from provided.runs.results import with_episode_ci, write_results
+from provided.settings import settings_for, to_json
+from grader.trusted.assignment import copy_project
+
+
+def results_file(tmp_path, method, difficulty, means_by_seed, sizes=None, settings=None):
+    """A results file as a run with these per-seed means (rounds) would write it."""
+    rows = []
+    for seed, means in enumerate(means_by_seed):
+        means = means if isinstance(means, list) else [means]
+        counts = sizes or [19620 + 6000 * r for r in range(len(means))]
+        rows += [with_episode_ci({"round": r + 1, "mean": m, "std": 10.0, "n_episodes": 100,
+                                  "n_samples": n}, seed)
+                 for r, (m, n) in enumerate(zip(means, counts))]
+    path = tmp_path / f"{method}_{difficulty}.txt"
+    write_results(path, {"method": method, "env": difficulty, "seed": "0",
+                         "settings": to_json(settings or settings_for(method, {}, difficulty))},
+                  rows)
+    return path
+
+
+def health(tmp_path, *args, **kwargs) -> list[str]:
+    return check_results(results_file(tmp_path, *args, **kwargs), tmp_path / "checkpoints")
+
+
+@pytest.mark.parametrize("band", BANDS, ids=lambda band: band.name)
+def test_no_measured_healthy_run_is_called_a_bug(tmp_path, band):
+    # The figures bench_bands recorded with the default settings, on every instruction set.
+    for isa in band.isas:
+        lines = health(tmp_path, band.method, band.env, MEASURED[(isa, band.name)])
+        assert lines and not [line for line in lines if "likely bug" in line], (isa, lines)
+
+
+def test_a_broken_bc_loss_is_named_on_easy_and_a_broken_flow_on_hard(tmp_path):
+    assert any("likely bug" in line and "bc_loss" in line
+               for line in health(tmp_path, "bc_reg", "easy", [310]))
+    flow = health(tmp_path, "bc_flow", "hard", [240])
+    assert any("likely bug" in line and "flow_matching_loss" in line and "euler_sample" in line
+               for line in flow)
+
+
+def test_a_dagger_round_without_new_pairs_names_rollout_and_relabel(tmp_path):
+    lines = health(tmp_path, "dagger", "hard", [[240, 240, 240, 240, 240]],
+                   sizes=[19620, 19620, 19620, 19620, 19620])
+    assert any(line.startswith("health: likely bug: no new pairs in round 2: "
+                               "rollout_and_relabel returned nothing") for line in lines)
+
+
+def test_dagger_stuck_below_500_names_the_deterministic_expert(tmp_path):
+    lines = health(tmp_path, "dagger", "hard", [[240, 250, 238, 260, 245]])
+    assert any("likely bug" in line and "DeterministicExpert.act" in line for line in lines)
+
+
+def test_other_settings_get_no_verdict_from_the_expected_figures(tmp_path):
+    settings = settings_for("bc_reg", {"steps": 5}, "easy")
+    lines = health(tmp_path, "bc_reg", "easy", [310], settings=settings)
+    assert lines and not any("likely bug" in line for line in lines)
+    assert "not apply" in lines[0]
+
+
+def run_tiny_dagger(tree, results) -> list[str]:
+    out = run_cli("--method", "dagger", "--rounds", "2", "--results-dir", str(results),
+                  *TINY_DAGGER, cwd=tree)
+    assert out.returncode == 0, out.stderr
+    return [line for line in out.stdout.splitlines() if line.startswith("health")]
+
+
+@pytest.mark.parametrize("mutant, blank", [
+    (None, None),
+    ("det expert lower gap", "DeterministicExpert.act"),
+    ("det expert never commits", "DeterministicExpert.act"),
+    ("policy actions stored", "rollout_episode"),
+])
+def test_tiny_runs_of_known_mistakes_name_their_blank_and_the_reference_none(tmp_path, mutant,
+                                                                            blank):
+    copy_project(tmp_path / "tree")
+    if mutant is not None:
+        # The staff's known mistakes; the student handout has no tools/mutation_check.py.
+        mutants = pytest.importorskip("tools.mutation_check").MUTANTS
+        file_name, old, new, _ = next(m for m in mutants if m[3] == mutant)
+        path = tmp_path / "tree" / file_name
+        path.write_text(path.read_text().replace(old, new))
+    lines = run_tiny_dagger(tmp_path / "tree", tmp_path / "results")
+    bugs = [line for line in lines if "likely bug" in line]
+    if mutant is None:
+        assert lines and not bugs, lines
+    else:
+        assert bugs and blank in bugs[0], lines
+
+
+def test_several_seeds_are_checked_one_by_one(tmp_path):
+    lines = health(tmp_path, "bc_reg", "easy", [1000, 320])
+    assert lines[0].startswith("health, seed 0: ") and "likely bug" not in lines[0]
+    assert lines[1].startswith("health, seed 1: likely bug: ")
+
+
+# ---- the checks that read the records (the loss, the episodes) -------------------------
+
+def recorded(tmp_path, name: str):
+    """One of the recorded results files of tests/runs/health_records.py, written out."""
+    from health_records import RECORDED
+
+    path = tmp_path / name / f"{name.split('__')[0]}.txt"
+    path.parent.mkdir()
+    path.write_text(RECORDED[name])
+    return check_results(path, tmp_path / "no-checkpoints")
+
+
+@pytest.mark.parametrize("name", ["bc_reg_hard__reference", "dagger_hard__reference",
+                                  "bc_flow_hard__reference"])
+def test_the_reference_s_recorded_runs_get_no_likely_bug(tmp_path, name):
+    lines = recorded(tmp_path, name)
+    assert any("training loss fell" in line for line in lines), lines
+    assert not [line for line in lines if "likely bug" in line], lines
+
+
+def test_a_bc_loss_that_broadcasts_does_not_fall_and_is_named(tmp_path):
+    lines = recorded(tmp_path, "bc_reg_hard__bc_broadcast")
+    assert any(line.startswith("health: likely bug: the training loss did not fall")
+               and "bc_loss" in line for line in lines), lines
+
+
+def test_a_wall_is_named_where_almost_every_episode_dies_and_nowhere_else(tmp_path):
+    bc = recorded(tmp_path, "bc_reg_hard__reference")
+    assert any("every episode hits the wall at the first double-gap pipe" in line
+               for line in bc), "BC's lesson is a wall"
+    dagger = recorded(tmp_path, "dagger_hard__reference")
+    assert not any("round 5:" in line and "wall" in line for line in dagger), dagger
+    never_commits = recorded(tmp_path, "dagger_hard__det_expert_never_commits")
+    assert any(line.startswith("health: round 5: ") and "every episode hits the wall at the "
+               "first double-gap pipe" in line for line in never_commits), never_commits
+
+
+def test_a_flow_loss_outside_the_measured_range_names_flow_matching_loss(tmp_path):
+    lines = recorded(tmp_path, "bc_flow_hard__flow_sum")
+    assert any(line.startswith("health: likely bug: flow_matching_loss ends at")
+               for line in lines), lines
+
+
+def test_dagger_round_1_above_the_band_is_flagged(tmp_path):
+    from provided.bands import band_of
+
+    high = band_of("dagger", "hard").first[1]
+    lines = health(tmp_path, "dagger", "hard", [[high + 50, 900, 1000, 1000, 1000]])
+    assert any(line.startswith(f"health: likely bug: round 1 ({high + 50:.0f}) is above the "
+                               f"expected") and "bc_loss" in line for line in lines), lines
+    assert not any("round 1" in line and "likely bug" in line
+                   for line in health(tmp_path, "dagger", "hard", [[high, 900, 1000, 1000, 1000]]))
+
+
+def test_a_nan_loss_names_the_blank_with_any_settings(tmp_path):
+    from provided.runs.health import loss_health
+
+    nan = (1, np.array([10.0, 20.0]), np.array([0.5, np.nan]))
+    lines = loss_health("bc_flow", "hard", settings_for("bc_flow", {"steps": 20}), [nan])
+    assert lines == [lines[0]] and lines[0].startswith("likely bug: the training loss is nan by "
+                                                       "step 20; check flow_matching_loss")

@@ -1,0 +1,117 @@
+"""The house in its layers (../shared/DESIGN.md): no import runs from a lower layer to a
+higher one, env/ and expert.py need no torch, and every provided module has a test file."""
+
+import ast
+import sys
+from pathlib import Path
+
+from provided import ROOT
+
+# From the bottom up; a module may import its own layer and the ones below.
+LAYERS = (
+    ("grader.protocol",),                       # what both sides of the grader agree on: stdlib
+    ("env",),                                   # the physics: numpy and gymnasium
+    ("provided",),                              # the base the student files build on
+    ("expert",),                                # the experts: numpy, the base's chunks
+    ("bc", "flow", "dagger"),                   # the student files
+    ("provided.runs", "grader.sandboxed"),      # what runs them, and the grader's student side
+    ("grader.trusted", "grader"),               # the grader's side that decides (never runs them)
+    ("main", "benchmarks", "tools", "tests"),   # the command line, figures, staff tools, tests
+)
+STUDENT_FILES = ("bc", "flow", "dagger")
+
+
+def layer(module: str) -> int | None:
+    """The layer of a project module ("provided.runs.results_plots"), None for anything else:
+    that of the longest name in LAYERS it is or lies in ("grader.protocol" is not "grader")."""
+    found = [(len(top), index) for index, tops in enumerate(LAYERS) for top in tops
+             if module == top or module.startswith(top + ".")]
+    return max(found)[1] if found else None
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imported(path: Path) -> set[str]:
+    """Every project module `path` imports, at the top or inside a function."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            for alias in node.names:  # "from provided import chunks" imports provided.chunks
+                sub = f"{node.module}.{alias.name}"
+                is_module = (ROOT / Path(*sub.split("."))).with_suffix(".py").exists()
+                names.add(sub if is_module else node.module)
+    return names
+
+
+def project_files() -> list[Path]:
+    """The Python files of every layer's modules and folders (never a venv in the checkout)."""
+    tops = {name.split(".")[0] for names in LAYERS for name in names}
+    return sorted(path for top in tops
+                  for path in [*ROOT.glob(f"{top}.py"), *ROOT.glob(f"{top}/**/*.py")])
+
+
+def test_no_import_runs_from_a_lower_layer_to_a_higher_one():
+    upward = []
+    for path in project_files():
+        own = layer(module_name(path))
+        for name in imported(path):
+            theirs = layer(name)
+            if own is not None and theirs is not None and theirs > own:
+                upward.append(f"{module_name(path)} (layer {own}) imports {name} (layer {theirs})")
+    assert not upward, "\n".join(upward)
+
+
+def test_the_graders_deciding_side_never_imports_student_code_nor_the_sandboxed_side():
+    """Below it lie only the provided base, the env and the experts, which import no student
+    file either (the layers), so nothing it imports, however indirectly, is student code."""
+    forbidden = (*STUDENT_FILES, "grader.sandboxed", "provided.runs")
+    found = [f"{module_name(path)} imports {name}" for path in ROOT.glob("grader/trusted/*.py")
+             for name in imported(path) if any(name == top or name.startswith(top + ".")
+                                               for top in forbidden)]
+    assert not found, "\n".join(found)
+
+
+def test_the_graders_protocol_is_standard_library_only():
+    names = {n.split(".")[0] for n in imported(ROOT / "grader" / "protocol.py")}
+    assert not names - set(sys.stdlib_module_names), names
+
+
+def test_the_env_and_the_experts_need_no_torch():
+    for path in [*ROOT.glob("env/*.py"), ROOT / "expert.py"]:
+        assert not {n for n in imported(path) if n.split(".")[0] == "torch"}, path
+
+
+# Where the tests of a folder's modules live: tests/ mirrors the code by what it tests.
+TEST_FOLDERS = {"provided": "tests/provided", "provided/runs": "tests/runs",
+                "grader/sandboxed": "tests/grader", "grader": "tests/grader"}
+
+
+def test_every_provided_module_has_a_test_file():
+    missing = []
+    for folder, tests in TEST_FOLDERS.items():
+        for path in (ROOT / folder).glob("*.py"):
+            if path.name not in ("__init__.py", "__main__.py") and not (
+                    ROOT / tests / f"test_{path.stem}.py").exists():
+                missing.append(f"{path.relative_to(ROOT).as_posix()} (no {tests}/test_{path.stem}.py)")
+    assert not missing, f"modules without a test file: {missing}"
+
+
+def test_only_the_autograder_files_lie_at_the_top_of_tests_and_the_rest_in_its_folders():
+    """At the top of tests/ only the autograder files (and conftest); every other test in
+    one of its folders, by what it tests."""
+    top = sorted(p.name for p in (ROOT / "tests").glob("*.py"))
+    assert top == ["conftest.py", "test_bc.py", "test_dagger.py", "test_flow.py"], top
+    folders = {p.name for p in (ROOT / "tests").iterdir() if p.is_dir() and p.name != "__pycache__"}
+    assert folders == {"env", "provided", "runs", "grader", "staff"}, folders
+
+
+def test_the_top_level_is_the_design_cards():
+    top = {p.name for p in ROOT.iterdir() if not p.name.startswith(".")} - {"results", "build"}
+    top -= {p for p in top if p.endswith(".egg-info") or p == "__pycache__"}
+    assert top == {"main.py", "dagger.py", "expert.py", "bc.py", "flow.py", "env", "tests",
+                   "pyproject.toml", "README.md", "provided", "grader", "tools", "benchmarks"}, top
