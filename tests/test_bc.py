@@ -58,7 +58,9 @@ def broadcast_words(case, loss) -> str:
 
 
 def test_bc_loss_is_the_mean_squared_error():
-    case = make_case(0)
+    # A full training batch (BCSettings.batch_size), not only the small ones below: a loss
+    # over the first few rows must not pass.
+    case = make_case(0, batch=256)
     answer = student([case])
     check(answer["dims"][0] == 0, f"bc_loss: returned a tensor of {int(answer['dims'][0])} "
           f"dimension(s), not a scalar: reduce with .mean() over all entries")

@@ -58,6 +58,7 @@ MUTANTS = [
  ("bc.py", "    return ((predicted - action_chunks) ** 2).mean()", "    return (predicted - action_chunks).abs().mean()", "bc abs"),
  ("bc.py", "    return ((predicted - action_chunks) ** 2).mean()", "    return ((predicted - action_chunks[:, None]) ** 2).mean()", "bc broadcast: action_chunks[:, None]"),
  ("bc.py", "    return ((predicted - action_chunks) ** 2).mean()", "    return ((predicted.detach() - action_chunks) ** 2).mean()", "bc detach"),
+ ("bc.py", "    return ((predicted - action_chunks) ** 2).mean()", "    return ((predicted[:12] - action_chunks[:12]) ** 2).mean()", "bc first rows only"),
  ("flow.py", "    return ((predicted - (x1 - x0)) ** 2).mean()", "    return ((predicted - (x0 - x1)) ** 2).mean()", "flow sign"),
  ("flow.py", "    return ((predicted - (x1 - x0)) ** 2).mean()", "    return ((predicted - (x1 - x0)) ** 2).sum()", "flow sum"),
  ("flow.py", "    t = torch.rand(x1.shape[0], device=x1.device)", "    t = 0.5 * torch.rand(x1.shape[0], device=x1.device)", "flow t half range"),
