@@ -47,7 +47,7 @@ from grader.trusted.grades import (GradedTest, Unwritable, grade_tests, list_tes
 from grader.trusted.quoting import quoted
 from grader.trusted.sandbox import POSIX, pwd
 from grader.trusted.submission import find_submitted, student_tree
-from grader.trusted.users import kill_user
+from grader.trusted.users import kill_user, readable_by
 
 # The checking side's memory (RLIMIT_DATA) for one problem's pytest process: it imports
 # torch too, and decodes only bounded answers (protocol.ANSWER_*).
@@ -250,6 +250,26 @@ def checked_problems(parser: argparse.ArgumentParser, args) -> list[Problem]:
     return problems
 
 
+def announce_student_user(name: str, problems) -> None:
+    """Note the student user's places before any student code runs, and say on stderr how
+    its code runs, and whether it could read the reference solution."""
+    user = pwd.getpwnam(name)
+    writable_places(user.pw_uid, user.pw_gid)
+    private = namespaces_allowed()
+    how = ("in private namespaces" if private else
+           "without private namespaces; its files are swept after every problem")
+    print(f"grade: the student code runs as {name}, {how}", file=sys.stderr)
+    # In its namespaces the reference is an empty folder (grader/trusted/sandbox.py); without
+    # them, only its permissions keep the student code from running the solution.
+    readable = [p.student_file for p in problems if not private
+                and readable_by(user.pw_uid, user.pw_gid, ROOT / p.student_file)]
+    if readable:
+        print(f"grade: warning: {name} can read the reference solution "
+              f"({', '.join(readable)} in {ROOT}), and so can the student code; make it "
+              f"readable by root alone (chmod 700 {ROOT}), as run_autograder does",
+              file=sys.stderr)
+
+
 def main(argv=None) -> int:
     cli = parser()
     args = cli.parse_args(argv)
@@ -260,11 +280,7 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 1
     if args.student_user is not None:  # before any student code can make a place of its own
-        user = pwd.getpwnam(args.student_user)
-        writable_places(user.pw_uid, user.pw_gid)
-        how = ("in private namespaces" if namespaces_allowed() else
-               "without private namespaces; its files are swept after every problem")
-        print(f"grade: the student code runs as {args.student_user}, {how}", file=sys.stderr)
+        announce_student_user(args.student_user, problems)
     save = results_writer(args.gradescope)
     try:
         if args.submission is None:

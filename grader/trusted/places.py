@@ -33,7 +33,7 @@ WORK_BASES = ("/var/lib", "/run", "/var/cache", "/opt")
 CLONE_NEWNS, CLONE_NEWIPC = 0x00020000, 0x08000000
 
 
-MS_NOSUID, MS_NODEV, MS_REC, MS_PRIVATE = 2, 4, 16384, 1 << 18
+MS_RDONLY, MS_NOSUID, MS_NODEV, MS_REC, MS_PRIVATE = 1, 2, 4, 16384, 1 << 18
 
 
 def c_library():
@@ -151,10 +151,11 @@ def work_base() -> Path | None:
     return None
 
 
-def enter_private_namespaces(places) -> None:
+def enter_private_namespaces(places, hidden=()) -> None:
     """In a child before it runs the student process: private mount and IPC namespaces
     in which every outermost place is a fresh, capped tmpfs with the place's own mode and
-    owner. Raises OSError where the kernel refuses."""
+    owner, and every folder of `hidden` (the reference the grader grades against) an
+    empty, read-only one. Raises OSError where the kernel refuses."""
     libc = c_library()
     checked(libc.unshare(CLONE_NEWNS | CLONE_NEWIPC), "unshare")
     # Mounts made from here on must not reach the rest of the system.
@@ -165,6 +166,10 @@ def enter_private_namespaces(places) -> None:
                    f"uid={info.st_uid},gid={info.st_gid}")
         checked(libc.mount(b"tmpfs", place.encode(), b"tmpfs", MS_NOSUID | MS_NODEV,
                           options.encode()), f"mount tmpfs on {place}")
+    for folder in hidden:
+        checked(libc.mount(b"tmpfs", str(folder).encode(), b"tmpfs",
+                           MS_RDONLY | MS_NOSUID | MS_NODEV, b"size=4096,nr_inodes=1,mode=755"),
+                f"mount tmpfs on {folder}")
 
 
 def namespaces_allowed() -> bool:

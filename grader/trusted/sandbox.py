@@ -53,6 +53,7 @@ from grader.trusted.places import (covers, enter_private_namespaces, namespaces_
                                    writable_places)
 from grader.trusted.quoting import quoted
 from grader.trusted.users import kill_user
+from provided import ROOT
 
 # One task; the slowest reference task takes about 1 s. FLAPPY_CALL_TIMEOUT lets the tests of
 # the grader's limit on a whole problem outlast it.
@@ -92,6 +93,7 @@ class StudentProcess:
         self.private = work_folder("flappy-trusted-", dedicated)  # 0700, ours alone
         self.home = work_folder("flappy-student-home-", dedicated)
         self.places = self._private_places()
+        self.hidden = self._hidden_reference()
         self.environment = self._environment()
         if self.user is not None:
             os.chown(self.home, self.user.pw_uid, self.user.pw_gid)
@@ -121,6 +123,17 @@ class StudentProcess:
                                            self.tree)):
             return None  # a tmpfs over them would hide them: the sweep must do
         return (*places, str(self.home))
+
+    def _hidden_reference(self) -> list[str]:
+        """The reference this side grades against (ROOT, when it is not the student tree),
+        which becomes an empty folder in the student's namespaces however readable it is on
+        the machine; [] without namespaces, or where a place's tmpfs hides it already, or
+        where the student's Python, tree or home lie inside it."""
+        if self.places is None or covers(self.places, ROOT) or any(
+                covers([str(ROOT)], p) for p in (self.python, Path(self.python).parent.parent,
+                                                  self.tree, self.home)):
+            return []
+        return [str(ROOT)]
 
     def _environment(self) -> dict[str, str]:
         """The student process's whole environment: nothing of the grader's but what it needs."""
@@ -176,7 +189,7 @@ class StudentProcess:
         children, which inherit them) may use, and for a one-task interpreter the user, as
         the last step. A limit the platform refuses is skipped."""
         if self.places is not None:
-            enter_private_namespaces(self.places)
+            enter_private_namespaces(self.places, self.hidden)
         refuse_key_calls()  # kernel keys would outlive the process (grader/trusted/cleanup.py)
         limits = protocol.start_limits(dedicated_user=self.user is not None)
         if as_user:  # no fork server below it caps its files: cap every file at an answer's size

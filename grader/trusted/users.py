@@ -57,3 +57,20 @@ def kill_user(uid: int, gid: int) -> None:
                 os._exit(0)
         os.waitpid(pid, 0)
         time.sleep(0.01)
+
+
+def readable_by(uid: int, gid: int, path) -> bool:
+    """Whether user `uid` (group `gid`, no others) can read the file `path`: a child that
+    becomes the user tries. POSIX, as root."""
+    pid = os.fork()
+    if pid == 0:  # only system calls here, then out
+        try:
+            os.setgroups([])
+            os.setgid(gid)
+            os.setuid(uid)
+            os.close(os.open(path, os.O_RDONLY))
+            os._exit(0)
+        except BaseException:
+            os._exit(1)
+    _, status = os.waitpid(pid, 0)
+    return os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
