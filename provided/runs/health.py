@@ -52,9 +52,10 @@ HEADING_UP = 0.55
 # ends at 100%.
 FALLS_BELOW = 0.8
 # Where the last tenth of a correct flow_matching_loss lies with the default settings on
-# hard mode: the reference's 0.0150-0.0179 (seeds 0-4), widened about 2x each way. A sum
-# instead of the mean multiplies it by the batch's B * T entries.
-FLOW_LOSS_RANGE = (0.008, 0.04)
+# hard mode: the reference's 0.0223-0.0273 (seeds 0-4, 700 steps at lr 3e-3; it was
+# 0.0150-0.0179 at 1100 steps and 2e-3), widened about 2x each way. A sum instead of the
+# mean multiplies it by the batch's B * T entries (the mutant "flow sum" ends at 114).
+FLOW_LOSS_RANGE = (0.011, 0.055)
 # A wall: at least this share of a round's episodes crash within WALL_STEPS steps of one
 # another. The reference BC on hard mode, by design, puts 47-100% of its episodes (seeds
 # 0-4) at step 238; the reference DAgger's last round crashes none.
