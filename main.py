@@ -4,6 +4,8 @@
     python main.py --method dagger --env hard --seeds 0 1 2 3 4
     python main.py --ablations --env hard --seeds 0 1 2 3 4
     python main.py --ablations --env drift --seeds 0 1 2 3 4
+    python main.py --ablations --with-flow --env hard --seeds 0 1 2
+    python main.py --method bc_flow --env hard --execute-steps 1
     python main.py --render dagger --env hard
     python main.py --plot
 
@@ -26,8 +28,9 @@ from pathlib import Path
 from env.flappy import DEFAULT_PIPE_SPEED, DIFFICULTIES
 from provided import ROOT
 from provided.seeds import DEFAULT_THREADS, check_budget
-from provided.settings import (ABLATIONS, DAGGER_VARIANTS, METHODS, SETTINGS_CLASSES,
-                               BCSettings, defaults, settings_for)
+from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS
+from provided.settings import (ABLATIONS, DAGGER_VARIANTS, FLOW_ABLATIONS, METHODS,
+                               SETTINGS_CLASSES, BCSettings, defaults, settings_for)
 
 DEFAULT_RESULTS_DIR = ROOT / "results"
 
@@ -56,6 +59,7 @@ def bounded(kind: type, low: float, high: float = math.inf, *, low_open: bool = 
 COUNT = bounded(int, 1)                    # workers, threads
 SEED = bounded(int, 0, 2 ** 32 - 1)        # a training seed: what numpy accepts
 SPEED = bounded(float, 0, low_open=True)   # screen units per step
+REPLAN = bounded(int, 1, ACTION_CHUNK)     # steps of a chunk executed before re-planning
 
 
 def settings_options() -> dict:
@@ -121,19 +125,31 @@ def build_parser() -> argparse.ArgumentParser:
         description="Imitation learning on Flappy Bird: BC regression (bc_reg), flow matching "
                     "(bc_flow) and DAgger (dagger), and the ablations bc_det (BC on the "
                     "deterministic expert), dagger_stochastic (DAgger relabelled by the random "
-                    "expert) and dagger_noagg (DAgger without aggregation). Writes "
+                    "expert), dagger_noagg (DAgger without aggregation) and DAgger with a flow "
+                    "learner relabelled by the random expert (dagger_flow), the deterministic "
+                    "one (dagger_flow_det) or the gap nearer the bird (dagger_flow_near). Writes "
                     "results/<method>_<env>.txt and checkpoints in results/checkpoints/.",
         formatter_class=HelpFormatter)
     task = parser.add_mutually_exclusive_group()
     task.add_argument("--method", choices=METHODS, help="method to train and evaluate")
     task.add_argument("--ablations", action="store_true",
                       help="run every method, and DAgger with --beta 0.5 --beta-schedule linear, "
-                           "then plot them together (ablations_<env>.png)")
+                           "then plot them together (ablations_<env>.png); the DAgger "
+                           "methods with a flow learner only with --with-flow")
     task.add_argument("--render", choices=METHODS, metavar="METHOD",
                       help="write results/<method>_<env>.gif of one held-out episode, reusing the "
                            "checkpoint of --seed if there is one (else it trains first)")
     task.add_argument("--plot", action="store_true",
                       help="plot whatever results (and checkpoints) exist in --results-dir")
+    parser.add_argument("--with-flow", action="store_true",
+                        help="--ablations: also run DAgger with a flow learner (dagger_flow, "
+                             "dagger_flow_det, dagger_flow_near), which costs many times "
+                             "more than the other methods")
+    parser.add_argument("--execute-steps", type=REPLAN, default=EXECUTE_STEPS,
+                        help="re-plan every this many steps: execute this many actions of "
+                             "each predicted chunk, in DAgger's rollouts and in evaluation; "
+                             "another value than the default files the run as "
+                             "<method>_replan<k>")
     parser.add_argument("--env", choices=DIFFICULTIES, default="hard",
                         help="easy: single-gap pipes; hard: single- and double-gap pipes alternate; "
                              "drift: hard's pipes, but the action commands a vertical speed in "
@@ -181,8 +197,15 @@ def checked_runs(parser: argparse.ArgumentParser, args) -> list[tuple[str, objec
                              f"not {method}")
     if args.beta_schedule not in (None, "none") and not args.beta:
         parser.error("--beta-schedule needs --beta > 0")
+    if args.with_flow and not args.ablations:
+        parser.error("--with-flow applies to --ablations only; run a flow DAgger with "
+                     "--method dagger_flow (or dagger_flow_det, dagger_flow_near)")
+    if args.render and args.execute_steps != EXECUTE_STEPS:
+        parser.error(f"--render replays with the default --execute-steps {EXECUTE_STEPS}; "
+                     f"leave it out")
     overrides = {name: getattr(args, name) for name in SETTINGS_OPTIONS}
-    wanted = ABLATIONS if args.ablations else [(method, {})]
+    wanted = ABLATIONS + (FLOW_ABLATIONS if args.with_flow else []) if args.ablations \
+        else [(method, {})]
     runs = [(m, settings_for(m, {**overrides, **extra}, args.env)) for m, extra in wanted]
     for _, settings in runs:
         try:
@@ -214,7 +237,8 @@ def main(argv=None) -> int:
         device=torch.device("cuda" if use_cuda else "cpu"), pipe_speed=args.pipe_speed,
         results_dir=args.results_dir, workers=args.workers, threads=args.threads or DEFAULT_THREADS,
         resume=args.resume, render=bool(args.render), ablations=args.ablations,
-        progress=not args.no_progress and sys.stderr.isatty(), health=not args.no_health))
+        progress=not args.no_progress and sys.stderr.isatty(), health=not args.no_health,
+        execute_steps=args.execute_steps))
 
 
 if __name__ == "__main__":

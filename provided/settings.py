@@ -15,6 +15,8 @@ import json
 import math
 from dataclasses import dataclass, field
 
+from provided.chunks import EXECUTE_STEPS
+
 EVAL_EPISODES = 100  # held-out evaluation episodes per evaluated policy, in every method
 BETA_SCHEDULES = ("none", "linear", "exponential")  # how beta changes (provided/runs/mixing.py)
 
@@ -95,6 +97,17 @@ DAGGER = DaggerSettings()
 # these at half the rate per round 836 (benchmarks/bench_drift.py).
 DAGGER_DRIFT = dataclasses.replace(DAGGER, demo_episodes=50, episodes_per_round=40,
                                    steps=2000, steps_per_round=700, lr_per_round=3e-3)
+# DAgger whose learner is the flow policy (dagger_flow, dagger_flow_det, dagger_flow_near;
+# issue #25, benchmarks/README.md). Round 1 is bc_flow's training (its demonstrations,
+# steps and rate), so round 1 is the bc_flow run of the same seed; each later round is a
+# warm-started retraining, as the MLP's.
+# A flow query is 20 U-Net passes, and the student's rollouts query one state at a time:
+# rollouts are most of a round's cost, hence 10 per round on hard, where episodes last.
+DAGGER_FLOW = dataclasses.replace(DAGGER, demo_episodes=FLOW.demo_episodes, steps=FLOW.steps,
+                                  lr=FLOW.lr, episodes_per_round=10)
+# Drift: MSE-DAgger's retraining (700 steps at the full rate per round), 20 rollouts.
+DAGGER_FLOW_DRIFT = dataclasses.replace(DAGGER_FLOW, episodes_per_round=20, steps_per_round=700,
+                                        lr_per_round=3e-3)
 SETTINGS_CLASSES = (BCSettings, FlowSettings, DaggerSettings)
 
 # What each DAgger-style method changes in `dagger.run_dagger` (provided/runs/ablations.py).
@@ -102,15 +115,26 @@ DAGGER_VARIANTS = {
     "dagger": {},
     "dagger_stochastic": {"labeller": "stochastic"},  # relabel with the multimodal Expert
     "dagger_noagg": {"aggregate": False},             # replace the data each round
+    # The learner is the flow policy (guide Q11: "you'd need a generative model").
+    "dagger_flow": {"learner": "flow", "labeller": "stochastic"},
+    "dagger_flow_det": {"learner": "flow"},           # the DeterministicExpert's labels
+    "dagger_flow_near": {"learner": "flow", "labeller": "nearer"},  # the gap nearer the bird
 }
 BASELINES = ("bc_reg", "bc_flow", "dagger")
-METHODS = (*BASELINES, "bc_det", "dagger_stochastic", "dagger_noagg")
-# `--ablations` runs these: every method, and DAgger with a linearly decaying beta.
-ABLATIONS = [(method, {}) for method in METHODS] + [("dagger", {"beta": 0.5, "beta_schedule": "linear"})]
+FLOW_DAGGERS = ("dagger_flow", "dagger_flow_det", "dagger_flow_near")
+METHODS = (*BASELINES, "bc_det", "dagger_stochastic", "dagger_noagg", *FLOW_DAGGERS)
+# `--ablations` runs these: every method but the flow DAggers, and DAgger with a linearly
+# decaying beta; `--ablations --with-flow` adds the flow DAggers (FLOW_ABLATIONS), which
+# cost many times more (benchmarks/README.md).
+ABLATIONS = [(method, {}) for method in METHODS if method not in FLOW_DAGGERS] \
+    + [("dagger", {"beta": 0.5, "beta_schedule": "linear"})]
+FLOW_ABLATIONS = [(method, {}) for method in FLOW_DAGGERS]
 
 
 def defaults(method: str, difficulty: str = "hard"):
     """The default settings of `method` on `difficulty`."""
+    if method in FLOW_DAGGERS:
+        return DAGGER_FLOW_DRIFT if difficulty == "drift" else DAGGER_FLOW
     if method in DAGGER_VARIANTS:
         return DAGGER_DRIFT if difficulty == "drift" else DAGGER
     if method == "bc_flow":
@@ -129,11 +153,27 @@ def settings_for(method: str, overrides: dict, difficulty: str = "hard"):
                                             if v is not None and k in names})
 
 
-def run_name(method: str, settings) -> str:
-    """The name a run's results and checkpoints are filed under: the method, plus beta if used."""
+def run_name(method: str, settings, execute_steps: int = EXECUTE_STEPS) -> str:
+    """The name a run's results and checkpoints are filed under: the method, plus beta if
+    used, plus the re-plan interval if it is not EXECUTE_STEPS (`--execute-steps`)."""
+    name = method
     if getattr(settings, "beta", 0) > 0:
-        return f"{method}_beta{settings.beta:g}_{settings.beta_schedule}"
-    return method
+        name += f"_beta{settings.beta:g}_{settings.beta_schedule}"
+    if execute_steps != EXECUTE_STEPS:
+        name += f"_replan{execute_steps}"
+    return name
+
+
+def method_of(run: str) -> str:
+    """The method a run's name (`run_name`) files: "dagger_beta0.5_linear" -> "dagger".
+
+    Raises:
+        ValueError: the name starts with no method's.
+    """
+    found = [m for m in METHODS if run == m or run.startswith(m + "_")]
+    if not found:
+        raise ValueError(f"{run!r} is no method's run; the methods are {', '.join(METHODS)}")
+    return max(found, key=len)  # "dagger_flow_det_replan5" is dagger_flow_det's, not dagger's
 
 
 def to_json(settings) -> str:

@@ -6,8 +6,9 @@ import sys
 
 import pytest
 
-from provided.settings import (BC, DAGGER, DAGGER_DRIFT, DAGGER_VARIANTS, EVAL_EPISODES, FLOW,
-                               METHODS, SETTINGS_CLASSES, defaults, from_json, run_name,
+from provided.settings import (BC, DAGGER, DAGGER_DRIFT, DAGGER_FLOW, DAGGER_FLOW_DRIFT,
+                               DAGGER_VARIANTS, EVAL_EPISODES, FLOW, FLOW_DAGGERS, METHODS,
+                               SETTINGS_CLASSES, defaults, from_json, method_of, run_name,
                                settings_for, to_json)
 
 
@@ -24,9 +25,29 @@ def test_every_method_has_defaults_and_every_one_is_evaluated_alike():
         assert defaults(method).eval_episodes == EVAL_EPISODES
     assert defaults("bc_reg") is defaults("bc_det") is BC and defaults("bc_flow") is FLOW
     assert all(defaults(m) is DAGGER and defaults(m, "drift") is DAGGER_DRIFT
-               for m in DAGGER_VARIANTS)
+               for m in DAGGER_VARIANTS if m not in FLOW_DAGGERS)
+    assert all(defaults(m) is DAGGER_FLOW and defaults(m, "drift") is DAGGER_FLOW_DRIFT
+               for m in FLOW_DAGGERS)
     with pytest.raises(ValueError, match="unknown method"):
         defaults("ppo")
+
+
+def test_a_flow_daggers_round_1_is_bc_flows_training():
+    for settings in (DAGGER_FLOW, DAGGER_FLOW_DRIFT):
+        assert (settings.demo_episodes, settings.steps, settings.lr, settings.batch_size) \
+            == (FLOW.demo_episodes, FLOW.steps, FLOW.lr, FLOW.batch_size)
+
+
+def test_a_run_name_says_its_method_beta_and_replan_interval_and_reads_back():
+    beta = settings_for("dagger", {"beta": 0.5, "beta_schedule": "linear"})
+    assert run_name("dagger_flow_det", DAGGER_FLOW, 5) == "dagger_flow_det_replan5"
+    assert run_name("dagger", beta, 1) == "dagger_beta0.5_linear_replan1"
+    assert run_name("bc_flow", FLOW, 10) == "bc_flow", "the default interval adds nothing"
+    for run, method in [("dagger_flow_det_replan5", "dagger_flow_det"), ("dagger_flow", "dagger_flow"),
+                        ("dagger_beta0.5_linear_replan1", "dagger"), ("bc_det", "bc_det")]:
+        assert method_of(run) == method
+    with pytest.raises(ValueError, match="no method"):
+        method_of("daggerflow")
 
 
 def test_overrides_replace_only_the_settings_a_method_has():

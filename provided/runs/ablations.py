@@ -3,29 +3,39 @@
 main.py runs every DAgger-style method with `dagger.run_dagger`, the loop the student
 reads. An ablation changes only what the study guide's code finds as module globals of
 dagger.py (provided/patching.py). While its `rollout_and_relabel` runs,
-- the stochastic labeller (`dagger_stochastic`) stands in for `dagger.DeterministicExpert`,
-  and on `--env drift`, whose action is a speed, `dagger.DeterministicExpert` makes
-  experts that command speeds (`expert.GapTrackingExpert`'s `command`);
+- the stochastic labeller (`dagger_stochastic`, `dagger_flow`) or the nearer-gap labeller
+  (`dagger_flow_near`) stands in for `dagger.DeterministicExpert`, and on `--env drift`,
+  whose action is a speed, `dagger.DeterministicExpert` makes experts that command speeds
+  (`expert.GapTrackingExpert`'s `command`);
 - with β > 0, `dagger.FlappyBirdEnv` makes envs in which the expert sometimes drives
   (`mixing.ExpertMixing`), β following its schedule over the rounds.
+A flow learner (`dagger_flow`, `dagger_flow_det`, `dagger_flow_near`) is the one loop's
+policy: `dagger.BCPolicy`, `dagger.make_optimizer` and `dagger.train_bc` make, optimise and
+retrain a `flow.FlowMatchingPolicy` instead (`FLOW_LEARNER`), warm-started as the MLP is.
 dagger_noagg is `run_dagger`'s own `aggregate=False`; `ablation` puts the others in place.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import itertools
 
 import numpy as np
+import torch
 
 import dagger
+import flow
 from env.flappy import ACTION_MEANING, FlappyBirdEnv
-from expert import Expert
+from expert import Expert, GapTrackingExpert
+from provided import evaluation
+from provided.chunks import ACTION_CHUNK
 from provided.patching import patched
 from provided.runs.mixing import ExpertMixing, beta_for_round
 from provided.settings import DAGGER_VARIANTS, DaggerSettings
+from provided.training import fit
 
-LABELLERS = ("deterministic", "stochastic")
+LABELLERS = ("deterministic", "stochastic", "nearer")
 
 
 class StochasticLabeller(Expert):
@@ -52,12 +62,34 @@ class StochasticLabeller(Expert):
         return super().act(obs)
 
 
+class NearerGapLabeller(GapTrackingExpert):
+    """A labeller whose choice follows the state: once committed, the gap nearer the bird.
+
+    The DeterministicExpert's "always the upper gap" is a label the learner cannot reach
+    from the lower half of a double-gap pipe's approach, and the random expert's coin
+    (one per episode, whatever the bird does) gives the same state both labels. This one
+    targets, at every committed step, whichever gap centre is nearer the bird's height
+    (the upper one on a tie), so its label is a function of the observation alone (up to
+    the smoothing) and one the learner's own mode can reach.
+    """
+
+    def act(self, obs) -> float:
+        gap1_y, gap2_y, committed = self._track_pipe(obs)
+        if committed:
+            bird_y = float(obs[0])
+            raw_target = gap1_y if abs(bird_y - gap1_y) <= abs(bird_y - gap2_y) else gap2_y
+        else:
+            raw_target = 0.5 * (gap1_y + gap2_y)
+        return self._smooth_target(raw_target)
+
+
 def labeller_class(labeller: str, difficulty: str, first_seed: int):
     """What `dagger.DeterministicExpert` makes while one round's rollouts are relabelled.
 
     Args:
-        labeller: one of LABELLERS: "deterministic" (the homework) or "stochastic"
-            (relabel with the multimodal expert, the dagger_stochastic ablation).
+        labeller: one of LABELLERS: "deterministic" (the homework), "stochastic"
+            (relabel with the multimodal expert: dagger_stochastic, dagger_flow) or
+            "nearer" (`NearerGapLabeller`: dagger_flow_near).
         first_seed: the round's first env seed, the stochastic labeller's seed.
     """
     if labeller not in LABELLERS:
@@ -65,6 +97,8 @@ def labeller_class(labeller: str, difficulty: str, first_seed: int):
     command = ACTION_MEANING[difficulty]  # what the env's action means: a height or a speed
     if labeller == "stochastic":
         return functools.partial(StochasticLabeller, seed=first_seed, command=command)
+    if labeller == "nearer":
+        return functools.partial(NearerGapLabeller, command=command)
     if command != "height":
         return functools.partial(dagger.DeterministicExpert, command=command)
     return dagger.DeterministicExpert
@@ -103,6 +137,54 @@ def stand_in_relabel(labeller: str, settings: DaggerSettings, first_round: int):
     return rollout_and_relabel
 
 
+def replanning(execute_steps: int):
+    """A block in which rollouts and evaluation re-plan every `execute_steps` steps.
+
+    The student's `rollout_episode` reads `dagger.EXECUTE_STEPS` where the study guide's
+    code does, and the evaluator `provided.evaluation.EXECUTE_STEPS`: both are set, so the
+    one rollout semantics stays one (`--execute-steps`, guide Q7).
+    """
+    if not 1 <= execute_steps <= ACTION_CHUNK:
+        raise ValueError(f"execute_steps must be between 1 and the chunk length "
+                         f"{ACTION_CHUNK}, got {execute_steps}")
+    stack = contextlib.ExitStack()
+    for module in (dagger, evaluation):
+        stack.enter_context(patched(module, EXECUTE_STEPS=execute_steps))
+    return stack
+
+
+def make_flow_optimizer(policy: flow.FlowMatchingPolicy, lr: float) -> torch.optim.Optimizer:
+    """The Adam that `flow.train_flow` makes, for `run_dagger` to keep between rounds."""
+    return torch.optim.Adam(policy.parameters(), lr=lr)
+
+
+def train_flow_warm(policy: flow.FlowMatchingPolicy, states: np.ndarray, actions: np.ndarray,
+                    steps: int, batch_size: int, lr: float, device, seed: int,
+                    optimizer: torch.optim.Optimizer | None = None,
+                    progress: bool = False) -> torch.optim.Optimizer:
+    """`dagger.train_bc`'s stand-in for a flow learner: `flow.train_flow`, continuing with
+    `optimizer` (a warm start, as `bc.train_bc` does) and returning it.
+
+    With no optimizer it is `train_flow` step for step, so round 1 of a flow DAgger run is
+    the `bc_flow` run of the same demonstrations, steps and seed.
+    """
+    optimizer = optimizer or make_flow_optimizer(policy, lr)
+    fit(policy, flow.flow_matching_loss, states, actions, optimizer, steps, lr, batch_size,
+        device, seed, desc="flow steps" if progress else None)
+    return optimizer
+
+
+# What `run_dagger` finds under its learner's names when the learner is the flow policy.
+FLOW_LEARNER = {"BCPolicy": flow.FlowMatchingPolicy, "make_optimizer": make_flow_optimizer,
+                "train_bc": train_flow_warm}
+
+
+def learner_class(method: str) -> type:
+    """The policy class `method`'s DAgger rounds train (what its checkpoints record)."""
+    return flow.FlowMatchingPolicy if DAGGER_VARIANTS[method].get("learner") == "flow" \
+        else dagger.BCPolicy
+
+
 def ablation(method: str, difficulty: str, settings: DaggerSettings, first_round: int = 2):
     """A block in which `dagger.run_dagger` runs `method`'s ablation (patching.patched).
 
@@ -113,8 +195,10 @@ def ablation(method: str, difficulty: str, settings: DaggerSettings, first_round
         method: a key of DAGGER_VARIANTS.
         first_round: the round of the first rollouts (2, or the one after a resumed round).
     """
-    labeller = DAGGER_VARIANTS[method].get("labeller", "deterministic")
-    if labeller == "deterministic" and ACTION_MEANING[difficulty] == "height" \
-            and settings.beta == 0:
-        return patched(dagger)
-    return patched(dagger, rollout_and_relabel=stand_in_relabel(labeller, settings, first_round))
+    variant = DAGGER_VARIANTS[method]
+    labeller = variant.get("labeller", "deterministic")
+    names = dict(FLOW_LEARNER) if variant.get("learner") == "flow" else {}
+    if labeller != "deterministic" or ACTION_MEANING[difficulty] != "height" \
+            or settings.beta > 0:
+        names["rollout_and_relabel"] = stand_in_relabel(labeller, settings, first_round)
+    return patched(dagger, **names)

@@ -20,6 +20,7 @@ import torch
 
 from bc import BCPolicy
 from flow import FlowMatchingPolicy
+from provided.chunks import EXECUTE_STEPS
 from provided.files import write_atomically
 from provided.settings import run_name, to_json
 from provided.training import Snapshot
@@ -31,9 +32,11 @@ class CheckpointError(Exception):
     """A checkpoint that cannot be used; the message names the file and what to do."""
 
 
-def checkpoint_config(method: str, difficulty: str, seed: int, settings, pipe_speed: float) -> dict:
-    """What a checkpoint records about its run, and what loading it checks."""
-    return {"run": run_name(method, settings), "env": difficulty, "seed": seed,
+def checkpoint_config(method: str, difficulty: str, seed: int, settings, pipe_speed: float,
+                      execute_steps: int = EXECUTE_STEPS) -> dict:
+    """What a checkpoint records about its run, and what loading it checks (the re-plan
+    interval is in the run's name)."""
+    return {"run": run_name(method, settings, execute_steps), "env": difficulty, "seed": seed,
             "pipe_speed": pipe_speed, "settings": to_json(settings)}
 
 
@@ -151,20 +154,23 @@ def load_data(path, dagger_round: int) -> tuple[np.ndarray, np.ndarray]:
     return states, actions
 
 
-def save_snapshot(checkpoint_dir, config: dict, snapshot: Snapshot) -> None:
+def save_snapshot(checkpoint_dir, config: dict, snapshot: Snapshot,
+                  policy_class: str = "BCPolicy") -> None:
     """Save a DAgger round: its data, then its policy (so a round whose checkpoint exists
     always has its data too). Round 1 of a fresh run first drops every round of an earlier
     run, so that none of them can be resumed into.
 
     Args:
         config: the run's `checkpoint_config`.
+        policy_class: the learner's class, a key of POLICIES (the flow DAggers':
+            "FlowMatchingPolicy").
     """
     where = (checkpoint_dir, config["run"], config["env"], config["seed"])
     if snapshot.round == 1:
         remove_rounds(*where)
     save_data(data_path(*where), snapshot.states, snapshot.actions, snapshot.round)
     save_checkpoint(checkpoint_path(*where, snapshot.round),
-                    {**config, "policy_class": "BCPolicy", "round": snapshot.round,
+                    {**config, "policy_class": policy_class, "round": snapshot.round,
                      "rows": snapshot.rows}, snapshot.policy, snapshot.optimizer)
 
 

@@ -25,7 +25,8 @@ from expert import GapTrackingExpert
 from provided.bands import band_of, in_words, within
 from provided.runs.checkpoints import CheckpointError, data_path, load_data
 from provided.runs.results import ResultsError, read_results
-from provided.settings import DAGGER_VARIANTS, defaults, from_json
+from provided.chunks import EXECUTE_STEPS
+from provided.settings import DAGGER_VARIANTS, FLOW_DAGGERS, defaults, from_json, method_of
 
 STUCK_BELOW = 500            # a final DAgger round under this: the data is still multimodal
 # A drop worth a word with any settings; the band's max_drop holds for the defaults.
@@ -42,11 +43,16 @@ def check_results(results_path, checkpoint_dir) -> list[str]:
     try:
         results = read_results(results_path)
         run, difficulty = results.meta["method"], results.meta["env"]
-        method = run.split("_beta")[0]  # a beta run is DAgger's
+        method = method_of(run)  # a beta or replan run is its method's
         settings = from_json(method, results.meta["settings"])
+        replan = int(results.meta.get("execute_steps", EXECUTE_STEPS))
     except (ResultsError, KeyError, ValueError) as err:
         return [f"health: cannot read the results ({err})"]
     lines = []
+    if replan != EXECUTE_STEPS:  # the bands were measured re-planning every EXECUTE_STEPS
+        lines.append(f"health: re-planning every {replan} steps, not {EXECUTE_STEPS}: no "
+                     f"expected figures apply (benchmarks/README.md, guide Q7)")
+        settings = None
     for seed in results.seeds():
         mine = results.column("seed") == seed
         means = list(results.column("mean")[mine])
@@ -63,7 +69,7 @@ def check_results(results_path, checkpoint_dir) -> list[str]:
 
 def is_default(method: str, difficulty: str, settings) -> bool:
     """Whether `settings` are the method's defaults on `difficulty`, for which the
-    expected figures were measured."""
+    expected figures were measured (None: a run the figures do not apply to at all)."""
     return settings == defaults(method, difficulty)
 
 
@@ -115,7 +121,7 @@ def dagger_health(method: str, difficulty: str, settings, means: list[float],
                          f"(play until terminated or truncated) and the windowing")
             break
     if rollout_labels is not None and ACTION_MEANING[difficulty] == "height" \
-            and DAGGER_VARIANTS[method].get("labeller") != "stochastic":
+            and DAGGER_VARIANTS[method].get("labeller", "deterministic") == "deterministic":
         lines += _label_health(*rollout_labels)
     lines.append("rounds " + " -> ".join(f"{m:.0f}" for m in means))
     for dagger_round, (before, after) in enumerate(zip(means, means[1:]), start=2):
@@ -123,6 +129,10 @@ def dagger_health(method: str, difficulty: str, settings, means: list[float],
             lines.append(f"round {dagger_round} fell from {before:.0f} to {after:.0f}: a round "
                          f"can dip, but the rounds should mostly climb")
     band = band_of(method, difficulty)
+    if band is None and method in FLOW_DAGGERS:
+        return lines + [f"no expected band for {method}: DAgger with a flow learner is a "
+                        f"measured question (guide Q11, benchmarks/README.md), not a figure "
+                        f"to reach"]
     if band is None:
         return lines  # expected figures exist for the homework's DAgger on hard only
     if not is_default(method, difficulty, settings):

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import torch
 
+from provided.chunks import EXECUTE_STEPS
 from provided.runs.checkpoints import CheckpointError
 from provided.runs.health import check_results
 from provided.runs.pool import ResultsRecorder, default_workers, train_seeds
@@ -30,6 +31,7 @@ class Request:
         threads: torch threads per run.
         render: write each job's GIF (training first where no checkpoint exists).
         ablations: draw the ablation figure at the end.
+        execute_steps: the re-plan interval of rollouts and evaluation (--execute-steps).
         progress: show progress bars.
         health: print the health checks after each run.
     """
@@ -47,6 +49,7 @@ class Request:
     ablations: bool
     progress: bool
     health: bool
+    execute_steps: int = EXECUTE_STEPS
 
 
 def execute(request: Request) -> int:
@@ -55,7 +58,7 @@ def execute(request: Request) -> int:
         for method, settings in request.runs:
             recorder = ResultsRecorder(request.results_dir, method, request.difficulty,
                                        request.seeds, settings, request.pipe_speed,
-                                       request.device, request.threads)
+                                       request.device, request.threads, request.execute_steps)
             try:
                 _train_run(request, method, settings, recorder)
             except KeyboardInterrupt:
@@ -84,7 +87,8 @@ def _train_run(request: Request, method: str, settings, recorder: ResultsRecorde
         train_seeds(method, request.difficulty, request.seeds, settings, request.device,
                     request.pipe_speed, recorder, workers, request.threads,
                     request.results_dir / "checkpoints", request.resume,
-                    progress=request.progress and workers == 1)
+                    progress=request.progress and workers == 1,
+                    execute_steps=request.execute_steps)
         print(f"wrote {recorder.path} ({recorder.elapsed():.1f} s)")
         if request.health:
             for line in check_results(recorder.path, request.results_dir / "checkpoints"):

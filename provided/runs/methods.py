@@ -21,7 +21,8 @@ from env.flappy import ACTION_MEANING
 from expert import collect_expert_data
 from flow import FlowMatchingPolicy, train_flow
 from provided.evaluation import evaluate_policy, result_row
-from provided.runs.ablations import ablation
+from provided.chunks import EXECUTE_STEPS
+from provided.runs.ablations import ablation, learner_class, replanning
 from provided.runs.checkpoints import (checkpoint_config, checkpoint_path, last_snapshot,
                                        save_checkpoint, save_snapshot)
 from provided.seeds import demo_seed, eval_seeds
@@ -30,7 +31,8 @@ from provided.settings import DAGGER_VARIANTS, METHODS
 
 def train_and_evaluate(method: str, difficulty: str, seed: int, settings, device: torch.device,
                        pipe_speed: float, on_row=None, progress: bool = False,
-                       checkpoint_dir=None, resume: bool = False) -> list[dict]:
+                       checkpoint_dir=None, resume: bool = False,
+                       execute_steps: int = EXECUTE_STEPS) -> list[dict]:
     """Train and evaluate one method on one seed; returns the evaluated rows (results.COLUMNS).
 
     Args:
@@ -45,13 +47,24 @@ def train_and_evaluate(method: str, difficulty: str, seed: int, settings, device
         progress: show tqdm bars.
         checkpoint_dir: if given, save the trained policies there (checkpoints.py).
         resume: DAgger methods only: continue from the last round saved in checkpoint_dir.
+        execute_steps: re-plan every this many steps, in DAgger's rollouts and in
+            evaluation (`ablations.replanning`); its results and checkpoints are filed
+            under the run's name with `_replan<k>` where it is not EXECUTE_STEPS.
 
     Raises:
         checkpoints.CheckpointError: a checkpoint to resume from is corrupt or was made
             with other settings.
     """
     on_row = on_row or (lambda row: None)
-    config = checkpoint_config(method, difficulty, seed, settings, pipe_speed)
+    config = checkpoint_config(method, difficulty, seed, settings, pipe_speed, execute_steps)
+    with replanning(execute_steps):
+        return _train(method, difficulty, seed, settings, device, pipe_speed, on_row, progress,
+                      checkpoint_dir, resume, config)
+
+
+def _train(method, difficulty, seed, settings, device, pipe_speed, on_row, progress,
+           checkpoint_dir, resume, config) -> list[dict]:
+    """`train_and_evaluate` inside its re-plan interval."""
     if method in DAGGER_VARIANTS:
         return _train_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row,
                              progress, checkpoint_dir, resume, config)
@@ -94,7 +107,7 @@ def _train_dagger(method, difficulty, seed, settings, device, pipe_speed, on_row
 
     def on_round(snapshot) -> None:
         if checkpoint_dir is not None:
-            save_snapshot(checkpoint_dir, config, snapshot)
+            save_snapshot(checkpoint_dir, config, snapshot, learner_class(method).__name__)
         on_row(snapshot.rows[-1])
 
     first_rollouts = resume_from.round + 1 if resume_from else 2

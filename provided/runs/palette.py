@@ -15,12 +15,16 @@ from provided.files import write_atomically  # noqa: E402
 
 LABELS = {"bc_reg": "BC regression", "bc_flow": "flow matching", "dagger": "DAgger",
           "bc_det": "BC, deterministic expert", "dagger_stochastic": "DAgger, random expert",
-          "dagger_noagg": "DAgger, no aggregation"}
+          "dagger_noagg": "DAgger, no aggregation", "dagger_flow": "flow DAgger, random expert",
+          "dagger_flow_det": "flow DAgger, deterministic expert",
+          "dagger_flow_near": "flow DAgger, nearer gap"}
 # One colour per method in every figure: Okabe and Ito's colour-blind-safe palette without
 # its vermilion (red marks crashes, nothing else), its black (the expert's) and its yellow
-# (faint on white), and indigo and olive from Paul Tol's to make up the number.
+# (faint on white), and indigo, olive, teal, purple and sand from Paul Tol's to make up the
+# number.
 COLOURS = {"bc_reg": "#E69F00", "bc_flow": "#56B4E9", "dagger": "#0072B2",
-           "bc_det": "#CC79A7", "dagger_stochastic": "#009E73", "dagger_noagg": "#332288"}
+           "bc_det": "#CC79A7", "dagger_stochastic": "#009E73", "dagger_noagg": "#332288",
+           "dagger_flow": "#44AA99", "dagger_flow_det": "#AA4499", "dagger_flow_near": "#DDCC77"}
 VARIANT_COLOUR = "#999933"  # a method's variant (DAgger with beta)
 CRASH = "#D62728"           # crash marks, and nothing else
 

@@ -22,6 +22,7 @@ import numpy
 import torch
 from tqdm.auto import tqdm
 
+from provided.chunks import EXECUTE_STEPS
 from provided.runs.methods import train_and_evaluate
 from provided.runs.results import results_path, summarise, with_episode_ci, write_results
 from provided.settings import run_name, to_json
@@ -41,8 +42,9 @@ class ResultsRecorder:
     """
 
     def __init__(self, results_dir, method: str, difficulty: str, seeds: list[int],
-                 settings, pipe_speed: float, device: torch.device, threads: int):
-        name = run_name(method, settings)
+                 settings, pipe_speed: float, device: torch.device, threads: int,
+                 execute_steps: int = EXECUTE_STEPS):
+        name = run_name(method, settings, execute_steps)
         self.path = results_path(results_dir, name, difficulty)
         self.rows = []
         self.start = time.perf_counter()
@@ -53,7 +55,7 @@ class ResultsRecorder:
         self.meta = {"method": name, "env": difficulty,
                      "seed": " ".join(str(s) for s in seeds),
                      "settings": to_json(settings), "pipe_speed": pipe_speed,
-                     "device": str(device), "threads": threads,
+                     "device": str(device), "threads": threads, "execute_steps": execute_steps,
                      **{key: "; ".join(r[key] for r in ranges) for key in ranges[0]},
                      "versions": f"python={platform.python_version()} torch={torch.__version__} "
                                  f"numpy={numpy.__version__} gymnasium={gymnasium.__version__}"}
@@ -88,7 +90,8 @@ def _train_seed(arguments: dict) -> tuple[int, list[dict]]:
 
 def train_seeds(method: str, difficulty: str, seeds: list[int], settings, device,
               pipe_speed: float, recorder: ResultsRecorder, workers: int, threads: int,
-              checkpoint_dir, resume: bool, progress: bool, report=print) -> None:
+              checkpoint_dir, resume: bool, progress: bool, report=print,
+              execute_steps: int = EXECUTE_STEPS) -> None:
     """Train and evaluate `method` on every seed and record every row.
 
     With one worker the seeds run here, one after the other, and the file is rewritten
@@ -99,7 +102,8 @@ def train_seeds(method: str, difficulty: str, seeds: list[int], settings, device
         KeyboardInterrupt: after terminating the workers; the file keeps what finished.
     """
     common = dict(method=method, difficulty=difficulty, settings=settings, device=device,
-                  pipe_speed=pipe_speed, checkpoint_dir=checkpoint_dir, resume=resume)
+                  pipe_speed=pipe_speed, checkpoint_dir=checkpoint_dir, resume=resume,
+                  execute_steps=execute_steps)
     if workers == 1:
         for seed in seeds:
             seed_everything(seed, threads)

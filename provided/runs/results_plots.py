@@ -21,13 +21,15 @@ import numpy as np  # noqa: E402
 
 from provided.runs.checkpoints import CheckpointError  # noqa: E402
 from env.flappy import DIFFICULTIES, MAX_EPISODE_STEPS  # noqa: E402
-from provided.settings import ABLATIONS, BASELINES, run_name, settings_for  # noqa: E402
+from provided.settings import (ABLATIONS, BASELINES, FLOW_ABLATIONS, run_name,  # noqa: E402
+                               settings_for)
 from provided.runs.palette import COLOURS, colour, label, save_figure  # noqa: E402
 from provided.runs.replays import plot_distribution_shift  # noqa: E402
 from provided.runs.results import ResultsError, read_results, results_path  # noqa: E402
 
-# Every run `--ablations` makes, by results name: its method.
-RUNS = {run_name(method, settings_for(method, extra)): method for method, extra in ABLATIONS}
+# Every run `--ablations --with-flow` makes, by results name: its method.
+RUNS = {run_name(method, settings_for(method, extra)): method
+        for method, extra in ABLATIONS + FLOW_ABLATIONS}
 Y_MAX = MAX_EPISODE_STEPS * 1.3  # head room above the expert line for the legend
 
 
