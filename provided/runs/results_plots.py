@@ -1,6 +1,7 @@
 """`python main.py --plot`: the figures of the results files: compare the methods, draw the
-DAgger learning curve and the ablations; and, from the checkpoints, the replays' figures
-(replays.py).
+DAgger learning curve and the ablations; from the checkpoints, the replays' figures
+(replays.py); and the study guide's questions as bench_questions recorded them
+(questions.py: replan_<env>.png, compounding_<env>.png).
 
 With several training seeds in a results file, error bars and bands are 95% confidence
 intervals over seeds; with one seed they are the standard deviation over episodes; both
@@ -24,6 +25,7 @@ from env.flappy import DIFFICULTIES, MAX_EPISODE_STEPS  # noqa: E402
 from provided.settings import (ABLATIONS, BASELINES, FLOW_ABLATIONS, run_name,  # noqa: E402
                                settings_for)
 from provided.runs.palette import COLOURS, colour, label, save_figure  # noqa: E402
+from provided.runs.questions import plot_compounding, plot_replan  # noqa: E402
 from provided.runs.replays import plot_distribution_shift  # noqa: E402
 from provided.runs.results import ResultsError, read_results, results_path  # noqa: E402
 
@@ -178,5 +180,10 @@ def make_plots(results_dir) -> int:
                 written += [str(p) for p in plot_distribution_shift(results_dir, difficulty)]
             except CheckpointError as err:
                 print(f"skipping the distribution-shift figure: {err}", file=sys.stderr)
+        written += [str(p) for p in [plot_replan(results_dir, difficulty)] if p]
+        try:
+            written += [str(p) for p in [plot_compounding(results_dir, difficulty)] if p]
+        except ValueError as err:
+            print(f"skipping the compounding figure: {err}", file=sys.stderr)
     print("wrote " + ", ".join(written))
     return 0
