@@ -121,3 +121,119 @@ def test_drift_labellers_command_speeds_even_when_built_without_arguments(relabe
                for e in experts)
     assert dagger.DeterministicExpert is DeterministicExpert, "the names are restored afterwards"
     assert DeterministicExpert().command == "height", "easy and hard keep height experts"
+
+
+@pytest.fixture
+def quick_flow(monkeypatch):
+    """Flow policies of 2 Euler steps instead of 20, in both bc_flow and the flow DAggers,
+    so that their rollouts and evaluations cost a tenth."""
+    import functools
+
+    from flow import FlowMatchingPolicy
+    from provided.runs import methods
+
+    quick = functools.partial(FlowMatchingPolicy, num_steps=2)
+    monkeypatch.setitem(ablations.FLOW_LEARNER, "BCPolicy", quick)
+    monkeypatch.setattr(methods, "FlowMatchingPolicy", quick)
+
+
+QUICK_FLOW = dataclasses.replace(TINY_SETTINGS, rounds=2, episodes_per_round=1, eval_episodes=1)
+
+
+def test_a_flow_dagger_trains_the_flow_policy_in_the_one_loop_and_saves_it_as_one(
+        tmp_path, relabel_calls, quick_flow):
+    from flow import FlowMatchingPolicy
+    from provided.runs.checkpoints import checkpoint_path, load_policy
+
+    rows = train_and_evaluate("dagger_flow_det", "hard", 0, QUICK_FLOW, "cpu", 0.005,
+                              checkpoint_dir=tmp_path)
+    assert [r["round"] for r in rows] == [1, 2] and len(relabel_calls) == 1
+    assert rows[1]["n_samples"] == rows[0]["n_samples"] + relabel_calls[0]["n"]
+    assert type(relabel_calls[0]["expert"]) is DeterministicExpert
+    policy = load_policy(checkpoint_path(tmp_path, "dagger_flow_det", "hard", 0, 2),
+                         {"run": "dagger_flow_det"}, "cpu")
+    assert type(policy) is FlowMatchingPolicy
+    assert dagger.BCPolicy.__module__ == "bc" and dagger.train_bc.__module__ == "bc", \
+        "the learner's names are restored afterwards"
+
+
+def test_round_1_of_a_flow_dagger_is_the_bc_flow_run_of_the_same_seed(quick_flow):
+    from provided.seeds import seed_everything
+    from provided.settings import FLOW
+
+    settings = dataclasses.replace(QUICK_FLOW, rounds=1)
+    same = dataclasses.replace(FLOW, demo_episodes=settings.demo_episodes, steps=settings.steps,
+                               lr=settings.lr, eval_episodes=settings.eval_episodes)
+    firsts = []
+    for method, these in (("bc_flow", same), ("dagger_flow_det", settings)):
+        seed_everything(0)
+        firsts.append(train_and_evaluate(method, "hard", 0, these, "cpu", 0.005)[0])
+    assert (firsts[0]["mean"], firsts[0]["std"]) == (firsts[1]["mean"], firsts[1]["std"])
+
+
+@pytest.mark.parametrize("method, labeller", [("dagger_flow", ablations.StochasticLabeller),
+                                              ("dagger_flow_det", DeterministicExpert),
+                                              ("dagger_flow_near", ablations.NearerGapLabeller)])
+def test_flow_daggers_learn_a_flow_and_relabel_with_their_labeller(relabel_calls, method,
+                                                                   labeller):
+    from flow import FlowMatchingPolicy
+
+    with ablations.ablation(method, "hard", TINY_SETTINGS):
+        assert dagger.BCPolicy is FlowMatchingPolicy
+        dagger.rollout_and_relabel(CountingPolicy(), "hard", 1, 0.005, 5, 20, "cpu")
+    assert type(relabel_calls[0]["expert"]) is labeller and relabel_calls[0]["n"] > 0
+    assert dagger.BCPolicy.__module__ == "bc"
+
+
+def test_the_nearer_gap_labeller_follows_the_birds_side_once_committed():
+    def label(bird_y, dist):
+        labeller = ablations.NearerGapLabeller(smoothing=0.0)
+        return labeller.act(np.array([bird_y, 0.72, 0.28, dist], np.float32))
+
+    assert label(0.55, 0.1) == pytest.approx(0.72) and label(0.45, 0.1) == pytest.approx(0.28)
+    assert label(0.3, 0.5) == pytest.approx(0.5), "not committed: the midpoint, as the experts"
+    single = ablations.NearerGapLabeller(smoothing=0.0).act(np.array([0.2, 0.6, 0.6, 0.1], np.float32))
+    assert single == pytest.approx(0.6)
+    speed = ablations.labeller_class("nearer", "drift", 0)()
+    assert speed.command == "speed"
+
+
+class CountingPolicy:
+    """A chunk policy that counts its queries and always answers 0.5."""
+
+    def __init__(self):
+        self.queries = 0
+
+    def eval(self):
+        return self
+
+    def get_action_chunk(self, state_tensor):
+        self.queries += 1
+        return np.full(20, 0.5, np.float32)
+
+
+@pytest.mark.parametrize("k", [1, 7, 20])
+def test_replanning_sets_the_interval_the_students_rollout_reads_and_restores_it(k):
+    policy = CountingPolicy()
+    with ablations.replanning(k):
+        states, _ = dagger.rollout_episode(FlappyBirdEnv("hard"), policy, seed=3)
+    assert policy.queries == -(-len(states) // k), "one query every k steps"
+    assert dagger.EXECUTE_STEPS == 10 and ablations.evaluation.EXECUTE_STEPS == 10
+    with pytest.raises(ValueError, match="between 1 and"):
+        ablations.replanning(21)
+
+
+def test_the_evaluator_replans_at_the_same_interval_as_the_students_rollout():
+    from provided.policy import ChunkPolicy
+    from provided.runs.questions import evaluate_replanning
+    import torch
+
+    class Ramp(ChunkPolicy):  # climbs along its chunk, so the interval changes the flight
+        def predict(self, states):
+            return torch.linspace(0.3, 0.7, 20).expand(len(states), 20)
+
+    lengths = {k: evaluate_replanning(Ramp(), "hard", range(2), 0.005, "cpu", k)["lengths"]
+               for k in (2, 10)}
+    with ablations.replanning(2):
+        student = [len(dagger.rollout_episode(FlappyBirdEnv("hard"), Ramp(), s)[0]) for s in range(2)]
+    assert list(lengths[2]) == student and list(lengths[2]) != list(lengths[10])
