@@ -119,3 +119,31 @@ def test_progress_bars_stay_out_of_logs_and_pipes(tmp_path):
     out = run_cli("--method", "bc_reg", "--results-dir", str(tmp_path), *quiet)
     assert out.returncode == 0, out.stderr
     assert "bc steps" not in out.stderr and "evaluating" not in out.stderr, out.stderr
+
+
+def test_execute_steps_files_the_run_under_its_interval_and_records_it(tmp_path):
+    assert main.main(["--method", "bc_reg", "--env", "hard", "--execute-steps", "5",
+                      "--results-dir", str(tmp_path), *TINY]) == 0
+    res = read_results(tmp_path / "bc_reg_replan5_hard.txt")
+    assert res.meta["execute_steps"] == "5" and res.meta["method"] == "bc_reg_replan5"
+    assert (tmp_path / "checkpoints" / "bc_reg_replan5_hard_seed0.pt").exists()
+    assert not (tmp_path / "bc_reg_hard.txt").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--method", "dagger", "--with-flow"], "--with-flow applies to --ablations"),
+    (["--method", "bc_reg", "--execute-steps", "21"], "between 1 and 20"),
+    (["--render", "bc_reg", "--execute-steps", "5"], "--render replays with the default")])
+def test_the_new_options_refuse_what_does_not_fit_in_one_line(args, message, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main.main(args)
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_ablations_run_the_flow_daggers_only_with_with_flow():
+    parser = main.build_parser()
+    plain = main.checked_runs(parser, parser.parse_args(["--ablations"]))
+    with_flow = main.checked_runs(parser, parser.parse_args(["--ablations", "--with-flow"]))
+    assert not {"dagger_flow", "dagger_flow_det", "dagger_flow_near"} & {m for m, _ in plain}
+    assert [m for m, _ in with_flow][len(plain):] == ["dagger_flow", "dagger_flow_det",
+                                                      "dagger_flow_near"]
