@@ -106,17 +106,16 @@ def label_table(results_dir: Path, difficulty: str, seeds) -> None:
     print(f"  {'run':18s} {'r':>2s} {'states':>7s} {'bird low':>8s} {'up|high':>8s} "
           f"{'up|low':>8s} {'unreachable':>11s}")
     for method in ("dagger", "dagger_stochastic", *FLOW_DAGGERS):
-        settings = settings_for(method, {}, difficulty)
         per_round = {}
         for seed in seeds:
             path = data_path(results_dir / "checkpoints", method, difficulty, seed)
             try:
-                states, actions = load_data(path, settings.rounds)
                 sizes = read_results(results_path(results_dir, method, difficulty))
-            except Exception:  # not run (yet): nothing to read
+                mine = sizes.column("seed") == seed
+                ends = [int(n) for n in sizes.column("n_samples")[mine]]
+                states, actions = load_data(path, len(ends))  # the last round saved
+            except Exception:  # not run (yet), or a round is being saved: nothing to read
                 continue
-            mine = sizes.column("seed") == seed
-            ends = [int(n) for n in sizes.column("n_samples")[mine]]
             for r, (start, end) in enumerate(zip(ends, ends[1:]), start=1):
                 per_round.setdefault(r, []).append((states[start:end], actions[start:end]))
         for r, parts in sorted(per_round.items()):

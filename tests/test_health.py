@@ -105,3 +105,18 @@ def test_several_seeds_are_checked_one_by_one(tmp_path):
     lines = health(tmp_path, "bc_reg", "easy", [1000, 320])
     assert lines[0].startswith("health, seed 0: ") and "likely bug" not in lines[0]
     assert lines[1].startswith("health, seed 1: likely bug: ")
+
+
+def test_a_flow_dagger_has_no_band_and_its_labels_are_not_checked_as_the_homeworks(tmp_path):
+    for method in ("dagger_flow", "dagger_flow_det", "dagger_flow_near"):
+        lines = health(tmp_path, method, "hard", [[992, 857, 746]])
+        assert any(f"no expected band for {method}" in line for line in lines), lines
+        assert not any("likely bug" in line for line in lines), lines
+
+
+def test_a_run_replanning_at_another_interval_gets_no_verdict_from_the_bands(tmp_path):
+    path = results_file(tmp_path, "bc_flow", "hard", [400])
+    text = path.read_text().replace("# method: bc_flow", "# method: bc_flow_replan1\n# execute_steps: 1")
+    path.write_text(text)
+    lines = check_results(path, tmp_path / "checkpoints")
+    assert "re-planning every 1 steps" in lines[0] and not any("likely bug" in l for l in lines)

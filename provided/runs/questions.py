@@ -256,7 +256,8 @@ def label_sides(states: np.ndarray, labels: np.ndarray) -> dict | None:
     committed = (states[:, 1] != states[:, 2]) & (states[:, 3] < COMMIT_DIST)
     if not committed.any():
         return None
-    y, up = states[committed, 0], labels[committed, -1] > MIDPOINT
+    # The chunk's first label: its later ones may already be the next pipe's.
+    y, up = states[committed, 0], labels[committed, 0] > MIDPOINT
     high, low = y > MIDPOINT, y <= MIDPOINT
     half_way = np.abs(y - MIDPOINT) > 0.5 * (DOUBLE_GAP_CENTRES[0] - MIDPOINT)
     wrong_side = (high & ~up) | (low & up)
