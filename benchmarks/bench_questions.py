@@ -127,10 +127,13 @@ def label_table(results_dir: Path, difficulty: str, seeds) -> None:
                       f"{sides['unreachable']:11.2f}")
 
 
-def replan_sweep(results_dir: Path, seeds, train: bool, episodes: int) -> None:
+def replan_sweep(results_dir: Path, seeds, train: bool, episodes: int, envs=ENVS,
+                 only=None) -> None:
     """Q7: each run's final policies evaluated again at every interval, into results files."""
     for difficulty, methods in REPLAN_RUNS.items():
         for method in methods:
+            if difficulty not in envs or (only and method not in only):
+                continue
             ensure(results_dir, method, difficulty, seeds, train)
             settings = settings_for(method, {}, difficulty)
             print(f"\n{method} {difficulty}: mean episode length per seed against the re-plan "
@@ -165,11 +168,13 @@ def replan_sweep(results_dir: Path, seeds, train: bool, episodes: int) -> None:
                       flush=True)
 
 
-def compounding_curves(results_dir: Path, seed: int, train: bool) -> None:
+def compounding_curves(results_dir: Path, seed: int, train: bool, envs=ENVS, only=None) -> None:
     """The compounding-error curves of the first seed's policies, recorded for --plot."""
-    for difficulty in ENVS:
+    for difficulty in envs:
         runs = {}
         for method in COMPOUNDING_RUNS:
+            if only and method not in only:
+                continue
             ensure(results_dir, method, difficulty, [seed], train)
             settings = settings_for(method, {}, difficulty)
             config = checkpoint_config(method, difficulty, seed, settings, DEFAULT_PIPE_SPEED)
@@ -215,6 +220,10 @@ def main(argv=None) -> None:
     parser.add_argument("--results-dir", type=Path, default=ROOT / "results")
     parser.add_argument("--replan-episodes", type=int, default=100,
                         help="held-out episodes per policy and interval in the Q7 sweep")
+    parser.add_argument("--envs", nargs="+", choices=ENVS, default=list(ENVS),
+                        help="replan and compounding: only these envs")
+    parser.add_argument("--methods", nargs="+", default=None,
+                        help="replan and compounding: only these methods' runs")
     parser.add_argument("--table", action="store_true",
                         help="train nothing: print what the results files hold")
     args = parser.parse_args(argv)
@@ -228,9 +237,11 @@ def main(argv=None) -> None:
     if "flow" in wanted:
         flow_table(args.results_dir, args.seeds, not args.table)
     if "replan" in wanted:
-        replan_sweep(args.results_dir, args.seeds, not args.table, args.replan_episodes)
+        replan_sweep(args.results_dir, args.seeds, not args.table, args.replan_episodes,
+                     args.envs, args.methods)
     if "compounding" in wanted:
-        compounding_curves(args.results_dir, args.seeds[0], not args.table)
+        compounding_curves(args.results_dir, args.seeds[0], not args.table, args.envs,
+                           args.methods)
     print(f"\n{time.perf_counter() - start:.0f} s, load average {os.getloadavg()[0]:.1f}")
 
 
