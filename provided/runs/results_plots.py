@@ -147,7 +147,8 @@ def plot_ablations_figure(found: dict, difficulty: str, path: Path) -> bool:
     for run in RUNS:
         res = found.get((run, difficulty))
         if res is not None and res.column("round").max() > 1:
-            rounds = _curve(curves, res, colour(run), label(run, RUNS[run]), band_label=False)
+            drawn = _curve(curves, res, colour(run), label(run, RUNS[run]), band_label=False)
+            rounds = drawn if len(drawn) > len(rounds) else rounds  # ticks for the longest
             bands = band_name(res)
     _finish_curve(curves, rounds, f"DAgger variants per round (bands: {bands})")
     curves.legend(loc="center right", fontsize="x-small")
