@@ -152,6 +152,9 @@ def replan_sweep(results_dir: Path, seeds, train: bool, episodes: int, envs=ENVS
                                            DEFAULT_PIPE_SPEED, CPU, 1, execute_steps=k)
                 recorder.meta["evaluated_only"] = (f"the policies trained re-planning every "
                                                    f"{EXECUTE_STEPS} steps, evaluated at {k}")
+                if k == EXECUTE_STEPS:  # on other episodes than the run's: a file of its own
+                    recorder.path = results_path(results_dir, f"{method}_replan{k}", difficulty)
+                    recorder.meta["method"] = f"{method}_replan{k}"
                 for seed in seeds:
                     seed_everything(seed)
                     path = final_checkpoint(results_dir / "checkpoints", method, difficulty,

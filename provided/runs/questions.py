@@ -68,7 +68,10 @@ def replan_curves(results_dir, difficulty: str) -> dict:
     for run in REPLAN_RUNS.get(difficulty, ()):
         points = []
         for k in REPLAN_INTERVALS:
-            path = results_path(results_dir, replan_name(run, k), difficulty)
+            # A sweep on other episodes than the run's files EXECUTE_STEPS as _replan10 too.
+            path = results_path(results_dir, f"{run}_replan{k}", difficulty)
+            if not path.exists():
+                path = results_path(results_dir, replan_name(run, k), difficulty)
             if not path.exists():
                 continue
             try:
