@@ -19,6 +19,7 @@ data the flow DAggers' checkpoints saved.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import subprocess
 import sys
@@ -148,7 +149,8 @@ def replan_sweep(results_dir: Path, seeds, train: bool, episodes: int, envs=ENVS
                           + "  (the run's own evaluation)", flush=True)
                     continue
                 start = time.perf_counter()
-                recorder = ResultsRecorder(results_dir, method, difficulty, seeds, settings,
+                played = dataclasses.replace(settings, eval_episodes=episodes)  # the meta's seeds
+                recorder = ResultsRecorder(results_dir, method, difficulty, seeds, played,
                                            DEFAULT_PIPE_SPEED, CPU, 1, execute_steps=k)
                 recorder.meta["evaluated_only"] = (f"the policies trained re-planning every "
                                                    f"{EXECUTE_STEPS} steps, evaluated at {k}")
