@@ -1,6 +1,8 @@
 """`python main.py --plot`: the figures of the results files: compare the methods, draw the
 DAgger learning curve and the ablations; the training loss and survival figures of their
-records (records_plots.py); and, from the checkpoints, the replays' figures (replays.py).
+records (records_plots.py); from the checkpoints, the replays' figures (replays.py); and
+the study guide's questions as bench_questions recorded them (questions.py:
+replan_<env>.png, compounding_<env>.png).
 
 With several training seeds in a results file, error bars and bands are 95% confidence
 intervals over seeds; with one seed they are the standard deviation over episodes; both
@@ -21,14 +23,17 @@ import numpy as np  # noqa: E402
 
 from provided.runs.checkpoints import CheckpointError  # noqa: E402
 from env.flappy import DIFFICULTIES, MAX_EPISODE_STEPS  # noqa: E402
-from provided.settings import ABLATIONS, BASELINES, from_json, run_name, settings_for  # noqa: E402
+from provided.settings import (ABLATIONS, BASELINES, FLOW_ABLATIONS, from_json,  # noqa: E402
+                               run_name, settings_for)
 from provided.runs.palette import COLOURS, EXPERT, colour, label, save_figure  # noqa: E402
+from provided.runs.questions import plot_compounding, plot_replan  # noqa: E402
 from provided.runs.records_plots import plot_survival, plot_training  # noqa: E402
 from provided.runs.replays import plot_distribution_shift  # noqa: E402
 from provided.runs.results import ResultsError, read_results, results_path  # noqa: E402
 
-# Every run `--ablations` makes, by results name: its method.
-RUNS = {run_name(method, settings_for(method, extra)): method for method, extra in ABLATIONS}
+# Every run `--ablations --with-flow` makes, by results name: its method.
+RUNS = {run_name(method, settings_for(method, extra)): method
+        for method, extra in ABLATIONS + FLOW_ABLATIONS}
 CLIPPED = f"clipped at {MAX_EPISODE_STEPS}, the longest an episode can last"
 
 
@@ -161,7 +166,8 @@ def plot_ablations_figure(found: dict, difficulty: str, path: Path) -> bool:
     for run in RUNS:
         res = found.get((run, difficulty))
         if res is not None and res.column("round").max() > 1:
-            rounds = _curve(curves, res, colour(run), label(run, RUNS[run]), band_label=False)
+            drawn = _curve(curves, res, colour(run), label(run, RUNS[run]), band_label=False)
+            rounds = drawn if len(drawn) > len(rounds) else rounds  # ticks for the longest
             bands = band_name(res)
     _finish_curve(curves, rounds, f"DAgger variants per round (bands: {bands})")
     curves.legend(loc="center right", fontsize="x-small")
@@ -198,5 +204,10 @@ def make_plots(results_dir) -> int:
                 written += [str(p) for p in plot_distribution_shift(results_dir, difficulty)]
             except CheckpointError as err:
                 print(f"skipping the distribution-shift figure: {err}", file=sys.stderr)
+        written += [str(p) for p in [plot_replan(results_dir, difficulty)] if p]
+        try:
+            written += [str(p) for p in [plot_compounding(results_dir, difficulty)] if p]
+        except ValueError as err:
+            print(f"skipping the compounding figure: {err}", file=sys.stderr)
     print("wrote " + ", ".join(written))
     return 0
