@@ -6,6 +6,7 @@ import sys
 
 import pytest
 
+from provided.chunks import EXECUTE_STEPS
 from provided.settings import (BC, DAGGER, DAGGER_DRIFT, DAGGER_FLOW, DAGGER_FLOW_DRIFT,
                                DAGGER_VARIANTS, EVAL_EPISODES, FLOW, FLOW_DAGGERS, METHODS,
                                SETTINGS_CLASSES, defaults, from_json, method_of, run_name,
@@ -40,11 +41,13 @@ def test_a_flow_daggers_round_1_is_bc_flows_training():
 
 def test_a_run_name_says_its_method_beta_and_replan_interval_and_reads_back():
     beta = settings_for("dagger", {"beta": 0.5, "beta_schedule": "linear"})
-    assert run_name("dagger_flow_det", DAGGER_FLOW, 5) == "dagger_flow_det_replan5"
-    assert run_name("dagger", beta, 1) == "dagger_beta0.5_linear_replan1"
-    assert run_name("bc_flow", FLOW, 10) == "bc_flow", "the default interval adds nothing"
-    for run, method in [("dagger_flow_det_replan5", "dagger_flow_det"), ("dagger_flow", "dagger_flow"),
-                        ("dagger_beta0.5_linear_replan1", "dagger"), ("bc_det", "bc_det")]:
+    other = EXECUTE_STEPS + 1  # any interval but the default, whatever the default is
+    assert run_name("dagger_flow_det", DAGGER_FLOW, other) == f"dagger_flow_det_replan{other}"
+    assert run_name("dagger", beta, other) == f"dagger_beta0.5_linear_replan{other}"
+    assert run_name("bc_flow", FLOW, EXECUTE_STEPS) == "bc_flow", "the default adds nothing"
+    for run, method in [(f"dagger_flow_det_replan{other}", "dagger_flow_det"),
+                        ("dagger_flow", "dagger_flow"),
+                        (f"dagger_beta0.5_linear_replan{other}", "dagger"), ("bc_det", "bc_det")]:
         assert method_of(run) == method
     with pytest.raises(ValueError, match="no method"):
         method_of("daggerflow")
