@@ -3,13 +3,15 @@ measured in the same run, so the figures compare across machines (which vary ~2x
 
     python -m benchmarks.bench_units                 # bc_reg, dagger, bc_flow (~4 minutes)
     python -m benchmarks.bench_units dagger          # one method
+    python -m benchmarks.bench_units dagger_flow     # DAgger with the flow learner (not run by default)
     python -m benchmarks.bench_units --threads       # 1 against 2 torch threads per method
 
 The unit is 2000 Adam steps of the BC MLP (4-256-256-20) at batch 256 on 2 torch threads,
 the core of a BC run. The unit is measured before and after the methods and the smaller of the
 two is used, so a neighbour's load during one of them does not inflate it. A method's time
 is `python main.py --method M --env hard` with default settings, imports and evaluation
-included. Targets: bc_reg <= 2.5 and dagger <= 3.0 units (issue #11), bc_flow <= 11 (issue #23).
+included. Targets: bc_reg <= 2.5 and dagger <= 3.0 units (issue #11), bc_flow <= 11 (issue #23),
+dagger_flow <= 15 (issue #25).
 The load average is printed too: two threads slow down badly when another process holds a
 core, and then the unit is inflated. Prints the figures; asserts nothing.
 """
@@ -25,8 +27,8 @@ import time
 import torch
 from provided import ROOT
 
-METHODS = ("bc_reg", "dagger", "bc_flow")
-TARGETS = {"bc_reg": 2.5, "dagger": 3.0, "bc_flow": 11.0}
+METHODS = ("bc_reg", "dagger", "bc_flow")  # the default; dagger_flow costs as much as all three
+TARGETS = {"bc_reg": 2.5, "dagger": 3.0, "bc_flow": 11.0, "dagger_flow": 15.0}
 
 
 def unit_seconds() -> float:
@@ -63,7 +65,7 @@ def cli_seconds(method: str, extra: list[str] = ()) -> float:
 
 def main(args: list[str]) -> None:
     compare_threads = "--threads" in args
-    methods = [m for m in args if m in METHODS] or list(METHODS)
+    methods = [m for m in args if m in TARGETS] or list(METHODS)
     isa = os.environ.get("MKL_ENABLE_INSTRUCTIONS", "native")
     before = unit_seconds()
     print(f"{os.cpu_count()} cores, MKL_ENABLE_INSTRUCTIONS={isa}, load average "
@@ -80,7 +82,7 @@ def main(args: list[str]) -> None:
     for method in methods:
         for label, wall in walls[method]:
             verdict = "ok" if wall / unit <= TARGETS[method] else "OVER"
-            print(f"  {method:8s} hard, {label}: {wall / unit:5.2f} units ({wall:.1f} s; "
+            print(f"  {method:11s} hard, {label}: {wall / unit:5.2f} units ({wall:.1f} s; "
                   f"target <= {TARGETS[method]:g}: {verdict})")
 
 

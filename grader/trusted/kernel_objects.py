@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 from grader.trusted.places import c_library
+from grader.trusted.users import as_user
 
 IPC_RMID = 0
 IPC_TABLES = {"shm": "shmctl", "sem": "semctl", "msg": "msgctl"}  # /proc/sysvipc/<name>
@@ -123,26 +124,19 @@ def remove_keys(uid: int, gid: int) -> list[str]:
     if not sys.platform.startswith("linux") or platform.machine() not in KEY_SYSCALLS \
             or not os.path.exists("/proc/key-users"):
         return []
-    pid = os.fork()
-    if pid == 0:  # only system calls here, then out
-        try:
-            os.setgroups([])
-            os.setgid(gid)
-            os.setuid(uid)
-            libc = c_library()
-            # Found without being made: a keyring that does not exist stays so.
-            rings = [_keyctl(libc, KEYCTL_GET_KEYRING_ID, spec, 0)
-                     for spec in (KEY_SPEC_USER_KEYRING, KEY_SPEC_USER_SESSION_KEYRING)]
-            with open("/proc/keys") as keys:
-                if f"_persistent.{uid}:" in keys.read():
-                    rings.append(_keyctl(libc, KEYCTL_GET_PERSISTENT, uid,
-                                         KEY_SPEC_PROCESS_KEYRING))
-            for ring in (r for r in rings if r > 0):
-                _keyctl(libc, KEYCTL_CLEAR, ring)
-                _keyctl(libc, KEYCTL_INVALIDATE, ring)
-        finally:
-            os._exit(0)
-    os.waitpid(pid, 0)
+    def empty_keyrings() -> None:
+        libc = c_library()
+        # Found without being made: a keyring that does not exist stays so.
+        rings = [_keyctl(libc, KEYCTL_GET_KEYRING_ID, spec, 0)
+                 for spec in (KEY_SPEC_USER_KEYRING, KEY_SPEC_USER_SESSION_KEYRING)]
+        with open("/proc/keys") as keys:
+            if f"_persistent.{uid}:" in keys.read():
+                rings.append(_keyctl(libc, KEYCTL_GET_PERSISTENT, uid, KEY_SPEC_PROCESS_KEYRING))
+        for ring in (r for r in rings if r > 0):
+            _keyctl(libc, KEYCTL_CLEAR, ring)
+            _keyctl(libc, KEYCTL_INVALIDATE, ring)
+
+    as_user(uid, gid, empty_keyrings)  # what it could not remove, keys_of counts below
     for _ in range(100):  # the kernel collects invalidated keys a moment later
         left = keys_of(uid)
         if not left:

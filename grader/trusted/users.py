@@ -1,4 +1,5 @@
-"""The student user's processes (Linux, as root): found in /proc, and killed all at once.
+"""The student user's processes (Linux, as root): found in /proc, and killed all at once;
+and what the user may do, tried by a child that becomes the user (`as_user`).
 """
 
 from __future__ import annotations
@@ -36,6 +37,28 @@ def processes_of(uid: int) -> list[int]:
     return pids
 
 
+def as_user(uid: int, gid: int, action) -> bool:
+    """Run `action()` in a forked child that has become user `uid` (group `gid`, no
+    others), and wait for it; whether it returned without raising. POSIX, as root.
+
+    The child makes only system calls and leaves by os._exit, so nothing of the grader's
+    (buffers, atexit handlers, pytest) runs twice. `action` must not need the parent's
+    threads or locks: after fork only the calling thread exists.
+    """
+    pid = os.fork()
+    if pid == 0:
+        try:
+            os.setgroups([])
+            os.setgid(gid)
+            os.setuid(uid)
+            action()
+            os._exit(0)
+        except BaseException:
+            os._exit(1)
+    _, status = os.waitpid(pid, 0)
+    return os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
+
+
 def kill_user(uid: int, gid: int) -> None:
     """SIGKILL every process of user `uid`, detached ones and fork bombs included.
 
@@ -46,31 +69,11 @@ def kill_user(uid: int, gid: int) -> None:
     for attempt in range(50):
         if attempt and not processes_of(uid):
             return
-        pid = os.fork()
-        if pid == 0:  # only system calls here, then out
-            try:
-                os.setgroups([])
-                os.setgid(gid)
-                os.setuid(uid)
-                os.kill(-1, signal.SIGKILL)
-            finally:
-                os._exit(0)
-        os.waitpid(pid, 0)
+        as_user(uid, gid, lambda: os.kill(-1, signal.SIGKILL))
         time.sleep(0.01)
 
 
 def readable_by(uid: int, gid: int, path) -> bool:
     """Whether user `uid` (group `gid`, no others) can read the file `path`: a child that
     becomes the user tries. POSIX, as root."""
-    pid = os.fork()
-    if pid == 0:  # only system calls here, then out
-        try:
-            os.setgroups([])
-            os.setgid(gid)
-            os.setuid(uid)
-            os.close(os.open(path, os.O_RDONLY))
-            os._exit(0)
-        except BaseException:
-            os._exit(1)
-    _, status = os.waitpid(pid, 0)
-    return os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
+    return as_user(uid, gid, lambda: os.close(os.open(path, os.O_RDONLY)))
