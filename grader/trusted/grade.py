@@ -47,7 +47,7 @@ from grader.trusted.grades import (GradedTest, Unwritable, grade_tests, list_tes
 from grader.trusted.quoting import quoted
 from grader.trusted.sandbox import POSIX, pwd
 from grader.trusted.submission import find_submitted, student_tree
-from grader.trusted.users import kill_user, readable_by
+from grader.trusted.users import as_user, kill_user, readable_by
 
 # The checking side's memory (RLIMIT_DATA) for one problem's pytest process: it imports
 # torch too, and decodes only bounded answers (protocol.ANSWER_*).
@@ -243,10 +243,18 @@ def checked_problems(parser: argparse.ArgumentParser, args) -> list[Problem]:
         if not sys.platform.startswith("linux"):  # its processes and files are found in /proc
             parser.error("--student-user: the clean-up after another user works on Linux only")
         try:
-            pwd.getpwnam(args.student_user)
+            user = pwd.getpwnam(args.student_user)
         except KeyError:
             parser.error(f"--student-user {args.student_user}: no such user; create it with "
                          f"useradd (setup.sh does)")
+        # Else every test would fail with a "process exited" that hides why: a Python in
+        # root's home, say, which the user may not enter.
+        python = os.environ.get("FLAPPY_STUDENT_PYTHON", sys.executable)
+        if not as_user(user.pw_uid, user.pw_gid,
+                       lambda: os.execv(python, [python, "-S", "-E", "-c", ""])):
+            parser.error(f"--student-user {args.student_user}: that user cannot run {python}; "
+                         f"name one it can with FLAPPY_STUDENT_PYTHON (a venv outside root's "
+                         f"home, built with the system's python3)")
     return problems
 
 

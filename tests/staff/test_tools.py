@@ -421,6 +421,25 @@ def test_grade_rejects_an_unknown_problem_in_one_line():
     assert "Traceback" not in out.stderr
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux") or os.geteuid() != 0,
+                    reason="--student-user is root's, on Linux")
+def test_grade_names_a_student_python_the_student_user_cannot_run(tmp_path, gradescope,
+                                                                 student_python):
+    # (gradescope: its setup.sh makes the user.) A Python behind a folder of root's alone,
+    # as one in root's home is: before this check, every test failed with "the student
+    # process exited before it answered".
+    tmp_path.chmod(0o700)
+    (tmp_path / "python").symlink_to(student_python)
+    out = subprocess.run([sys.executable, "-m", "grader", "dagger", "--student-user", "student"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=60,
+                         env={**os.environ, "FLAPPY_STUDENT_PYTHON": str(tmp_path / "python")})
+    assert out.returncode == 2 and out.stdout == "", out.stdout
+    assert out.stderr.splitlines()[-1].endswith(
+        f"--student-user student: that user cannot run {tmp_path / 'python'}; name one it can "
+        f"with FLAPPY_STUDENT_PYTHON (a venv outside root's home, built with the system's "
+        f"python3)"), out.stderr
+
+
 # ---- the Gradescope bundle -----------------------------------------------------------
 
 def run_autograder(gradescope, student_python, files):
