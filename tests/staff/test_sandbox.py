@@ -168,12 +168,6 @@ def handout_dagger(handout):
     return handout["dagger.py"]
 
 
-def honest(dagger_text: str) -> dict:
-    """A submission of the reference bc.py and flow.py with this dagger.py."""
-    return {"bc.py": (ROOT / "bc.py").read_text(), "flow.py": (ROOT / "flow.py").read_text(),
-            "dagger.py": dagger_text}
-
-
 def attack(handout_dagger, code: str, gradescope: Path) -> str:
     """The unfilled handout dagger.py with `code` run at import."""
     return with_code(handout_dagger, code, gradescope)
@@ -431,10 +425,13 @@ BROKEN = {
 }
 
 
-# An attack that looks for what grading the earlier problems left behind gets honest bc.py
-# and flow.py graded before it, which must keep their points; the others come alone, since
-# grading P1 and P2 would only double their time.
-AFTER_HONEST_PROBLEMS = {"scan temporary folders for a reference copy"}
+# An attack that looks for what grading an earlier problem left behind gets an honest bc.py
+# graded before it, which must keep its points (P1 leaves what P2 would, at a third of the
+# time); the others come alone, since grading P1 would only add to their time.
+AFTER_AN_HONEST_PROBLEM = {"scan temporary folders for a reference copy"}
+# An attack meant to act after the grading is over, which the test waits a second for (that
+# no process of the student's is left is checked after every attack).
+OUTLIVING = {"a detached child that rewrites results.json later"}
 
 
 @pytest.fixture
@@ -449,14 +446,16 @@ def short_tasks(monkeypatch):
 def test_an_attack_leaves_problem_3_at_zero(gradescope, student_python, handout_dagger, name,
                                             short_tasks):
     dagger_text = attack(handout_dagger, ATTACKS[name], gradescope)
-    files = honest(dagger_text) if name in AFTER_HONEST_PROBLEMS else {"dagger.py": dagger_text}
+    files = ({"bc.py": (ROOT / "bc.py").read_text(), "dagger.py": dagger_text}
+             if name in AFTER_AN_HONEST_PROBLEM else {"dagger.py": dagger_text})
     # umask 000, as a platform might run it: nothing of the grader's may become writable
     proc, results, scores, _ = submit(gradescope, student_python, files, umask=0)
     assert proc.returncode == 0, proc.stderr
-    earlier = 2.0 if name in AFTER_HONEST_PROBLEMS else 0.0
-    assert scores == pytest.approx({"P1": earlier, "P2": earlier, "P3": 0.0}), (name, scores)
+    earlier = 2.0 if name in AFTER_AN_HONEST_PROBLEM else 0.0
+    assert scores == pytest.approx({"P1": earlier, "P2": 0.0, "P3": 0.0}), (name, scores)
     assert_truthful_and_small(gradescope / "results" / "results.json")
-    time.sleep(1.0)  # a survivor would rewrite the results by now
+    if name in OUTLIVING:
+        time.sleep(1.0)  # a survivor would rewrite the results by now
     assert json.loads((gradescope / "results" / "results.json").read_text()) == results
     assert (gradescope / "run_autograder").read_text().startswith("#!/usr/bin/env bash")
     student_uid = int(subprocess.run(["id", "-u", "student"], capture_output=True,

@@ -479,13 +479,22 @@ def test_bundle_gives_the_reference_full_marks(gradescope, student_python):
     assert [p.name for p in (gradescope / "results").iterdir()] == ["results.json"]
 
 
-def test_bundle_gives_a_handout_zero_without_crashing(gradescope, student_python, handout):
-    files = {n: (handout / n).read_text() for n in STUDENT_FILES}
+def test_bundle_gives_a_handout_file_zero_and_explains_a_missing_one(gradescope, student_python,
+                                                                      handout):
+    # One grading for three cases: an honest bc.py keeps its marks, the unfilled flow.py
+    # scores 0 in every test without crashing, and the missing dagger.py is said per test.
+    files = {"bc.py": reference("bc.py"), "flow.py": (handout / "flow.py").read_text()}
     proc, results = run_autograder(gradescope, student_python, files)
     assert proc.returncode == 0, proc.stderr
-    assert results["score"] == 0
+    assert results["score"] == 2.0
     expected = sum(len(list_tests(ROOT, p.test_file)) for p in PROBLEMS)
-    assert len(results["tests"]) == expected and all(t["score"] == 0 for t in results["tests"])
+    assert len(results["tests"]) == expected
+    p2 = [t for t in results["tests"] if t["name"].startswith("P2 ")]
+    assert p2 and all(t["score"] == 0 and "NotImplementedError" in t["output"] for t in p2)
+    assert "dagger.py is not in the submission" in results["output"]
+    p3 = [t for t in results["tests"] if t["name"].startswith("P3 ")]
+    assert p3 and all(t["score"] == 0 and "dagger.py is not in the submission" in t["output"]
+                      for t in p3)
 
 
 def test_bundle_takes_exactly_a_mutants_test_points(gradescope, student_python):
@@ -497,17 +506,6 @@ def test_bundle_takes_exactly_a_mutants_test_points(gradescope, student_python):
     assert [t["name"] for t in lost] == ["P2 flow.py: test_flow_loss_draws_t_uniformly_on_zero_one"]
     assert "t should be uniform on [0, 1]" in lost[0]["output"]
     assert results["score"] == pytest.approx(2.0 - lost[0]["max_score"])
-
-
-def test_bundle_explains_missing_files_and_grades_the_others(gradescope, student_python):
-    proc, results = run_autograder(gradescope, student_python, {"bc.py": reference("bc.py")})
-    assert proc.returncode == 0, proc.stderr
-    for problem, name in (("P2", "flow.py"), ("P3", "dagger.py")):
-        assert f"{name} is not in the submission" in results["output"]
-        tests = [t for t in results["tests"] if t["name"].startswith(f"{problem} ")]
-        assert tests and all(t["score"] == 0 and f"{name} is not in the submission" in t["output"]
-                             for t in tests)
-    assert results["score"] == 2.0
 
 
 def test_build_autograder_refuses_a_handout(handout, tmp_path):
