@@ -49,7 +49,7 @@ AUTOGRADER = {p.student_file: p.test_file for p in PROBLEMS}
 # tools/: tools/mutation_check.py spells out the reference lines it mutates.
 PROJECT_FILES = ("*.py", "pyproject.toml", "README.md", ".gitignore", "env/*.py", "provided/*.py",
                  "provided/*/*.py", "grader/*.py", "grader/*/*.py", "tests/*.py", "tests/*/*.py",
-                 "benchmarks/*.py")
+                 "benchmarks/*.py", "provided/figures/*.png")  # the figures README.md shows
 # The folder of the staff's own tests (the grader's attacks as root, the staff commands',
 # the house's layers), which test what neither the handout nor the bundle carries: they stay
 # out of both. Every other test ships: the autograder files at the top of tests/, the tests

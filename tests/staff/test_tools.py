@@ -7,6 +7,7 @@ out like Gradescope's and run its run_autograder there.
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -145,6 +146,8 @@ def test_handout_has_the_project_files_without_tools_results_or_staff_only_files
             *STUDENT_FILES, *AUTOGRADER_FILES} <= set(files)
     assert not any(f.startswith(STAFF_TESTS + "/") for f in files)
     assert {"tests/env/test_env.py", "tests/provided/test_chunks.py", "tests/conftest.py"} <= set(files)
+    shown = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", (handout / "README.md").read_text())
+    assert shown and set(shown) <= set(files), "the README shows a figure the handout lacks"
 
 
 def test_no_solution_line_appears_in_the_handout(handout):
@@ -153,7 +156,7 @@ def test_no_solution_line_appears_in_the_handout(handout):
     # collect_expert_data, for one, shares loop lines with rollout_episode.
     public = []
     for rel in project_files(ROOT):
-        if not rel.startswith("tools/"):
+        if not rel.endswith(".png"):  # the README's figures hold no code
             text = reference(rel)
             inside = region_lines(text, rel) if rel in STUDENT_FILES else set()
             public += [line.strip() for line in text.split("\n") if line.strip() not in inside]
@@ -162,7 +165,7 @@ def test_no_solution_line_appears_in_the_handout(handout):
     quoted = {line for line in secret if len(line) >= 12 and line not in "\n".join(public)}
     assert len(secret) >= 20 and len(quoted) >= 20, "too few solution lines: did the regions move?"
     for path in handout.rglob("*"):
-        if path.is_file():
+        if path.is_file() and path.suffix != ".png":
             text = path.read_text()
             lines = {line.strip() for line in text.split("\n")}
             leaked = sorted(secret & lines) + sorted(line for line in quoted if line in text)
