@@ -89,7 +89,7 @@ def measure(way: str, unit: float, rounds: int = 2) -> None:
         report.touch()
         os.chown(report, student.pw_uid, student.pw_gid)
         folder.chmod(0o755)
-        best, said = {}, {}
+        best = {}
         for _ in range(rounds):
             for count in (0, *COUNTS):
                 (submission / "bc.py").write_text((ROOT / "bc.py").read_text() + (MAKER.format(
