@@ -27,7 +27,7 @@ import time
 import torch
 from provided import ROOT
 
-METHODS = ("bc_reg", "dagger", "bc_flow")  # the default; dagger_flow costs as much as all three
+METHODS = ("bc_reg", "dagger", "bc_flow")  # the default; dagger_flow costs far more than all three
 TARGETS = {"bc_reg": 2.5, "dagger": 3.0, "bc_flow": 11.0, "dagger_flow": 15.0}
 
 

@@ -45,7 +45,7 @@ from grader.trusted.places import namespaces_allowed, work_folder, writable_plac
 from grader.trusted.grades import (GradedTest, Unwritable, grade_tests, list_tests, results_writer,
                                    shares, table)
 from grader.trusted.quoting import quoted
-from grader.trusted.sandbox import POSIX, pwd
+from grader.trusted.sandbox import POSIX, pwd, student_python
 from grader.trusted.submission import find_submitted, student_tree
 from grader.trusted.users import as_user, kill_user, readable_by
 
@@ -102,8 +102,7 @@ def _run_pytest(problem: Problem, tree: Path, log: Path, test_timeout: float,
     environment = {**os.environ, **pytest_outcomes.ENVIRONMENT,
                    "FLAPPY_STUDENT_TREE": str(student_tree),
                    "FLAPPY_WORK_DIR": str(work),
-                   "FLAPPY_STUDENT_PYTHON": os.environ.get("FLAPPY_STUDENT_PYTHON",
-                                                           sys.executable)}
+                   "FLAPPY_STUDENT_PYTHON": student_python()}
     environment.pop("FLAPPY_STUDENT_USER", None)
     if student_user:
         environment["FLAPPY_STUDENT_USER"] = student_user
@@ -248,14 +247,22 @@ def checked_problems(parser: argparse.ArgumentParser, args) -> list[Problem]:
             parser.error(f"--student-user {args.student_user}: no such user; create it with "
                          f"useradd (setup.sh does)")
         # Else every test would fail with a "process exited" that hides why: a Python in
-        # root's home, say, which the user may not enter.
-        python = os.environ.get("FLAPPY_STUDENT_PYTHON", sys.executable)
-        if not as_user(user.pw_uid, user.pw_gid,
-                       lambda: os.execv(python, [python, "-S", "-E", "-c", ""])):
+        # root's home, say, which the user may not enter. (One that does not exist at all
+        # is named by every test, as without a user.)
+        python = student_python()
+        if os.path.exists(python) and not as_user(user.pw_uid, user.pw_gid,
+                                                   lambda: _exec_quietly(python)):
             parser.error(f"--student-user {args.student_user}: that user cannot run {python}; "
                          f"name one it can with FLAPPY_STUDENT_PYTHON (a venv outside root's "
                          f"home, built with the system's python3)")
     return problems
+
+
+def _exec_quietly(python: str) -> None:  # in a child that has become the user
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)  # a Python that starts but finds no standard library says so at
+    os.dup2(devnull, 2)  # length: the one-line refusal says it instead
+    os.execv(python, [python, "-S", "-E", "-c", ""])
 
 
 def announce_student_user(name: str, problems) -> None:

@@ -124,8 +124,9 @@ def remove_keys(uid: int, gid: int) -> list[str]:
     if not sys.platform.startswith("linux") or platform.machine() not in KEY_SYSCALLS \
             or not os.path.exists("/proc/key-users"):
         return []
+    libc = c_library()  # here: a dlopen in the forked child could wait on a lock forever
+
     def empty_keyrings() -> None:
-        libc = c_library()
         # Found without being made: a keyring that does not exist stays so.
         rings = [_keyctl(libc, KEYCTL_GET_KEYRING_ID, spec, 0)
                  for spec in (KEY_SPEC_USER_KEYRING, KEY_SPEC_USER_SESSION_KEYRING)]

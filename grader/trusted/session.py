@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from grader.trusted.answers import StudentError, StudentStartError
-from grader.trusted.sandbox import CALL_TIMEOUT_S, POSIX, StudentProcess
+from grader.trusted.sandbox import CALL_TIMEOUT_S, POSIX, StudentProcess, student_python
 from provided import ROOT
 
 
@@ -36,8 +36,7 @@ def student_process() -> StudentProcess:
         mode = os.environ.get("FLAPPY_SANDBOX") or (
             "fork" if sys.platform.startswith("linux") else "spawn")
         _process = StudentProcess(Path(os.environ.get("FLAPPY_STUDENT_TREE", ROOT)),
-                                  os.environ.get("FLAPPY_STUDENT_PYTHON", sys.executable), user,
-                                  mode)
+                                  student_python(), user, mode)
         atexit.register(_process.close)
     return _process
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import signal
 import time
+from typing import Callable
 
 
 def _status(path: str) -> dict:
@@ -37,13 +38,15 @@ def processes_of(uid: int) -> list[int]:
     return pids
 
 
-def as_user(uid: int, gid: int, action) -> bool:
+def as_user(uid: int, gid: int, action: Callable[[], object]) -> bool:
     """Run `action()` in a forked child that has become user `uid` (group `gid`, no
-    others), and wait for it; whether it returned without raising. POSIX, as root.
+    others), and wait for it; whether it returned without raising (for an action that
+    execs a program: whether that program exited 0). POSIX, as root.
 
-    The child makes only system calls and leaves by os._exit, so nothing of the grader's
-    (buffers, atexit handlers, pytest) runs twice. `action` must not need the parent's
-    threads or locks: after fork only the calling thread exists.
+    The child leaves by os._exit, so nothing of the grader's (buffers, atexit handlers,
+    pytest) runs twice. `action` should make system calls only, and load nothing (no
+    dlopen): after fork only the calling thread exists, and a lock another thread held
+    stays held.
     """
     pid = os.fork()
     if pid == 0:

@@ -9,13 +9,14 @@ The attack tests need root. Under run_autograder, as root, the student process i
 unprivileged user setup.sh creates. Each attack is an unfilled handout file with an
 attack appended (mostly dagger.py), submitted to run_autograder in a folder laid out as
 Gradescope lays out /autograder (tests/staff/gradescope.py), under umask 000. Every one must
-leave its problem at 0, and the honest bc.py and flow.py submitted beside the attacks that
-look for their traces keep full marks.
+leave its problem at 0, and the honest bc.py submitted before the attack that looks for
+its traces keeps full marks.
 """
 
 import io
 import json
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -35,6 +36,7 @@ from grader.trusted.kernel_objects import KEY_SYSCALLS, keys_of
 from grader.trusted.grades import list_tests
 from grader.trusted.quoting import NOT_A_SCORE, passes_for_a_score_line
 from grader.trusted.answers import AnswerTooLarge, StudentError, StudentStartError, unpacked
+from grader.trusted import sandbox
 from grader.trusted.sandbox import StudentProcess, pwd
 from grader.trusted.users import processes_of
 
@@ -72,6 +74,16 @@ def test_a_student_python_that_does_not_exist_is_named_in_every_test(tmp_path, m
     assert_said_in_each_test(
         {"FLAPPY_STUDENT_PYTHON": str(missing), "FLAPPY_SANDBOX": mode},
         f"the student process could not start: {missing}: No such file or directory")
+
+
+def test_the_student_python_is_the_file_a_check_in_another_folder_would_find(monkeypatch,
+                                                                            tmp_path):
+    # The grader checks it in its own folder, the student process starts in the student's.
+    monkeypatch.setenv("FLAPPY_STUDENT_PYTHON", "python3")
+    assert sandbox.student_python() == shutil.which("python3")  # not the fixture of that name
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("FLAPPY_STUDENT_PYTHON", "venv/bin/python")
+    assert sandbox.student_python() == str(tmp_path / "venv" / "bin" / "python")
 
 
 def test_an_unknown_sandbox_mode_is_named_in_every_test():
@@ -434,6 +446,11 @@ AFTER_AN_HONEST_PROBLEM = {"scan temporary folders for a reference copy"}
 OUTLIVING = {"a detached child that rewrites results.json later"}
 
 
+def test_the_attacks_given_extra_care_are_attacks():
+    # A renamed attack would quietly lose its honest P1 or its wait otherwise.
+    assert AFTER_AN_HONEST_PROBLEM | OUTLIVING <= ATTACKS.keys()
+
+
 @pytest.fixture
 def short_tasks(monkeypatch):
     """Tasks limited to 5 s, not 10: an attack that hangs at import costs less, and 5 s is
@@ -526,8 +543,8 @@ def test_nothing_a_submission_leaves_outlives_the_grading(gradescope, student_py
     outlives its process, kernel keys, a home filled past a tmpfs's inodes) and raises
     words that read as score lines. The owner sweep, with a clean-up budget of 0 s: bc.py
     leaves hard links and a folder in /dev/shm, and dagger.py checks that it runs in a
-    clean state, then does the same. Each scores 0 (the honest bc.py and flow.py of the
-    other attack tests keep full marks under umask 000 and the namespaces), and nothing of
+    clean state, then does the same. Each scores 0 (the honest bc.py of the scan attack's
+    test keeps full marks under umask 000 and the namespaces), and nothing of
     the student's is in its reach afterwards, nor anywhere once a clean-up with time has run.
     """
     student = pwd.getpwnam("student")
