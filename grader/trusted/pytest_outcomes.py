@@ -25,6 +25,8 @@ import stat
 import sys
 from pathlib import Path
 
+import pytest
+
 from grader.trusted.quoting import cut
 
 _log = None  # the open LOG of this pytest process, if --outcomes-log was given
@@ -123,11 +125,30 @@ def pytest_configure(config):
         _log = open(_open(path, os.O_CREAT), "a", buffering=1, encoding="utf-8")
 
 
+def pytest_sessionfinish(session, exitstatus):
+    session.config._outcomes_status = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
 def pytest_unconfigure(config):
+    """Close the log; in a graded run (--outcomes-log), then end the process at once.
+
+    Everything the grade needs is in the log by now (this hook runs after every other
+    plugin's), and the student process is stopped here as atexit would stop it. What is
+    left is the interpreter's own teardown with torch loaded: it took 0.95 s of a 4.0 s
+    P1 grading here, for nothing. The exit status is pytest's own.
+    """
     global _log
-    if _log is not None:
-        _log.close()
-        _log = None
+    if _log is None:
+        return
+    _log.close()
+    _log = None
+    from grader.trusted import session
+
+    session.close()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(getattr(config, "_outcomes_status", 0))
 
 
 def _message(report) -> str:

@@ -37,8 +37,16 @@ def student_process() -> StudentProcess:
             "fork" if sys.platform.startswith("linux") else "spawn")
         _process = StudentProcess(Path(os.environ.get("FLAPPY_STUDENT_TREE", ROOT)),
                                   student_python(), user, mode)
-        atexit.register(_process.close)
+        atexit.register(close)
     return _process
+
+
+def close() -> None:
+    """Stop this session's student process, if it started (again: a no-op)."""
+    global _process
+    if _process is not None:
+        _process.close()
+        _process = None
 
 
 def prepare(module: str, timeout: float = CALL_TIMEOUT_S) -> None:

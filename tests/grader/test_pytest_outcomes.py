@@ -85,3 +85,28 @@ def test_the_plugin_writes_through_no_link_it_did_not_make(tmp_path):
               env={**os.environ, **pytest_outcomes.ENVIRONMENT,
                    "PYTHONPATH": os.pathsep.join(sys.path)})
     assert out.returncode != 0 and target.read_text() == "", out.stdout
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the fork server is Linux's")
+@pytest.mark.parametrize("body, status", [("pass", 0), ("assert False, 'no'", 1)])
+def test_a_graded_run_ends_with_pytest_s_status_and_its_student_process_stopped(tmp_path, body,
+                                                                                status):
+    # The plugin ends a graded run at once (os._exit): the log, the status and the stop of
+    # the student process must not depend on the teardown it skips.
+    pids = tmp_path / "server_pid"
+    (tmp_path / "test_x.py").write_text(
+        "from grader.trusted import session\n\n\ndef test_x():\n"
+        f"    open({str(pids)!r}, 'w').write(str(session.student_process().server.pid))\n"
+        f"    {body}\n")
+    log = create(tmp_path / "outcomes.jsonl")
+    out = subprocess.run(pytest_outcomes.command(log, "-q", str(tmp_path / "test_x.py")),
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                         env={**os.environ, **pytest_outcomes.ENVIRONMENT,
+                              "PYTHONPATH": os.pathsep.join(sys.path)})
+    assert out.returncode == status, out.stdout
+    assert [(r["when"], r["outcome"]) for r in read(log) if r["when"] == "call"] == [
+        ("call", "passed" if status == 0 else "failed")]
+    assert "1 passed" in out.stdout if status == 0 else "1 failed" in out.stdout, out.stdout
+    pid = int(pids.read_text())
+    with pytest.raises(ProcessLookupError):  # stopped and reaped, not left running
+        os.kill(pid, 0)
