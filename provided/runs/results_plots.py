@@ -169,7 +169,7 @@ def plot_ablations_figure(found: dict, difficulty: str, path: Path) -> bool:
             drawn = _curve(curves, res, colour(run), label(run, RUNS[run]), band_label=False)
             rounds = drawn if len(drawn) > len(rounds) else rounds  # ticks for the longest
             bands = band_name(res)
-    _finish_curve(curves, rounds, f"DAgger variants per round (bands: {bands})")
+    _finish_curve(curves, rounds, f"DAgger variants per round\n(bands: {bands})")  # one line overran the figure
     curves.legend(loc="center right", fontsize="x-small")
     save_figure(fig, path)
     return True
