@@ -2,11 +2,14 @@
 --plot draws (replan_<env>.png, compounding_<env>.png, the ablation table's flow rows).
 Asserts nothing.
 
-    python -m benchmarks.bench_questions                        # all three, seeds 0-2
+    python -m benchmarks.bench_questions                        # all three, training seed 0
     python -m benchmarks.bench_questions flow --seeds 0 1 2 3 4 # Q11 with a flow learner
-    python -m benchmarks.bench_questions replan                 # Q7, the re-plan interval
+    python -m benchmarks.bench_questions replan --seeds 0 1 2   # Q7, the re-plan interval
     python -m benchmarks.bench_questions compounding            # the O(T^2 eps) bound
     python -m benchmarks.bench_questions flow --table           # print, train nothing
+
+The default is one training seed, so that the whole of it fits in about half an hour on 2
+cores (benchmarks/README.md has its time); the answer key there used the seeds shown.
 
 Every run it needs is `python main.py --method M --env E --seeds ...` into --results-dir
 (default results/), the homework's own machinery; a run whose results file already holds
@@ -24,6 +27,7 @@ import os
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -65,21 +69,40 @@ def trained(results_dir: Path, method: str, difficulty: str, seeds) -> bool:
 
 def ensure(results_dir: Path, method: str, difficulty: str, seeds, train: bool = True) -> None:
     """Train `method` on `seeds` through main.py unless its results file has them."""
-    if trained(results_dir, method, difficulty, seeds) or not train:
-        return
+    ensure_all(results_dir, [(method, difficulty)], seeds, train)
+
+
+def ensure_all(results_dir: Path, runs, seeds, train: bool = True) -> None:
+    """Train each (method, difficulty) of `runs` on `seeds` that its results file lacks,
+    as many at once as the cores allow: main.py spreads one run's seeds over the cores
+    itself, so runs go side by side only when each has fewer seeds than there are cores."""
+    missing = [run for run in runs if train and not trained(results_dir, *run, seeds)]
+    cores = os.cpu_count() or 1
+    side_by_side = max(1, cores // min(len(seeds), cores))
+    with ThreadPoolExecutor(side_by_side) as pool:  # threads that only wait on main.py
+        for line in pool.map(lambda run: train_run(results_dir, *run, seeds), missing):
+            print(line, flush=True)
+
+
+def train_run(results_dir: Path, method: str, difficulty: str, seeds) -> str:
+    """`python main.py --method M --env E --seeds ...` into results_dir; what it printed,
+    and its time."""
     start = time.perf_counter()
-    subprocess.run([sys.executable, str(ROOT / "main.py"), "--method", method, "--env", difficulty,
-                    "--seeds", *map(str, seeds), "--results-dir", str(results_dir),
-                    "--no-progress"], check=True, cwd=ROOT)
-    print(f"  ({method} {difficulty}: {time.perf_counter() - start:.0f} s, load average "
-          f"{os.getloadavg()[0]:.1f})", flush=True)
+    out = subprocess.run([sys.executable, str(ROOT / "main.py"), "--method", method, "--env",
+                          difficulty, "--seeds", *map(str, seeds), "--results-dir",
+                          str(results_dir), "--no-progress"], capture_output=True, text=True,
+                         cwd=ROOT)
+    if out.returncode != 0:
+        sys.exit(f"bench_questions: {method} {difficulty} failed:\n{out.stderr.strip()}")
+    return (out.stdout.rstrip() + f"\n  ({method} {difficulty}: "
+            f"{time.perf_counter() - start:.0f} s, load average {os.getloadavg()[0]:.1f})")
 
 
 def flow_table(results_dir: Path, seeds, train: bool) -> None:
     """Q11: the 2x2 table per env, per-round means, and what the flow DAggers' labels say."""
+    ensure_all(results_dir, [(method, difficulty) for difficulty in ENVS for method in TABLE],
+               seeds, train)
     for difficulty in ENVS:
-        for method in TABLE:
-            ensure(results_dir, method, difficulty, seeds, train)
         print(f"\n{difficulty}: mean episode length over the seeds per round "
               f"(last round per seed)")
         for method in TABLE:
@@ -221,7 +244,8 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("questions", nargs="*", metavar="QUESTION",
                         help="flow, replan and/or compounding (default: all three)")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0],
+                        help="training seeds (default: 0; compounding replays the first)")
     parser.add_argument("--results-dir", type=Path, default=ROOT / "results")
     parser.add_argument("--replan-episodes", type=int, default=100,
                         help="held-out episodes per policy and interval in the Q7 sweep")
