@@ -142,6 +142,10 @@ class Snapshot:
         optimizer: its optimiser's `state_dict()` (retraining warm-starts from it).
         states: float32 (N, 4), the data round r was trained on.
         actions: float32 (N, T), their chunks.
+        torch_rng: uint8, torch's CPU generator after round r, or None if not known: the
+            flow learner draws its training noise and its samples from it, so a resumed
+            run restores it to draw what the uninterrupted run would. (On a GPU the noise
+            comes from the GPU's generator, which is not kept.)
     """
 
     rows: list
@@ -149,6 +153,7 @@ class Snapshot:
     optimizer: dict
     states: np.ndarray
     actions: np.ndarray
+    torch_rng: torch.Tensor | None = None
 
     @property
     def round(self) -> int:
@@ -156,11 +161,14 @@ class Snapshot:
         return len(self.rows)
 
     def restore(self, policy: torch.nn.Module, optimizer: torch.optim.Optimizer):
-        """Load the weights into `policy` and the state into `optimizer`.
+        """Load the weights into `policy`, the state into `optimizer`, and torch's generator
+        as it was after the round.
 
         Returns:
             (states, actions, rows) to continue with; rows a fresh list.
         """
         policy.load_state_dict(self.policy)
         optimizer.load_state_dict(self.optimizer)
+        if self.torch_rng is not None:
+            torch.set_rng_state(self.torch_rng)
         return self.states, self.actions, list(self.rows)

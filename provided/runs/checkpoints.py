@@ -77,15 +77,19 @@ def remove_rounds(checkpoint_dir, run: str, difficulty: str, seed: int) -> None:
             path.unlink()
 
 
-def save_checkpoint(path, config: dict, policy_state: dict, optimizer_state: dict | None = None) -> None:
+def save_checkpoint(path, config: dict, policy_state: dict, optimizer_state: dict | None = None,
+                    torch_rng: torch.Tensor | None = None) -> None:
     """Save a policy's weights (and its optimiser's state) with `config`.
 
     Args:
         config: numbers, strings, lists and dicts only, with "policy_class" (a key of
             POLICIES) among them.
         policy_state, optimizer_state: `state_dict()`s.
+        torch_rng: a DAgger round's torch generator state (training.Snapshot).
     """
     payload = {"config": config, "policy": policy_state, "optimizer": optimizer_state or {}}
+    if torch_rng is not None:
+        payload["torch_rng"] = torch_rng
     write_atomically(path, lambda f: torch.save(payload, f), binary=True)
 
 
@@ -169,9 +173,11 @@ def save_snapshot(checkpoint_dir, config: dict, snapshot: Snapshot,
     if snapshot.round == 1:
         remove_rounds(*where)
     save_data(data_path(*where), snapshot.states, snapshot.actions, snapshot.round)
+    # on_round runs as the round ends, so the generator is the one the next round starts with
     save_checkpoint(checkpoint_path(*where, snapshot.round),
                     {**config, "policy_class": policy_class, "round": snapshot.round,
-                     "rows": snapshot.rows}, snapshot.policy, snapshot.optimizer)
+                     "rows": snapshot.rows}, snapshot.policy, snapshot.optimizer,
+                    snapshot.torch_rng if snapshot.torch_rng is not None else torch.get_rng_state())
 
 
 def last_snapshot(checkpoint_dir, config: dict, rounds: int) -> Snapshot | None:
@@ -186,5 +192,7 @@ def last_snapshot(checkpoint_dir, config: dict, rounds: int) -> Snapshot | None:
         return None
     payload = load_checkpoint(paths[-1], {**config, "round": len(paths)})
     states, actions = load_data(data_path(*where), len(paths))
+    rng = payload.get("torch_rng")  # none in checkpoints saved before it was kept
     return Snapshot(payload["config"]["rows"], payload["policy"], payload["optimizer"], states,
-                    actions)
+                    actions, rng if isinstance(rng, torch.Tensor) and rng.dtype == torch.uint8
+                    else None)

@@ -24,8 +24,8 @@ def test_bc_det_demonstrations_come_from_the_deterministic_expert(monkeypatch, d
     assert type(experts[0]) is DeterministicExpert and experts[0].command == command
 
 
-def run_main(tmp_path, *extra):
-    return main.main(["--method", "dagger", "--results-dir", str(tmp_path), *TINY_DAGGER,
+def run_main(tmp_path, *extra, method="dagger"):
+    return main.main(["--method", method, "--results-dir", str(tmp_path), *TINY_DAGGER,
                       "--rounds", "4", *extra])
 
 
@@ -37,7 +37,10 @@ def test_main_runs_the_loop_the_student_reads(tmp_path, monkeypatch):
     assert called == ["hard"], "python main.py --method dagger calls dagger.run_dagger"
 
 
-def test_resumed_dagger_run_equals_an_uninterrupted_one(tmp_path, monkeypatch):
+# dagger_flow: the flow learner draws its training noise and samples from torch's generator,
+# which the checkpoint keeps (training.Snapshot.torch_rng).
+@pytest.mark.parametrize("method", ["dagger", "dagger_flow"])
+def test_resumed_dagger_run_equals_an_uninterrupted_one(tmp_path, monkeypatch, method):
     real = dagger.run_dagger
 
     def killed_after_round_2(*args, on_round, **kwargs):
@@ -48,17 +51,17 @@ def test_resumed_dagger_run_equals_an_uninterrupted_one(tmp_path, monkeypatch):
         return real(*args, on_round=stop, **kwargs)
 
     monkeypatch.setattr(dagger, "run_dagger", killed_after_round_2)
-    assert run_main(tmp_path / "a") == 130
-    assert len(read_results(tmp_path / "a" / "dagger_hard.txt").rows) == 2
+    assert run_main(tmp_path / "a", method=method) == 130
+    assert len(read_results(tmp_path / "a" / f"{method}_hard.txt").rows) == 2
     resumed = []
     monkeypatch.setattr(dagger, "run_dagger", lambda *a, resume_from, **k: resumed.append(
         resume_from.round) or real(*a, resume_from=resume_from, **k))
-    assert run_main(tmp_path / "a", "--resume") == 0
+    assert run_main(tmp_path / "a", "--resume", method=method) == 0
     assert resumed == [2], "the run continues after round 2, it does not start over"
     monkeypatch.setattr(dagger, "run_dagger", real)
-    assert run_main(tmp_path / "b") == 0
-    a = read_results(tmp_path / "a" / "dagger_hard.txt")
-    b = read_results(tmp_path / "b" / "dagger_hard.txt")
+    assert run_main(tmp_path / "b", method=method) == 0
+    a = read_results(tmp_path / "a" / f"{method}_hard.txt")
+    b = read_results(tmp_path / "b" / f"{method}_hard.txt")
     assert list(a.column("round")) == [1, 2, 3, 4]
     np.testing.assert_array_equal(a.rows, b.rows)
     assert a.records.keys() == b.records.keys() == {
