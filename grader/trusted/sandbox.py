@@ -61,13 +61,6 @@ CALL_TIMEOUT_S = float(os.environ.get("FLAPPY_CALL_TIMEOUT", "10"))
 START_TIMEOUT_S = 60.0         # the server's imports (torch) on a slow machine
 EXIT_WAIT_S = 10.0             # for a student process that failed to start to finish exiting
 
-
-def student_python() -> str:
-    """The interpreter the student process runs on: FLAPPY_STUDENT_PYTHON (default: this
-    one), as an absolute path (a bare name found on PATH), so that a check of it in the
-    grader's folder and the start in the student's tree name the same file."""
-    python = os.environ.get("FLAPPY_STUDENT_PYTHON", sys.executable)
-    return shutil.which(python) or os.path.abspath(python)
 # Process groups, resource limits, users and the fork server are POSIX's; Windows has none
 # of them. Every POSIX-only path here and in grader/trusted/grade.py is taken only where this holds;
 # it asks for the pieces themselves, so that tests/staff/pretend_windows.py can take them away.
@@ -77,6 +70,14 @@ try:
     import pwd  # POSIX only: on Windows there is no user to switch to
 except ImportError:
     pwd = None
+
+
+def student_python() -> str:
+    """The interpreter the student process runs on: FLAPPY_STUDENT_PYTHON (default: this
+    one), as an absolute path (a bare name found on PATH), so that a check of it in the
+    grader's folder and the start in the student's tree name the same file."""
+    python = os.environ.get("FLAPPY_STUDENT_PYTHON", sys.executable)
+    return shutil.which(python) or os.path.abspath(python)
 
 
 def last_line(text: str) -> str:
