@@ -17,7 +17,6 @@ Edit:
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 import torch
@@ -25,6 +24,7 @@ from torch import nn
 
 from provided.chunks import ACTION_CHUNK
 from provided.policy import ChunkPolicy
+from provided.sampling import Sampling
 from provided.settings import FLOW
 from provided.training import LossCurve, Schedule, fit
 
@@ -33,7 +33,7 @@ STATE_OCTAVES = 6         # the state enters as Fourier features at frequencies 
 EULER_STEPS = 20          # Euler steps per sampled chunk (model calls per policy query)
 # U-Net channels per resolution (Diffusion Policy's default is (256, 512, 1024)). (16, 32)
 # holds hard mode's band as (32, 64) did, at about half the time per training step and
-# 0.6x per query (benchmarks/README.md, "Flow matching in half the time").
+# 0.6x per query (measured: the staff notes, "Flow matching in half the time").
 DOWN_DIMS = (16, 32)
 
 
@@ -67,7 +67,7 @@ class Conv1dBlock(nn.Module):
     SiLU where Diffusion Policy has Mish, here and in every block: the two curves are
     alike, and torch's CPU Mish took a fifth of the training time and a third of the
     evaluation time in the profile; SiLU saves a quarter of each training step
-    (benchmarks/README.md).
+    (measured: the staff notes).
     """
 
     def __init__(self, in_channels: int, out_channels: int, kernel_size: int, n_groups: int = 8):
@@ -173,26 +173,17 @@ class FlowMatchingPolicy(ChunkPolicy):
     x_t float32 (B, action_chunk) in flow space, t float32 (B,) in [0, 1],
     states float32 (B, state_dim) -> velocity float32 (B, action_chunk).
 
-    `predict` samples with `euler_sample`, and the policy's calls inside it run
-    `inference_unet`, the same function as `unet` in about a third of the time at batch 1
-    (a DAgger rollout's) and three quarters at batch 100 (the evaluator's). Every other
-    call, training's (with gradients) among them, runs `unet` itself.
-
-    `temperature` scales the noise that `predict`'s samples start from: they are Euler
-    integrations from temperature * x0, x0 ~ N(0, I), instead of from x0 (0 is a
-    deterministic start at x0 = 0; 1, the default, is plain sampling). euler_sample draws x0
-    and steps x <- x + dt * v itself, so the policy cannot change its start; instead, at a
-    row's first step (t = 0) it returns v(temperature * x0, 0) + (temperature - 1) * x0 / dt
-    with dt = 1 / num_steps, and the step lands where a step from temperature * x0 would.
-    That holds for euler_sample's loop with `predict`'s num_steps; a subclass with a forward
-    of its own replaces all of this.
+    `predict` samples with `euler_sample`. How its queries run is provided/sampling.py's
+    (`sampling`): the same velocity from a frozen copy of the U-Net, faster, and the
+    `temperature` of the noise the samples start from. Every other call, training's among
+    them, runs `unet` itself.
 
     Args:
         state_dim: size of the state.
         action_chunk: chunk length (must be divisible by 2 for the U-Net's one downsample).
         down_dims: U-Net channels per resolution.
         num_steps: Euler steps used by `predict`.
-        temperature: scale of the noise `predict`'s samples start from.
+        temperature: scale of the noise `predict`'s samples start from (1: plain sampling).
     """
 
     def __init__(self, state_dim: int = 4, action_chunk: int = ACTION_CHUNK, down_dims=DOWN_DIMS,
@@ -201,65 +192,15 @@ class FlowMatchingPolicy(ChunkPolicy):
         self.state_dim = state_dim
         self.action_chunk = action_chunk
         self.num_steps = num_steps
-        self.temperature = temperature
         self.unet = ConditionalUnet1D(state_dim, down_dims)
-        self._frozen = None          # inference_unet's cache: (the weights' key, the frozen copy)
-        self._sampling_unet = None   # while `predict` runs: the U-Net its calls run
+        self.sampling = Sampling(temperature)
 
     def forward(self, x_t: torch.Tensor, t: torch.Tensor, states: torch.Tensor) -> torch.Tensor:
-        if self._sampling_unet is None or torch.is_grad_enabled():  # not a query of predict
-            return self.unet(x_t, t, states)
-        if self.temperature == 1.0:
-            return self._sampling_unet(x_t, t, states)
-        # The temperature's first step (the class docstring); * num_steps is / dt.
-        first = (t == 0)[:, None]                                # (B, 1): rows at their first step
-        start = torch.where(first, self.temperature * x_t, x_t)  # (B, T)
-        return self._sampling_unet(start, t, states) + (start - x_t) * self.num_steps
+        return self.sampling.velocity(self.unet, x_t, t, states)
 
     def predict(self, states: torch.Tensor) -> torch.Tensor:
-        # euler_sample calls the policy num_steps times: which U-Net those calls run, and
-        # whether the frozen copy still matches the weights, is settled once per query here.
-        # Its __call__, not the module itself, which as an attribute would become a submodule.
-        self._sampling_unet = self.inference_unet().__call__
-        try:
+        with self.sampling.query(self.unet, self.num_steps):
             return euler_sample(self, states, self.num_steps)
-        finally:
-            self._sampling_unet = None
-
-    def inference_unet(self) -> nn.Module:
-        """The U-Net that `predict`'s queries run, with `unet`'s inputs and outputs.
-
-        On the CPU in eval mode it is `unet` traced and frozen with TorchScript: the weights
-        become constants and no Python runs between the operators, which at the batch of 1
-        of a DAgger rollout is most of a pass's time. The copy is rebuilt (about 0.1 s)
-        whenever a weight has changed, as an optimiser step between DAgger rounds changes
-        them in place: the key is each parameter's and buffer's data pointer and in-place
-        version counter. Elsewhere it is `unet`: in training mode, on another device, and
-        in a subclass with a forward of its own (the autograder's spy), which never runs it.
-
-        Returns:
-            A module called as (x_t (B, T), t (B,), states (B, S)) -> velocity (B, T), float32.
-        """
-        weights = [*self.unet.parameters(), *self.unet.buffers()]
-        if (self.training or weights[0].device.type != "cpu"
-                or type(self).forward is not FlowMatchingPolicy.forward):
-            return self.unet
-        key = [(w.data_ptr(), w._version) for w in weights]
-        if self._frozen is None or self._frozen[0] != key:
-            example = (weights[0].new_zeros(1, self.action_chunk), weights[0].new_zeros(1),
-                       weights[0].new_zeros(1, self.state_dim))
-            with torch.no_grad(), warnings.catch_warnings():
-                # torch.jit warns that it is deprecated, and that group_norm's check of the
-                # batch size is fixed at trace time; the trace holds for any batch size.
-                warnings.simplefilter("ignore")
-                frozen = torch.jit.freeze(torch.jit.trace(self.unet, example, check_trace=False))
-            self._frozen = key, frozen
-        return self._frozen[1]
-
-    def __getstate__(self) -> dict:
-        # A TorchScript module does not pickle (torch.save(policy), multiprocessing): the
-        # cache is left out, and rebuilt at the next query.
-        return {**super().__getstate__(), "_frozen": None}
 
 
 def flow_matching_loss(model: FlowMatchingPolicy, states: torch.Tensor,

@@ -1,4 +1,4 @@
-"""What runs the student files (above them in the layers; main.py and the benchmarks call it).
+"""What runs the student files (above them in the layers; main.py calls it).
 
     jobs           what one `python main.py` command line does, and how it stops
     methods        the methods and ablations as runnable experiments (DAgger: dagger.run_dagger)

@@ -129,8 +129,8 @@ def load_policy(path, expected: dict, device) -> torch.nn.Module:
         raise CheckpointError(f"{path}: unknown policy class; delete it and rerun the method")
     policy = policy_class()
     if isinstance(policy, FlowMatchingPolicy):  # how it samples is a setting, not a weight
-        policy.temperature = json.loads(payload["config"].get("settings", "{}")).get(
-            "temperature", policy.temperature)
+        policy.sampling.temperature = json.loads(payload["config"].get("settings", "{}")).get(
+            "temperature", policy.sampling.temperature)
     try:
         policy.load_state_dict(payload["policy"])
     except RuntimeError:  # missing keys or wrong shapes

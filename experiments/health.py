@@ -5,7 +5,7 @@ it aggregated (results/checkpoints/<run name>_<env>_seed<k>_data.npz).
 
 Two kinds of check:
 - figures against what a method reaches with its default settings (the bands of
-  provided/bands.py, the README's table, measured by benchmarks/bench_bands.py). With
+  provided/bands.py, the README's table, as the course staff measured them). With
   other settings those figures do not apply, and the checks say so rather than calling a
   weak run broken.
 - facts that hold with any settings: every DAgger round adds pairs, and the
@@ -17,8 +17,7 @@ Two kinds of check:
   episodes (do almost all of a round's die at one step: a wall, not bad luck).
 
 A line that starts with "likely bug:" names the blank to look at. A healthy run never
-gets one (tests/experiments/test_health.py checks the runs benchmarks/measured_bands.py records,
-and the reference runs recorded in tests/experiments/health_records.py).
+gets one (the staff's tests check every measured run of the reference against them).
 """
 
 from __future__ import annotations
@@ -43,10 +42,9 @@ UPPER, LOWER = DOUBLE_GAP_CENTRES
 # smoothed target was (the midpoint, 0.5) most of the way to the upper gap in one step.
 HEADING_UP = 0.55
 
-# The thresholds of the checks that read the records, their one home. Measured with
-# `python -m benchmarks.bench_health` on the reference (training seeds 0-4, hard mode) and
-# on the mutants of tools/mutation_check each check is meant to catch; the figures are in
-# benchmarks/README.md ("What the health checks see").
+# The thresholds of the checks that read the records, their one home. Measured by the course
+# staff on the reference (training seeds 0-4, hard mode) and on the wrong solutions each
+# check is meant to catch (the staff notes, "What the health checks see").
 # A training's loss "falls" when the mean of its last tenth of points is below this share
 # of the mean of its first tenth. The reference's bc_loss ends at 48-50% of its start
 # (bc_reg, seeds 0-4; DAgger round 1: 43-46%); bc_loss with action_chunks[:, None]
@@ -54,7 +52,7 @@ HEADING_UP = 0.55
 FALLS_BELOW = 0.8
 # From this many optimiser steps on, a loss that did not fall is a bug whatever the other
 # settings: the reference's bc_loss falls below FALLS_BELOW of its start within 200 steps
-# (bc_reg, seeds 0-4, `python -m benchmarks.bench_health --short`).
+# (bc_reg, seeds 0-4).
 FALL_TELLS_AFTER = 200
 # Where the last tenth of a correct flow_matching_loss lies with the default settings on
 # hard mode: the reference's 0.0223-0.0273 (seeds 0-4, 700 steps at lr 3e-3; it was
@@ -71,10 +69,10 @@ WALL_STEPS = 3
 # target x0 - x1, trains a loss that falls as a correct one does. At SAMPLE_PROBES of the
 # demonstrations' own states, a correct flow's chunk lies much nearer the demonstration's
 # chunk at that state than the chunk of another probe; a chunk that ignores the state, or
-# noise, lies as near one as the other. The ratio of the two medians, measured with
-# python -m benchmarks.bench_health --samples on the reference (seeds 0-4, every env, at
-# the default steps and at 300) and on the mutants (benchmarks/README.md, "What the health
-# checks see"): the reference 0.25 or less, the mutants 0.95 or more.
+# noise, lies as near one as the other. The ratio of the two medians, measured on the
+# reference (seeds 0-4, every env, at the default steps and at 300) and on the wrong
+# solutions (the staff notes, "What the health checks see"): the reference 0.25 or less,
+# the wrong ones 0.95 or more.
 SAMPLE_PROBES = 256
 SAMPLE_RATIO = 0.5         # a flow whose ratio is above this ignores the state: a bug
 SAMPLES_TELL_AFTER = 300   # optimiser steps: fewer train no flow to say anything of its sampler
@@ -94,7 +92,7 @@ def check_results(results_path, checkpoint_dir) -> list[str]:
     lines = []
     if replan != EXECUTE_STEPS:  # the bands were measured re-planning every EXECUTE_STEPS
         lines.append(f"health: re-planning every {replan} steps, not {EXECUTE_STEPS}: no "
-                     f"expected figures apply (guide Q7, tools/ANSWERS.md)")
+                     f"expected figures apply (the study guide's Q7)")
         settings = None
     for seed in results.seeds():
         mine = results.column("seed") == seed
@@ -324,7 +322,7 @@ def dagger_health(method: str, difficulty: str, settings, means: list[float],
     band = band_of(method, difficulty)
     if band is None and method in FLOW_DAGGERS:
         return lines + [f"no expected band for {method}: DAgger with a flow learner is a "
-                        f"measured question (guide Q11, tools/ANSWERS.md), not a figure "
+                        f"measured question (the study guide's Q11), not a figure "
                         f"to reach"]
     if band is None:
         return lines  # expected figures exist for the homework's DAgger on hard only

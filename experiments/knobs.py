@@ -2,7 +2,7 @@
 
 A test that fails after a knob is changed says, by this table, which line to change back
 or which figure to measure again; so do the lesson's checks (experiments/lesson.py). The
-staff cookbook (tools/README.md) names the same homes. Torch-free.
+staff's cookbook names the same homes. Torch-free.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The lesson in code: what BC learns from the random expert dies at hard mode's first
 double-gap pipe, what keeps one gap gets through it, and the timing that decides which.
 
-`python -m pytest -m lesson` (tests/experiments/test_lesson.py) checks the lesson itself,
+the staff's lesson test (`python -m pytest -m lesson`) checks the lesson itself,
 in seconds and without today's measured numbers: a change of a knob (the chunk length,
 EXECUTE_STEPS, the pipe speed, the rounds; experiments/knobs.py) that breaks the lesson
 fails there, naming the re-plan interval, the steps and the figure, and one that keeps it
@@ -34,7 +34,7 @@ from provided.policy import ChunkPolicy
 
 # The heights over which BC cannot tell the two gaps' demonstrations apart: the kernel's
 # width in bird_y (and the gap centres). Measured against BC regression itself on today's
-# settings and on four changes of a knob (tools/README.md, "The lesson's test"): the mean
+# settings and on four changes of a knob (the staff's cookbook, "The lesson's test"): the mean
 # flown at 0.02 dies at the first double-gap pipe wherever real BC did, and passes it where
 # real BC survived (re-planning every 5 steps). It is a calibration: at 0.015 the chunks of
 # 16 (BC held there) already pass the pipe a third of the time, at 0.025 re-planning every

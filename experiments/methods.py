@@ -1,7 +1,7 @@
 """The homework methods and the ablations as runnable experiments (provided/settings.py
 names them and holds their defaults).
 
-`train_and_evaluate` is what main.py calls (and what the benchmarks call): it trains,
+`train_and_evaluate` is what main.py calls (and what the staff's benchmarks call): it trains,
 evaluates on held-out seeds and hands every evaluated row to a callback, so the caller can
 write the results file after each DAgger round. The DAgger methods run `dagger.run_dagger`,
 the loop the student reads, with their ablation in place (ablations.py). With a checkpoint

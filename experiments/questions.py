@@ -1,4 +1,4 @@
-"""The study guide's questions, measured (issue #25; benchmarks/bench_questions.py runs them).
+"""The study guide's questions, measured (the staff's bench_questions runs them).
 
 - Q7, the re-plan interval: a trained policy evaluated again re-planning every k steps
   (`evaluate_replanning`), into results files `<method>_replan<k>_<env>.txt`, which --plot
@@ -214,7 +214,7 @@ def plot_compounding(results_dir, difficulty: str) -> Path | None:
         curves = record["runs"]
     except (ValueError, KeyError, TypeError) as err:
         raise ValueError(f"{source}: not a compounding record ({err}); rerun "
-                         f"python -m benchmarks.bench_questions compounding") from None
+                         f"the staff's bench_questions compounding") from None
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     last_round = max([int(name.split(" round ")[1]) for name in curves if " round " in name] or [1])
     for name, curve in curves.items():

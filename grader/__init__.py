@@ -1,4 +1,5 @@
-"""The autograder, in two sides that a folder keeps apart (tools/README.md: the trust boundary).
+"""The autograder, in two sides that a folder keeps apart: one decides, the other runs the
+student's code.
 
     python -m grader                  # grade this tree, as the autograder does (grader/trusted/grade.py)
 

@@ -16,9 +16,9 @@ MEMORY_LIMIT_BYTES = 3 << 30
 PROCESS_LIMIT = 64           # processes and threads of a dedicated student user
 OUTPUT_LIMIT_BYTES = 1 << 20  # what one task may print; more gets it killed (SIGXFSZ)
 # How much of each kind of text the grader shows, in characters: one table, stated in
-# tools/README.md. grader/trusted/quoting.py cuts and quotes with it on the trusted side; the student
-# side (tasks.answer) cuts an error's words and a name too, before they cross, and the
-# trusted side cuts them again.
+# the staff's security notes. grader/trusted/quoting.py cuts and quotes with it on the
+# trusted side; the student side (tasks.answer) cuts an error's words and a name too,
+# before they cross, and the trusted side cuts them again.
 STUDENT_TEXT_CHARS = 2000
 STUDENT_NAME_CHARS = 200
 TEXT_LIMITS = {
@@ -31,7 +31,7 @@ TEXT_LIMITS = {
     "summary": 300,               # a failed test's line in the grader's printed table
     "message": 1500,              # a failure message of the autograder files' checks
     "prerequisite": 600,          # of an earlier test's message, what a later test quotes
-    "mutant": 400,                # of a mutant's first failure, what mutation_check prints
+    "mutant": 400,                # a mutant's first failure (the staff's mutation check)
 }
 # What an answer may hold, checked before any of it is decoded (grader/trusted/answers.py). The
 # largest reference answers (flow_loss's) hold 180,000 numbers in 10 arrays, 1.4 MB, and

@@ -1,7 +1,7 @@
 """Provided code: the machinery around the three problems. Nothing here is a blank.
 
 Read it if you like; you edit only bc.py, flow.py and dagger.py (and their tests tell you
-what is wrong). A folder is a layer, and imports only point down (tests/staff/test_layout.py):
+what is wrong). A folder is a layer, and imports only point down (a staff test checks it):
 
 provided/ itself is the base the student files build on (no student file imported here):
     chunks       the chunk length, EXECUTE_STEPS and windowing (numpy only)

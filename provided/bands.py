@@ -2,8 +2,8 @@
 
 A band bounds the mean episode length over 100 held-out episodes of every training seed it
 names, on every MKL instruction set it names (`MKL_ENABLE_INSTRUCTIONS`; "native" is the
-variable unset). `python -m benchmarks.bench_bands` measures them and records the figures
-in benchmarks/measured_bands.py. This table is read by the README's table (tests check
+variable unset). The course staff's bench_bands measures them and records the figures
+beside it. This table is read by the README's table (tests check
 it), the health checks after a run (experiments/health.py) and the benchmark's verdicts.
 Torch-free.
 """
@@ -67,7 +67,7 @@ BANDS = (
     Band("bc_reg", "easy", final=(950, None), seeds=tuple(range(5))),
     # A round can dip: seed 4 falls 188 (827 -> 639 at round 3) on a 2-core AMD EPYC without
     # AVX-512, where MKL takes one code path whatever MKL_ENABLE_INSTRUCTIONS says; the
-    # record's three paths fall at most 48 (benchmarks/README.md, "Bands and speed").
+    # record's three paths fall at most 48 (the staff notes, "Bands and speed").
     Band("dagger", "hard", first=(150, 450), final=(980, None), max_drop=200,
          seeds=tuple(range(10))),
     Band("bc_flow", "hard", final=(950, None), seeds=tuple(range(5))),

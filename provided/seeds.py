@@ -19,7 +19,7 @@ EVAL_OFFSET = 9_000_000    # held-out evaluation: [9M, 10M)
 
 
 # Torch threads per run, in a single run and per pool worker alike. One, by measurement on
-# a 2-core machine (benchmarks/bench_units.py --threads): two threads train the MLP faster
+# a 2-core machine (the staff's bench_units --threads): two threads train the MLP faster
 # only on an idle machine, and with one busy neighbour process every parallel region waits
 # for the descheduled thread, so bc_reg took 5x as long on two threads as on one.
 DEFAULT_THREADS = 1

@@ -54,7 +54,7 @@ class FlowSettings(BCSettings):
 
     demo_episodes: int = 100  # the flow needs more data than the MLP to place both modes
     # 700 steps at BC's 3e-3 hold hard mode's band as 1100 at 2e-3 did, in 0.64x the
-    # training time (issue #23, benchmarks/README.md).
+    # training time (issue #23, the staff notes).
     steps: int = 700          # about 2 passes over 100 episodes
 
 
@@ -81,7 +81,7 @@ class DaggerSettings(BCSettings):
     steps_per_round: int = option(300, "DAgger optimiser steps after each aggregation")
     # Each retraining restarts its cosine at half round 1's rate: the aggregate changes
     # little from round to round, and the full rate sometimes undid a round's gain (one
-    # seed fell from 1000 to 918 on SSE4_2; benchmarks/README.md).
+    # seed fell from 1000 to 918 on SSE4_2; the staff notes).
     lr_per_round: float = 1.5e-3
     beta: float = option(0.0, "DAgger methods: the expert's action is executed instead of the "
                               "policy's with probability beta at each rollout step", low=0, high=1)
@@ -106,11 +106,11 @@ DAGGER = DaggerSettings()
 # Drift mode's learner errors grow (its action is a speed in unstable air), and DAgger needs
 # more rollouts, more steps and the full rate per round to teach the pull back from every
 # state it strays to: with hard's settings it reached 525 at round 5 on seeds 0-4, with
-# these at half the rate per round 836 (benchmarks/bench_drift.py).
+# these at half the rate per round 836 (the staff's bench_drift).
 DAGGER_DRIFT = dataclasses.replace(DAGGER, demo_episodes=50, episodes_per_round=40,
                                    steps=2000, steps_per_round=700, lr_per_round=3e-3)
 # DAgger whose learner is the flow policy (dagger_flow, dagger_flow_det, dagger_flow_near;
-# issue #25, benchmarks/README.md). Round 1 is bc_flow's training (its demonstrations,
+# issue #25, the staff notes). Round 1 is bc_flow's training (its demonstrations,
 # steps and rate), so round 1 is the bc_flow run of the same seed; each later round is a
 # warm-started retraining, as the MLP's.
 # A flow query is 20 U-Net passes, and the student's rollouts query one state at a time:
@@ -125,7 +125,7 @@ DAGGER_FLOW_DRIFT = dataclasses.replace(DAGGER_FLOW, episodes_per_round=20, step
 # spread, and the rounds it takes to climb there. Seeds 0-2, last round: 1000 / 987 / 998,
 # against 337 / 342 / 420 at temperature 1 and 5 rounds (10 rounds alone: 360 / 380 / 292;
 # temperature 0 alone: 988 / 892 / 460); seeds 3-4, run after the choice: 993 / 981
-# (issue #34, benchmarks/bench_flow_drift.py, tools/ANSWERS.md's Q11).
+# (issue #34, the staff's bench_flow_drift, the answer key's Q11).
 DAGGER_FLOW_NEAR_DRIFT = dataclasses.replace(DAGGER_FLOW_DRIFT, temperature=0.0, rounds=10)
 SETTINGS_CLASSES = (BCSettings, FlowSettings, DaggerSettings, FlowDaggerSettings)
 # Fields added after results files and checkpoints were written with them: a file without
@@ -147,7 +147,7 @@ FLOW_DAGGERS = ("dagger_flow", "dagger_flow_det", "dagger_flow_near")
 METHODS = (*BASELINES, "bc_det", "dagger_stochastic", "dagger_noagg", *FLOW_DAGGERS)
 # `--ablations` runs these: every method but the flow DAggers, and DAgger with a linearly
 # decaying beta; `--ablations --with-flow` adds the flow DAggers (FLOW_ABLATIONS), which
-# cost many times more (benchmarks/README.md).
+# cost many times more (the staff notes).
 ABLATIONS = [(method, {}) for method in METHODS if method not in FLOW_DAGGERS] \
     + [("dagger", {"beta": 0.5, "beta_schedule": "linear"})]
 FLOW_ABLATIONS = [(method, {}) for method in FLOW_DAGGERS]

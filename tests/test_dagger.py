@@ -20,14 +20,13 @@ failure says, never whether a test passes.
 import numpy as np
 import pytest
 
-from conftest import OTHER_INTERVAL
 from env.flappy import DOUBLE_GAP_CENTRES, FlappyBirdEnv
 from expert import Expert, collect_expert_data
 from grader.sandboxed.spies import ScriptedPolicy
 from grader.sandboxed.tasks import LEARNER_GAP
 from grader.trusted.checks import check, check_close, fail, number_words
 from grader.trusted.dagger_checks import (ACT, GIVEN, LOG, MAKE_THE_STATE, ON_THE_DEVICE,
-                                          OTHER_CHUNK, PLAY_THE_POLICY, RUN_DAGGER,
+                                          OTHER_CHUNK, OTHER_INTERVAL, PLAY_THE_POLICY, RUN_DAGGER,
                                           WRONG_SCHEDULES, as_windows, blame, check_executed,
                                           check_labels, check_queries, episode_problem,
                                           episodes, expected_windows, play, reference_labels,

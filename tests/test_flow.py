@@ -47,7 +47,7 @@ def inputs(seed, rows):
 
 # Draws for the goodness-of-fit tests (grader/trusted/checks.py): a correct solution fails each with
 # probability at most FALSE_FAILURE = 1e-7, whatever its seed. A wrong draw passes with
-# probability at most (DKW-Massart; tests/grader/test_checks.py recomputes these, tools/SECURITY.md
+# probability at most (DKW-Massart; a staff test recomputes these, the staff's security notes
 # lists them): noise, 80,000 draws (4000 rows of 20; the loss test keeps the rows with
 # t < 0.99, 76,000 or more but for one seed in 10^70): U[-sqrt 3, sqrt 3] (unit variance)
 # 2e-143, N(0.1, 1) 7e-57, 0.9 * N(0, 1) 6e-15, U[-1, 1], U[0, 1] (torch.rand),

@@ -6,7 +6,7 @@ a plain `torch.Tensor` whose `.device` is the stand-in's, so a tensor made witho
 a CUDA tensor. Unlike torch's "meta" device it has values, so code that reads them
 (`float(loss)`, `.item()`, an assert) runs as on a GPU, and every number can be checked.
 Its name is drawn at random in each process that sets it up, so that no submission can
-tell it apart by a name written into its code (tools/README.md, "Known limits", says what
+tell it apart by a name written into its code (the staff's security notes, "Known limits", say what
 still can).
 
 How: torch's PrivateUse1 backend, renamed, with one Python kernel for every operator
@@ -28,7 +28,7 @@ from torch.utils.backend_registration import _setup_privateuseone_for_python_bac
 # rewriting the tensor's strides (or shares its memory under another shape or dtype), and
 # those that change a tensor's shape in place the same way. The stand-in's tensors are
 # always laid out contiguously and hold no memory of their own (the twin has it), so these
-# must run on the twin too. A staff test (tests/grader/test_fake_gpu.py) checks the list against
+# must run on the twin too. A staff test checks the list against
 # torch's registry. detach and alias keep shape and dtype: they find the twin by storage.
 VIEW_OPERATORS = ("diagonal", "expand", "permute", "select.int", "slice.Tensor",
                   "split.Tensor", "split_with_sizes", "squeeze", "squeeze.dim",

@@ -1,8 +1,8 @@
 """What the assignment is: its problems, their files and points, and which project files
 travel to students and to the grader.
 
-One home for these facts: the grader (`python -m grader`), `tools.make_handout`,
-`tools.build_autograder` and `tools.mutation_check` all read them here.
+One home for these facts: the grader (`python -m grader`) and the staff's commands (the
+handout, the Gradescope bundle, the mutation check) all read them here.
 """
 
 from __future__ import annotations
@@ -44,17 +44,12 @@ PROBLEMS = tuple(Problem(f"P{number}", f"{module}.py", f"tests/test_{module}.py"
                  for number, module in enumerate(STUDENT_MODULES, start=1))
 AUTOGRADER = {p.student_file: p.test_file for p in PROBLEMS}
 
-# The project files, as glob patterns relative to the root. Students get these (with the
-# blanks) and the grader runs on these (with the reference). Not the staff commands of
-# tools/: tools/mutation_check.py spells out the reference lines it mutates.
+# The project files, as glob patterns relative to the root: everything but the staff's own
+# folder (its commands, benchmarks, tests and documents), which ships nowhere. Students get
+# these (with the blanks) and the grader runs on these (with the reference).
 PROJECT_FILES = ("*.py", "pyproject.toml", "README.md", ".gitignore", "env/*.py", "provided/*.py",
-                 "experiments/*.py", "grader/*.py", "grader/*/*.py", "tests/*.py", "tests/*/*.py",
-                 "benchmarks/*.py", "provided/figures/*.png")  # the figures README.md shows
-# The folder of the staff's own tests (the grader's attacks as root, the staff commands',
-# the house's layers), which test what neither the handout nor the bundle carries: they stay
-# out of both. Every other test ships: the autograder files at the top of tests/, the tests
-# of the code students build on in its subfolders.
-STAFF_TESTS = "tests/staff"
+                 "experiments/*.py", "grader/*.py", "grader/*/*.py", "tests/*.py",
+                 "provided/figures/*.png")  # the figures README.md shows
 
 
 def select_problems(stems: list[str]) -> list[Problem]:
@@ -71,14 +66,9 @@ def select_problems(stems: list[str]) -> list[Problem]:
 
 
 def project_files(root: Path = ROOT) -> list[str]:
-    """The PROJECT_FILES present under `root`, but for STAFF_TESTS, as sorted relative paths."""
-    found = set()
-    for pattern in PROJECT_FILES:
-        for path in root.glob(pattern):
-            rel = path.relative_to(root).as_posix()
-            if path.is_file() and not rel.startswith(STAFF_TESTS + "/"):
-                found.add(rel)
-    return sorted(found)
+    """The PROJECT_FILES present under `root`, as sorted relative paths."""
+    return sorted({path.relative_to(root).as_posix() for pattern in PROJECT_FILES
+                   for path in root.glob(pattern) if path.is_file()})
 
 
 def copy_project(dest: Path, root: Path = ROOT) -> None:

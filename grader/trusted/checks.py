@@ -130,7 +130,7 @@ def check_close(got, want, message: str, *, atol: float = 0.0, rtol: float = 0.0
 # with Massart's constant, P(D > d) <= 2 exp(-2 n d^2), which holds for every n: a correct
 # solution, whatever its seed, fails one such check with probability at most
 # FALSE_FAILURE (at these sizes the exact Kolmogorov tail there is 0.99e-7, scipy.stats.kstwo;
-# tests/grader/test_checks.py compares both with scipy). The same inequality, around a wrong
+# a staff test compares both with scipy). The same inequality, around a wrong
 # distribution at distance d_wrong, bounds the chance that a wrong draw passes by
 # 2 exp(-2 n (d_wrong - critical)^2): `missed_at_most`.
 FALSE_FAILURE = 1e-7

@@ -43,7 +43,7 @@ from grader.trusted.quoting import quoted
 
 # Seconds one clean-up may spend deleting what it has put out of the student's reach; the
 # rest waits for the next clean-up (Budget). Three problems' clean-ups then cost a grading
-# under 10 s more than an honest one, however much the student made (benchmarks/README.md).
+# under 10 s more than an honest one, however much the student made (the staff notes).
 CLEANUP_SECONDS = float(os.environ.get("FLAPPY_CLEANUP_SECONDS", "2"))
 LEFTOVERS = ".flappy-leftovers-"  # the name of a folder of what a clean-up did not finish
 # Below this much free room on their file system, leftovers are deleted whatever the budget.

@@ -27,6 +27,10 @@ from grader.trusted.blame import Blame
 from grader.trusted.checks import check, check_close, cut, fail, number_words, student_answer
 from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS, window_chunks
 
+# A re-plan interval other than EXECUTE_STEPS, for the tests of another interval (the
+# autograder's and the staff's): half of it, or one more where that is 0.
+OTHER_INTERVAL = EXECUTE_STEPS // 2 or EXECUTE_STEPS + 1
+
 ACT = "DeterministicExpert.act"
 RUN_DAGGER = "run_dagger (provided)"
 BLANK = {"deterministic_expert": ACT, "rollout_episode": "rollout_episode",

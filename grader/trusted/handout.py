@@ -1,6 +1,6 @@
 """The student handout: the project with every solution region blanked.
 
-    python -m tools.make_handout OUT_DIR    # the staff command that writes it
+    the staff's make_handout command writes it
 
 A solution region is the code between a `# BEGIN SOLUTION` line and an `# END SOLUTION`
 line (the nbgrader/otter convention). In the handout each region becomes
@@ -16,6 +16,7 @@ not the development tools, and refuses to write into a folder that is not empty.
 from __future__ import annotations
 
 import ast
+import json
 import os
 import re
 import shutil
@@ -168,6 +169,22 @@ def blank(text: str, filename: str) -> tuple[str, list[Region]]:
     return "\n".join(out + lines[start:]), regions
 
 
+def shipped_pyproject(text: str, shipped: list[str]) -> str:
+    """pyproject.toml as the handout has it: pytest's `testpaths` without the folders that do
+    not ship (the staff's tests), so that it names nothing the handout lacks.
+
+    Args:
+        text: the reference's pyproject.toml.
+        shipped: the handout's files, as relative paths.
+    """
+    def kept(match: re.Match) -> str:
+        paths = [p for p in json.loads(match.group(1))
+                 if any(f.startswith(p.rstrip("/") + "/") for f in shipped)]
+        return f"testpaths = {json.dumps(paths)}"
+
+    return re.sub(r"^testpaths = (\[.*?\])$", kept, text, flags=re.MULTILINE)
+
+
 def make_handout(out_dir: Path, root: Path = ROOT) -> list[str]:
     """Write the handout of the project at `root` into `out_dir`.
 
@@ -198,6 +215,9 @@ def make_handout(out_dir: Path, root: Path = ROOT) -> list[str]:
                 data = text.encode("utf-8")
                 blanked[rel] = [r.function for r in regions]
         contents[rel] = data
+    if "pyproject.toml" in contents:
+        contents["pyproject.toml"] = shipped_pyproject(
+            contents["pyproject.toml"].decode("utf-8"), list(contents)).encode("utf-8")
     for problem in PROBLEMS:
         if problem.student_file not in blanked:
             raise HandoutError(f"{problem.student_file} has no {BEGIN} region; make the "

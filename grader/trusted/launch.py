@@ -29,7 +29,7 @@ START_TIMEOUT_S = 60.0         # the server's imports (torch) on a slow machine
 # Process groups, resource limits, users and the fork server are POSIX's; Windows has none
 # of them. Every POSIX-only path here, in grader/trusted/sandbox.py and in
 # grader/trusted/grade.py is taken only where this holds; it asks for the pieces
-# themselves, so that tests/staff/pretend_windows.py can take them away.
+# themselves, so that a staff test that pretends to be Windows can take them away.
 POSIX = all(hasattr(os, name) for name in ("killpg", "setsid", "fork"))
 
 try:

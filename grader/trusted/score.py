@@ -9,7 +9,8 @@ that the student README's test command shows it last whether tests fail or not.
 from __future__ import annotations
 
 # The grader is imported only when a report comes: loading this plugin costs nothing, and
-# tests/staff/pretend_windows.py takes the POSIX pieces away before the grader looks for them.
+# a staff test that pretends to be Windows takes the POSIX pieces away before the grader
+# looks for them.
 HEADING = "score, as python -m grader counts it:"
 _records = []  # every test report of this session
 

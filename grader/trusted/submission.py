@@ -63,7 +63,7 @@ def find_submitted(submission: Path, file_name: str) -> Path | str:
 def student_tree(dest: Path, problem: Problem, submitted: Path, root: Path = ROOT,
                  group: int | None = None) -> None:
     """Write the tree a problem's student code runs in: the handout of `root` without its
-    tests and tools, with `submitted` as the problem's file, holding no solution. With a
+    tests, with `submitted` as the problem's file, holding no solution. With a
     student user's `group` it is root's and readable by that group alone (the submitted
     file is nobody else's to read); else readable by everyone.
 
@@ -73,7 +73,7 @@ def student_tree(dest: Path, problem: Problem, submitted: Path, root: Path = ROO
     from grader.trusted.handout import make_handout  # only --submission needs it
 
     make_handout(dest, root)
-    for folder in ("tests", "tools", "benchmarks", "grader/trusted"):
+    for folder in ("tests", "grader/trusted"):
         shutil.rmtree(dest / folder, ignore_errors=True)
     shutil.copyfile(submitted, dest / problem.student_file)
     for path in [dest, *dest.rglob("*")]:
