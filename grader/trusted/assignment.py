@@ -52,17 +52,19 @@ PROJECT_FILES = ("*.py", "pyproject.toml", "README.md", ".gitignore", "env/*.py"
                  "provided/figures/*.png")  # the figures README.md shows
 
 
-def select_problems(stems: list[str]) -> list[Problem]:
-    """The problems named by their module names ("bc", "flow", "dagger"); all if none.
+def select_problems(names: list[str]) -> list[Problem]:
+    """The problems named by their names ("P1", any case) or module names ("bc"); all if none.
 
     Raises:
         ValueError: a name that is no problem's, with the valid names.
     """
-    known = {p.stem: p for p in PROBLEMS}
-    unknown = [s for s in stems if s not in known]
+    known = {key: p for p in PROBLEMS for key in (p.name.lower(), p.stem)}
+    unknown = [n for n in names if n.lower() not in known]
     if unknown:
-        raise ValueError(f"unknown problem {unknown[0]!r}; choose from {', '.join(known)}")
-    return [p for p in PROBLEMS if not stems or p.stem in stems]
+        valid = ", ".join(f"{p.name} or {p.stem}" for p in PROBLEMS)
+        raise ValueError(f"unknown problem {unknown[0]!r}; choose from {valid}")
+    chosen = {known[n.lower()].name for n in names}
+    return [p for p in PROBLEMS if not names or p.name in chosen]
 
 
 def project_files(root: Path = ROOT) -> list[str]:

@@ -208,8 +208,9 @@ def parser() -> argparse.ArgumentParser:
         prog="python -m grader",
         description="Run the autograder: each problem's tests, with partial credit per test.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("problems", nargs="*", metavar="PROBLEM",
-                        help=f"grade only these ({', '.join(p.stem for p in PROBLEMS)}); "
+    parser.add_argument("problems", nargs="*", metavar="PROBLEM", default=argparse.SUPPRESS,
+                        help=f"grade only these, by name or file "
+                             f"({', '.join(f'{p.name} or {p.stem}' for p in PROBLEMS)}); "
                              f"default: all")
     parser.add_argument("--gradescope", type=Path, metavar="RESULTS_JSON",
                         help="also write Gradescope's results format to this file")
@@ -229,7 +230,7 @@ def checked_problems(parser: argparse.ArgumentParser, args) -> list[Problem]:
     """The problems `args` names, once every argument is checked; a wrong one ends the
     command with its one-line error (parser.error)."""
     try:
-        problems = select_problems(args.problems)
+        problems = select_problems(getattr(args, "problems", []))
     except ValueError as err:
         parser.error(str(err))
     if not (args.timeout > 0 and args.problem_timeout > 0):

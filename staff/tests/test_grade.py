@@ -167,6 +167,14 @@ def test_grade_loads_no_pytest_plugin_that_happens_to_be_installed(tmp_path):
     assert out.stdout.strip().splitlines()[-1] == "total 2.00 / 2.00", out.stdout
 
 
+def test_a_problem_is_named_by_its_name_in_any_case_or_by_its_file():
+    from grader.trusted.assignment import PROBLEMS, select_problems
+
+    assert select_problems(["P3", "bc"]) == [PROBLEMS[0], PROBLEMS[2]]
+    assert select_problems(["p2", "flow"]) == [PROBLEMS[1]]
+    assert select_problems([]) == list(PROBLEMS)
+
+
 def test_grade_rejects_an_unknown_problem_in_one_line():
     out = run("-m", "grader", "ppo", cwd=ROOT)
     assert out.returncode == 2 and "unknown problem 'ppo'" in out.stderr
