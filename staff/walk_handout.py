@@ -34,7 +34,7 @@ from grader.trusted.assignment import PROBLEMS, ROOT, project_files
 from grader.trusted.handout import make_handout
 from grader.trusted.score import HEADING
 
-SECTION = "## Two commands"  # the README's section that holds the commands, as code lines
+SECTION = "## Set up"  # the README's section that holds the commands, as code lines
 STEP_TIMEOUT_S = 1200        # one command; the install takes minutes where torch downloads
 
 
@@ -81,7 +81,7 @@ ELSEWHERE = ("results/", "build/", "autograder/", "dev/", "proc/", "usr/", "tmp/
 # Words with a slash that are no path, and the modules of other packages.
 NOT_PATHS = {"flappy_dagger/FlappyBird-v0", "units/step", "ci95_low/high", "low/high",
              "mean/std", "nbgrader/otter", "setup/call/teardown", "None/False", "d/d", "pip",
-             "pytest"}
+             "pytest", "venv"}
 
 
 def unknown_names(text: str, present: set[str]) -> list[str]:

@@ -15,7 +15,7 @@ from support import TINY
 from grader.trusted.assignment import PROBLEMS, ROOT, project_files
 from grader.trusted.grades import list_tests
 from grader.trusted.handout import (BEGIN, END, HandoutError, Region, placeholder,
-                                    solution_regions)
+                                    shipped_pyproject, solution_regions)
 from staff.walk_handout import named_but_missing, readme_commands, unknown_names
 
 
@@ -126,6 +126,12 @@ def test_the_check_of_named_paths_finds_a_staff_file_and_a_missing_module():
     assert unknown_names(text, present) == ["benchmarks/README.md", "staff/make_handout"]
 
 
+def test_the_handouts_pyproject_names_only_the_test_paths_it_has(handout):
+    text = (handout / "pyproject.toml").read_text()
+    assert 'testpaths = ["tests"]' in text and "staff" not in text
+    assert "staff/tests" in reference("pyproject.toml"), "the reference runs the staff's tests"
+
+
 def test_the_walk_reads_the_student_readmes_own_commands(handout):
     commands = readme_commands((handout / "README.md").read_text())
     assert commands.install.startswith("pip install") and "main.py" in commands.run
@@ -156,12 +162,15 @@ def test_no_solution_line_appears_in_the_handout(handout):
 
 
 def test_handout_differs_from_the_reference_only_in_its_blanks(handout):
-    for rel in project_files(ROOT):
+    files = project_files(ROOT)
+    for rel in files:
         if rel in STUDENT_FILES:
             text = (handout / rel).read_text()
             assert text.count("# YOUR CODE HERE") == len(solution_regions(reference(rel), rel))
             assert restore(text, reference(rel), rel) == reference(rel), (
                 f"{rel}: with its solutions pasted back the handout is not the reference")
+        elif rel == "pyproject.toml":  # less the test paths that do not ship
+            assert (handout / rel).read_text() == shipped_pyproject(reference(rel), files), rel
         else:
             assert (handout / rel).read_bytes() == (ROOT / rel).read_bytes(), rel
 

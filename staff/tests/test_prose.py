@@ -29,7 +29,7 @@ def prose_numbers() -> list[tuple[str, str, tuple, str]]:
          (ACTION_CHUNK, EXECUTE_STEPS), chunks),
         ("README.md", r"sampled with (\d+) Euler steps", (flow.EULER_STEPS,), "flow.EULER_STEPS"),
         ("README.md", r"aggregate, retrain, (\d+) rounds", (DAGGER.rounds,), home("rounds")),
-        ("README.md", r"# (\d+) rounds, ~", (DAGGER.rounds,), home("rounds")),
+        ("README.md", r"Problem 3: (\d+) rounds", (DAGGER.rounds,), home("rounds")),
         ("README.md", r"BC's cliff at step (\d+)", arrivals[:1],
          f"double_gap_arrivals, from the pipe speed ({home('DEFAULT_PIPE_SPEED')})"),
         ("env/flappy.py", r"At the default speed: (\d+), (\d+) and (\d+)\.", arrivals[:3],
