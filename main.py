@@ -92,21 +92,39 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+# How the help names a set of methods; any other set is listed by name.
+GROUPS = {"every method": METHODS, "the DAgger methods": tuple(DAGGER_METHODS),
+          "the flow DAgger methods": FLOW_DAGGERS}
+DEFAULT_ENV = "hard"  # --env's default, whose settings --help gives first
+
+
+def who(methods) -> str:
+    """A set of methods in words: the GROUPS name it has, or the methods' names."""
+    named = [name for name, group in GROUPS.items() if set(group) == set(methods)]
+    return named[0] if named else ", ".join(m for m in METHODS if m in methods)
+
+
 def method_defaults(setting: str) -> str:
-    """Help text listing each method's default for `setting` (provided/settings.py)."""
-    by_value = {}
-    for method in METHODS:
-        value = getattr(defaults(method), setting, None)
-        if value is not None:
-            by_value.setdefault(value, []).append(method)
-    groups = {METHODS: "every method", tuple(DAGGER_METHODS): "the DAgger methods"}
-    text = "default: " + "; ".join(f"{_shown(value)} for {groups.get(tuple(methods), ', '.join(methods))}"
-                                   for value, methods in by_value.items())
+    """Help text giving every method's default for `setting` on DEFAULT_ENV, then each other
+    env's where it differs (provided/settings.py's `defaults`): "default: 5 for the DAgger
+    methods. On --env drift: 10 for dagger_flow_near"."""
+    owners = [m for m in METHODS if has_option(m, setting)]
+    usual = {m: getattr(defaults(m, DEFAULT_ENV), setting) for m in owners}
+    text = "default: " + _by_value(usual)
     for difficulty in DIFFICULTIES:
-        changed = {getattr(defaults(m, difficulty), setting, None) for m in DAGGER_METHODS}
-        if changed != {getattr(defaults(m), setting, None) for m in DAGGER_METHODS}:
-            text += f"; {_shown(changed.pop())} for the DAgger methods on --env {difficulty}"
+        changed = {m: getattr(defaults(m, difficulty), setting) for m in owners}
+        changed = {m: value for m, value in changed.items() if value != usual[m]}
+        if changed:
+            text += f". On --env {difficulty}: {_by_value(changed)}"
     return text
+
+
+def _by_value(values: dict) -> str:
+    """{method: value} as "1500 for bc_reg, bc_det; 700 for bc_flow", in METHODS' order."""
+    by_value = {}
+    for method, value in values.items():
+        by_value.setdefault(value, []).append(method)
+    return "; ".join(f"{_shown(value)} for {who(methods)}" for value, methods in by_value.items())
 
 
 def _shown(value) -> str:
@@ -154,7 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "each predicted chunk, in DAgger's rollouts and in evaluation; "
                              "another value than the default files the run as "
                              "<method>_replan<k>")
-    parser.add_argument("--env", choices=DIFFICULTIES, default="hard",
+    parser.add_argument("--env", choices=DIFFICULTIES, default=DEFAULT_ENV,
                         help="easy: single-gap pipes; hard: single- and double-gap pipes alternate; "
                              "drift: hard's pipes, but the action commands a vertical speed in "
                              "unstable air, so the policy must correct its own drift")
@@ -199,10 +217,7 @@ def checked_methods(parser: argparse.ArgumentParser, args) -> list[tuple[str, ob
             given = getattr(args, name) is not None and getattr(args, name) is not False
             if given and not has_option(method, name):  # 0 is given (0 == False, not is)
                 owners = [m for m in METHODS if has_option(m, name)]
-                which = ("the DAgger methods" if set(owners) == set(DAGGER_METHODS) else
-                         "the flow DAgger methods" if set(owners) == set(FLOW_DAGGERS) else
-                         ", ".join(owners))
-                parser.error(f"--{name.replace('_', '-')} applies to {which} only, not {method}")
+                parser.error(f"--{name.replace('_', '-')} applies to {who(owners)} only, not {method}")
     if args.beta_schedule not in (None, "none") and not args.beta:
         parser.error("--beta-schedule needs --beta > 0")
     if args.with_flow and not args.ablations:

@@ -1,6 +1,7 @@
 """The command line (main.py): its options, its checks, and end-to-end runs at tiny settings."""
 
 import argparse
+import re
 
 import pytest
 
@@ -9,7 +10,8 @@ from grader.trusted.dagger_checks import OTHER_INTERVAL
 from support import TINY, TINY_DAGGER, interrupt_once_written, run_cli
 from experiments.results import read_results
 from provided.chunks import ACTION_CHUNK
-from provided.settings import BC, FLOW
+from env.flappy import DIFFICULTIES
+from provided.settings import BC, FLOW, METHODS, defaults
 
 
 def test_help_documents_every_option_with_its_default():
@@ -21,7 +23,42 @@ def test_help_documents_every_option_with_its_default():
         assert option in out.stdout, f"--help does not mention {option}"
     text = " ".join(out.stdout.split())  # argparse wraps its lines
     assert f"{BC.steps} for bc_reg, bc_det" in text and f"{FLOW.steps} for bc_flow" in text
-    assert "2000 for the DAgger methods on --env drift" in text
+
+
+def printed_defaults(help_text: str) -> dict:
+    """{(method, env): value text} as a settings option's help says: "(default: 5 for the
+    DAgger methods. On --env drift: 10 for dagger_flow_near)"; an env not named has the
+    values of main.DEFAULT_ENV."""
+    found = re.search(r"\(default: (.*)\)$", help_text)
+    assert found, f"no '(default: ...)' at the end of {help_text!r}: main.py's method_defaults"
+    parts = found.group(1).split(". On --env ")
+    printed = {}
+    for difficulty, part in [(main.DEFAULT_ENV, parts[0]), *(p.split(": ", 1) for p in parts[1:])]:
+        for group in part.split("; "):
+            value, names = group.split(" for ", 1)
+            for method in main.GROUPS.get(names, names.split(", ")):
+                assert method in METHODS, f"{method!r} in {help_text!r} is no method"
+                printed[(method, difficulty)] = value
+    for method, difficulty in list(printed):
+        for other in DIFFICULTIES:
+            printed.setdefault((method, other), printed[(method, main.DEFAULT_ENV)])
+    return printed
+
+
+def test_help_gives_every_methods_default_on_every_env_as_the_settings_have_it():
+    for name in main.SETTINGS_OPTIONS:
+        action = next(a for a in main.build_parser()._actions if a.dest == name)
+        printed = printed_defaults(action.help)
+        for method in METHODS:
+            for difficulty in DIFFICULTIES:
+                settings = defaults(method, difficulty)
+                if not hasattr(settings, name):
+                    assert (method, difficulty) not in printed, (name, method)
+                    continue
+                assert printed.get((method, difficulty)) == main._shown(getattr(settings, name)), (
+                    f"--{action.dest.replace('_', '-')}'s help gives {method} on --env {difficulty} "
+                    f"{printed.get((method, difficulty))}, its settings {getattr(settings, name)}: "
+                    f"main.py's method_defaults")
 
 
 @pytest.mark.parametrize("kind, low, high, low_open, good, bad", [
