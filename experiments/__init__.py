@@ -8,7 +8,7 @@
     results        the results-file format
     checkpoints    saved policies, and DAgger's Snapshot for --resume
     health         health checks of a finished run
-    palette        every figure's colours and names
+    palette        every figure's colours, line styles and names
     results_plots  --plot's figures of the results files
     records_plots  --plot's figures of their records: the training loss, the survival curve
     replays        the saved policies played again: the GIF, the distribution-shift figures

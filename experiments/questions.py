@@ -31,7 +31,8 @@ from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS  # noqa: E402
 from provided.evaluation import evaluate_policy, result_row, rollout_batch  # noqa: E402
 from provided.files import write_atomically  # noqa: E402
 from experiments.ablations import NearerGapLabeller, replanning  # noqa: E402
-from experiments.palette import COLOURS, colour, label, save_figure  # noqa: E402
+from experiments.palette import (EXPERT_STYLE, MARKS, label, legend_outside, round_style,  # noqa: E402
+                                 save_figure, style)
 from experiments.results import ResultsError, read_results, results_path  # noqa: E402
 
 # Guide Q7's intervals: every step, every other, half the default, the default (EXECUTE_STEPS)
@@ -92,20 +93,19 @@ def plot_replan(results_dir, difficulty: str) -> Path | None:
     curves = replan_curves(results_dir, difficulty)
     if not curves:
         return None
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(8.5, 4))
     for method, (intervals, means, lows, highs) in curves.items():
-        ax.errorbar(intervals, means, yerr=[means - lows, highs - means], fmt="o-", capsize=4,
-                    color=colour(method), label=label(method, method))
-    ax.axvline(EXECUTE_STEPS, color="grey", linestyle=":",
-               label=f"EXECUTE_STEPS = {EXECUTE_STEPS} (the homework's)")
-    ax.axhline(MAX_EPISODE_STEPS, color="black", linestyle="--", label="expert / episode limit")
+        ax.errorbar(intervals, means, yerr=[means - lows, highs - means], marker="o", capsize=4,
+                    **style(method), label=label(method, method))
+    ax.axvline(EXECUTE_STEPS, **MARKS, label=f"EXECUTE_STEPS = {EXECUTE_STEPS} (the homework's)")
+    ax.axhline(MAX_EPISODE_STEPS, **EXPERT_STYLE, label="expert / episode limit")
     ax.set_xscale("log")
     ax.set_xticks(REPLAN_INTERVALS, [str(k) for k in REPLAN_INTERVALS])
-    ax.set_ylim(0, MAX_EPISODE_STEPS * 1.3)
+    ax.set_ylim(0, MAX_EPISODE_STEPS * 1.02)  # the expert's line at 1000 stays in view
     ax.set_xlabel("re-plan every k steps (k of the 20 predicted actions executed)")
     ax.set_ylabel("mean episode length\n(95% CI over seeds)")
     ax.set_title(f"Guide Q7: the re-plan interval, {difficulty} mode")
-    ax.legend(loc="lower left", fontsize="x-small")
+    legend_outside(ax)
     path = Path(results_dir) / f"replan_{difficulty}.png"
     save_figure(fig, path)
     return path
@@ -215,29 +215,28 @@ def plot_compounding(results_dir, difficulty: str) -> Path | None:
     except (ValueError, KeyError, TypeError) as err:
         raise ValueError(f"{source}: not a compounding record ({err}); rerun "
                          f"the staff's bench_questions compounding") from None
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    fig, axes = plt.subplots(1, 3, figsize=(18, 4.2))
     last_round = max([int(name.split(" round ")[1]) for name in curves if " round " in name] or [1])
     for name, curve in curves.items():
         method = name.split(" round ")[0]
         dagger_round = int(name.split(" round ")[1]) if " round " in name else None
-        # DAgger's rounds in its colour, lighter the earlier the round.
-        alpha = 0.25 + 0.75 * dagger_round / last_round if dagger_round else 1.0
-        style = dict(color=COLOURS[method], alpha=min(alpha, 1.0))
+        line_style = round_style(dagger_round, last_round) if method == "dagger" and dagger_round \
+            else style(method)
         text = label(method, method) + (f", round {dagger_round}" if dagger_round else "")
         exponent = growth_exponent(curve)
         if exponent is not None:
             text += f" (p = {exponent:.2f})"
-        axes[0].plot(curve["t"], curve["eps"], "-", label=text, **style)
-        axes[1].plot(curve["t"], curve["dist"], "-", **style)
-        axes[2].plot(curve["t"], curve["alive"], "-", **style)
+        axes[0].plot(curve["t"], curve["eps"], label=text, **line_style)
+        axes[1].plot(curve["t"], curve["dist"], **line_style)
+        axes[2].plot(curve["t"], curve["alive"], **line_style)
     axes[0].set_ylabel("eps(t): squared error against\nthe DeterministicExpert's action")
     axes[1].set_ylabel("|height - nearer gap's target|")
     axes[2].set_ylabel("fraction of episodes alive")
     for ax in axes:
         ax.set_xlabel(f"time step t (bins of {TIME_BIN})")
         ax.set_xlim(0, MAX_EPISODE_STEPS)
-    axes[0].legend(fontsize="xx-small", loc="upper left",
-                   title="p: cumulative error ~ t^p", title_fontsize="xx-small")
+    legend_outside(axes[-1], handles=axes[0].get_lines(), title="p: cumulative error ~ t^p",
+                   title_fontsize="x-small")
     fig.suptitle(f"Compounding errors, {difficulty} mode, {record.get('episodes')} held-out "
                  f"episodes of training seed {record.get('seed')} (means over the episodes "
                  f"alive at t)")

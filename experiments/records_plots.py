@@ -3,7 +3,8 @@
 (survival_<env>.png).
 
 Both read the results files only; a file written before the records existed is left out.
-Every training seed's curve is drawn, in its method's colour (palette.py).
+Every training seed's curve is drawn, in its method's colour and line style, DAgger's rounds
+in theirs (palette.py).
 """
 
 from __future__ import annotations
@@ -18,10 +19,13 @@ import numpy as np  # noqa: E402
 
 from env.flappy import (DEFAULT_PIPE_SPEED, MAX_EPISODE_STEPS, SURVIVED,  # noqa: E402
                         double_gap_arrivals)
-from experiments.palette import EXPERT, colour, label, save_figure  # noqa: E402
+from experiments.palette import (EXPERT_STYLE, MARKS, label, legend_outside,  # noqa: E402
+                                 round_style, save_figure, style)
 from provided.settings import DAGGER_METHODS  # noqa: E402
 
-FADED = 0.3  # DAgger's earlier rounds, behind its last
+# Why DAgger's loss jumps where a round starts, in the legend of the lines that mark it.
+ROUND_STARTS = ("a DAgger round starts: its rollouts' new states\njoin the data, with labels "
+                "the policy has\nnot fit yet, so its loss jumps")
 
 
 def loss_curve(res, seed: int) -> tuple[np.ndarray, np.ndarray, list[int]]:
@@ -91,68 +95,69 @@ def plot_training(found: dict, run_names: dict, difficulty: str, path: Path) -> 
     panels = {"bc_loss (MSE of the chunk)": [r for r in recorded if r[1] != "bc_flow"],
               "flow_matching_loss": [r for r in recorded if r[1] == "bc_flow"]}
     panels = {title: group for title, group in panels.items() if group}
-    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4), squeeze=False)
+    fig, axes = plt.subplots(1, len(panels), figsize=(8 * len(panels), 4), squeeze=False,
+                             layout="constrained")  # each panel as wide as its legend lets it
     for ax, (title, group) in zip(axes[0], panels.items()):
-        marked = False
+        marked = []  # where the homework's DAgger's rounds start, in its first seed
         for run_name, method, res in group:
             for k, seed in enumerate(res.seeds()):
                 steps, loss, starts = loss_curve(res, seed)
-                ax.plot(steps, loss, color=colour(run_name), linewidth=1.2,
+                ax.plot(steps, loss, **style(run_name), linewidth=1.5,
                         label=label(run_name, method) if k == 0 else None)
-                if run_name == "dagger" and not marked:  # the homework's DAgger's rounds
-                    for dagger_round, start in enumerate(starts, start=2):
-                        ax.axvline(start, color="grey", linestyle=":", linewidth=1)
-                        ax.text(start, 1, f" round {dagger_round}", transform=ax.get_xaxis_transform(),
-                                va="top", fontsize="x-small", color="grey")
-                    marked = bool(starts)
+                marked = starts if run_name == "dagger" and not marked else marked
+        _mark_rounds(ax, marked)
         ax.set_yscale("log")
         ax.set_xlabel("optimiser step" + ("\n(DAgger: round 1's training, then each round's "
-                                          "retraining, from the dotted lines)" if marked else ""),
-                      fontsize="small")
+                                          "retraining)" if marked else ""), fontsize="small")
         ax.set_ylabel(f"{title}\nmean over each block of steps")
-        ax.legend(loc="lower left", fontsize="x-small")
+        legend_outside(ax)
     fig.suptitle(f"Training loss, {difficulty} mode (every training seed)")
-    save_figure(fig, path)
+    save_figure(fig, path, tight=False)
     return True
+
+
+def _mark_rounds(ax, starts: list[int]) -> None:
+    """A line of grey dots (MARKS) and "round k" where each DAgger round after the first starts."""
+    for dagger_round, start in enumerate(starts, start=2):
+        ax.axvline(start, **MARKS, label=ROUND_STARTS if dagger_round == 2 else None)
+        ax.text(start, 1, f" round {dagger_round}", transform=ax.get_xaxis_transform(),
+                va="top", fontsize="x-small", color=MARKS["color"])
 
 
 def plot_survival(found: dict, run_names: dict, difficulty: str, path: Path) -> bool:
     """survival_<env>.png: the fraction of held-out episodes still flying at each step, per
-    run (DAgger: its last round, its earlier rounds faded), with the steps at which
-    double-gap pipes reach the bird as the x-axis' ticks."""
+    run (the homework's DAgger: every round; the other DAgger methods: their last), with the
+    steps at which double-gap pipes reach the bird marked and as the x-axis' ticks."""
     recorded = _recorded(found, run_names, difficulty, "lengths")
     if not recorded:
         return False
-    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    fig, ax = plt.subplots(figsize=(10, 4.5))
     t = np.arange(MAX_EPISODE_STEPS + 1)
-    ax.axhline(1, color=EXPERT, linestyle="--", linewidth=1, label="expert: every episode survives")
+    ax.axhline(1, **EXPERT_STYLE, linewidth=1.5, label="expert: every episode survives")
     for run_name, method, res in recorded:
         rounds = sorted({int(r) for r in res.column("round")})
         for dagger_round in rounds:
             flown = episodes(res, dagger_round)
-            if flown is None:
-                continue
             last = dagger_round == rounds[-1]
-            name = label(run_name, method) + (f" round {dagger_round}" if method in DAGGER_METHODS else "")
-            if not last and run_name != "dagger":
+            if flown is None or not (last or run_name == "dagger"):
                 continue  # the other DAgger methods: their last round only
-            ax.step(t, still_flying(*flown), where="post", color=colour(run_name),
-                    alpha=1 if last else FADED, linewidth=2 if last else 1,
-                    linestyle="-" if last else "--",  # told from a paler method's colour
-                    label=f"{name} ({len(flown[0])} episodes)" if last or dagger_round == 1
-                    else None)
+            name = label(run_name, method)
+            if method in DAGGER_METHODS:
+                name += f" round {dagger_round}" + (" (BC)" if dagger_round == 1 else "")
+            ax.step(t, still_flying(*flown), where="post", linewidth=2 if last else 1.5,
+                    **(round_style(dagger_round, rounds[-1]) if run_name == "dagger"
+                       else style(run_name)), label=f"{name} ({len(flown[0])} episodes)")
     arrivals = double_gap_arrivals(difficulty, float(recorded[0][2].meta.get(
         "pipe_speed", DEFAULT_PIPE_SPEED)))
     for step in arrivals:
-        ax.axvline(step, color="grey", linestyle=":", linewidth=1)
+        ax.axvline(step, **MARKS, label="a double-gap pipe reaches the bird"
+                   if step == arrivals[0] else None)
     ax.set_xticks([0, *arrivals, MAX_EPISODE_STEPS])
     ax.set_xlim(0, MAX_EPISODE_STEPS)
     ax.set_ylim(0, 1.05)
-    ax.set_xlabel("step" + (f" (ticks {', '.join(map(str, arrivals))}: a double-gap pipe "
-                            f"reaches the bird)" if arrivals else ""))
+    ax.set_xlabel("step")
     ax.set_ylabel("fraction of held-out episodes\nstill flying")
-    ax.legend(loc="center right", fontsize="x-small")
-    ax.set_title(f"When the episodes die, {difficulty} mode"
-                 + (" (DAgger's earlier rounds faded)" if any(r[0] == "dagger" for r in recorded) else ""))
+    legend_outside(ax)
+    ax.set_title(f"When the episodes die, {difficulty} mode")
     save_figure(fig, path)
     return True

@@ -18,6 +18,7 @@ import matplotlib
 matplotlib.use("Agg")  # files only, no window
 import imageio.v3 as iio  # noqa: E402
 import matplotlib.colors  # noqa: E402
+import matplotlib.lines  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 # Pillow draws the GIF's caption: text needs a font, and numpy has none.
@@ -27,7 +28,8 @@ from provided.files import write_atomically  # noqa: E402
 from experiments.checkpoints import (checkpoint_config, checkpoint_path, data_path,  # noqa: E402
                                        load_checkpoint, load_data, load_policy, saved_rounds,
                                        saved_seeds)
-from experiments.palette import COLOURS, CRASH, EXPERT, LABELS, colour, label, save_figure  # noqa: E402
+from experiments.palette import (COLOURS, CRASH, EXPERT, EXPERT_STYLE, LABELS, colour,  # noqa: E402
+                                 label, round_style, save_figure, style)
 from provided.chunks import EXECUTE_STEPS  # noqa: E402
 from env.flappy import (ACTION_MEANING, BIRD_RADIUS, BIRD_X, DOUBLE_GAP_CENTRES,  # noqa: E402
                         GAP_HALF_HEIGHT, MAX_EPISODE_STEPS, PIPE_SPACING, PIPE_WIDTH)
@@ -237,8 +239,9 @@ def _draw_double_pipe(ax) -> None:
     ax.set_xlabel("bird's centre relative to the pipe")
 
 
-def _trajectories(ax, episodes, line_colour: str, alpha: float, name: str) -> None:
-    """Draw each episode's approach to double-gap pipes as lines."""
+def _trajectories(ax, episodes, line_style: dict, alpha: float, name: str) -> None:
+    """Draw each episode's approach to double-gap pipes as lines, in `line_style` (colour
+    and line style, as palette.style gives them)."""
     first = True
     for states in episodes:
         x = centre_x(states)
@@ -249,26 +252,39 @@ def _trajectories(ax, episodes, line_colour: str, alpha: float, name: str) -> No
             segment = segment[near[segment]]
             if len(segment) < 2:
                 continue
-            ax.plot(x[segment], states[segment, 0], color=line_colour, alpha=alpha, linewidth=1,
+            ax.plot(x[segment], states[segment, 0], **line_style, alpha=alpha, linewidth=1,
                     label=name if first else None)
             first = False
 
 
-def _crashes(ax, crashes: np.ndarray, name: str | None = None, earlier: bool = False) -> None:
-    """Mark where each crash near a double-gap pipe happened: a red x, or for an earlier
-    policy's crashes drawn behind a later one's (`earlier`), a faded hollow circle."""
+def _crashes(ax, crashes: np.ndarray, earlier: bool = False) -> None:
+    """Mark where each crash near a double-gap pipe happened: a red x, or for round 1's
+    crashes drawn behind a later round's (`earlier`), a faded hollow red circle."""
     near = crashes[_near_double_pipe(crashes)]
-    style = dict(marker="o", markerfacecolor="none", alpha=0.5, markersize=5) if earlier \
+    style_ = dict(marker="o", markerfacecolor="none", alpha=0.5, markersize=5) if earlier \
         else dict(marker="x")
-    ax.plot(centre_x(near), near[:, 0], color=CRASH, linestyle="none", label=name, **style)
+    ax.plot(centre_x(near), near[:, 0], color=CRASH, linestyle="none",
+            label=CRASHES[earlier], **style_)
 
 
-def _legend(ax) -> None:
-    # Lines opaque and thick in the legend, so each shows its method's colour as it is in
-    # every other figure.
-    for line in ax.legend(loc="lower left", fontsize="x-small").get_lines():
+# The legend's names of the crash marks, the panel's own (False) and round 1's behind them.
+CRASHES = {False: "a crash of the panel's policy", True: "round 1's crashes, behind a later round's"}
+
+
+def _legend(fig) -> None:
+    """One legend for every panel, under them: each line and mark once, lines opaque and
+    thick so that each shows its colour and dash pattern as every other figure does."""
+    handles = {}
+    for ax in fig.axes:
+        for handle, name in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(name, handle)
+    # The paths first, then the walls and the crash marks.
+    handles = dict(sorted(handles.items(), key=lambda item: not _is_path(item[1])))
+    legend = fig.legend(handles.values(), handles.keys(), loc="outside lower center",
+                        ncols=min(len(handles), 4), fontsize="small", handlelength=5)
+    for line in legend.get_lines():
         line.set_alpha(1)
-        line.set_linewidth(3)
+        line.set_linewidth(2)
 
 
 def plot_distribution_shift(results_dir, difficulty: str, episodes: int = 20, device="cpu") -> list[Path]:
@@ -327,33 +343,40 @@ def replay_near_pipes(checkpoint_dir, difficulty: str, seed: int, paths: list[Pa
             "bc_det": replay(bc_det, "bc_det") if bc_det.exists() else None}
 
 
+def _is_path(handle) -> bool:
+    return isinstance(handle, matplotlib.lines.Line2D) and handle.get_linestyle() != "None"
+
+
 def _plot_shift(flown: dict, difficulty: str, seed: int, episodes: int, path: Path) -> None:
-    """Panel 0: the expert and BC (round 1); then one panel per DAgger round over BC's states."""
+    """Panel 0: the expert and BC (DAgger's round 1); then one panel per later DAgger round
+    over round 1's states. Each round in its own colour and style (palette.round_style)."""
     rounds = flown["rounds"]
-    fig, axes = plt.subplots(1, len(rounds), figsize=(3 * len(rounds), 3.4), sharey=True)
+    fig, axes = plt.subplots(1, len(rounds), figsize=(3 * len(rounds), 4.2), sharey=True,
+                             layout="constrained")  # the legend under the panels
     axes = np.atleast_1d(axes)
     bc_states, bc_crashes = rounds[0]
+    first = {"line_style": round_style(1, len(rounds)), "name": "DAgger round 1 (BC)"}
     _draw_double_pipe(axes[0])
-    _trajectories(axes[0], flown["expert"], EXPERT, 0.4, "expert (random gap)")
-    _trajectories(axes[0], bc_states, COLOURS["bc_reg"], 0.5, "BC (round 1)")
+    _trajectories(axes[0], bc_states, alpha=1, **first)
     if flown["bc_det"] is not None:
-        _trajectories(axes[0], flown["bc_det"][0], COLOURS["bc_det"], 0.6, LABELS["bc_det"])
+        _trajectories(axes[0], flown["bc_det"][0], style("bc_det"), 0.6, LABELS["bc_det"])
         _crashes(axes[0], flown["bc_det"][1])
-    _crashes(axes[0], bc_crashes, "crash")
-    axes[0].set_title("expert vs BC")
+    _trajectories(axes[0], flown["expert"], EXPERT_STYLE, 0.4, "expert (random gap)")
+    _crashes(axes[0], bc_crashes)
+    axes[0].set_title("expert vs BC (round 1)")
     axes[0].set_ylabel("bird height")
     for dagger_round, (ax, (states, crashes)) in enumerate(zip(axes[1:], rounds[1:]), start=2):
         _draw_double_pipe(ax)
-        _trajectories(ax, bc_states, COLOURS["bc_reg"], 0.15, "BC (round 1)")
-        _crashes(ax, bc_crashes, "BC's crashes (round 1)", earlier=True)
-        _trajectories(ax, states, COLOURS["dagger"], 0.5, f"DAgger round {dagger_round}")
-        _crashes(ax, crashes, f"round {dagger_round}'s crashes")
+        _trajectories(ax, bc_states, alpha=0.3, **first)
+        _crashes(ax, bc_crashes, earlier=True)
+        _trajectories(ax, states, round_style(dagger_round, len(rounds)), 0.6,
+                      f"DAgger round {dagger_round}")
+        _crashes(ax, crashes)
         ax.set_title(f"DAgger round {dagger_round}")
-    for ax in axes:
-        _legend(ax)
-    fig.suptitle(f"Near double-gap pipes, {difficulty} mode, {episodes} held-out episodes "
-                 f"(seed {seed}); x = a crash, o = BC's crashes behind a later round")
-    save_figure(fig, path)
+    _legend(fig)
+    fig.suptitle(f"Where the policies fly near double-gap pipes, {difficulty} mode, {episodes} "
+                 f"held-out episodes (seed {seed})")
+    save_figure(fig, path, tight=False)
 
 
 def _plot_coverage(states, ends, difficulty, seed, path) -> None:
@@ -385,5 +408,7 @@ def _plot_coverage(states, ends, difficulty, seed, path) -> None:
         bar.set_label("states per bin, " + ("expert" if who == EXPERT else "DAgger"),
                       fontsize="small")
     fig.suptitle(f"States added to the DAgger data set near double-gap pipes ({difficulty}, "
-                 f"seed {seed}); round r's rollouts are trained on in round r + 1")
+                 f"seed {seed}); round r's rollouts are trained on in round r + 1\n"
+                 f"grey: the pipe's walls, widened by the bird's radius (where its centre "
+                 f"hits them)")
     save_figure(fig, path, tight=False)

@@ -7,7 +7,7 @@ replan_<env>.png, compounding_<env>.png).
 With several training seeds in a results file, error bars and bands are 95% confidence
 intervals over seeds; with one seed they are the standard deviation over episodes; both
 clipped to the lengths an episode can have (experiments/results.py). Each method has the
-colour palette.py gives it, in every figure.
+colour and line style palette.py gives it, in every figure; legends sit outside the data.
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ from experiments.checkpoints import CheckpointError  # noqa: E402
 from env.flappy import DIFFICULTIES, MAX_EPISODE_STEPS  # noqa: E402
 from provided.settings import (ABLATIONS, BASELINES, FLOW_ABLATIONS, Run,  # noqa: E402
                                from_json, settings_for)
-from experiments.palette import COLOURS, EXPERT, colour, label, save_figure  # noqa: E402
+from experiments.palette import (EXPERT_STYLE, colour, label, legend_outside,  # noqa: E402
+                                 save_figure, style)
 from experiments.questions import plot_compounding, plot_replan  # noqa: E402
 from experiments.records_plots import plot_survival, plot_training  # noqa: E402
 from experiments.replays import plot_distribution_shift  # noqa: E402
@@ -83,8 +84,7 @@ def _bars(ax, found: dict, run_names, difficulty: str) -> bool:
     # above a bar that reaches it.
     ax.bar_label(bars, fmt="%.0f", label_type="center", fontsize="small", color="white",
                  fontweight="bold")
-    ax.axhline(MAX_EPISODE_STEPS, color=EXPERT, linestyle="--",
-               label=f"expert: survives all {MAX_EPISODE_STEPS} steps")
+    ax.axhline(MAX_EPISODE_STEPS, **EXPERT_STYLE, label=f"expert: survives all {MAX_EPISODE_STEPS} steps")
     ax.set_ylim(0, MAX_EPISODE_STEPS)
     ax.spines["top"].set_visible(False)  # the expert's dashed line is the top
     kinds = {frozenset({True}): "95% CI over seeds", frozenset({False}): "± std over episodes"}
@@ -112,11 +112,11 @@ def band_name(res) -> str:
     return "95% CI over seeds" if len(res.seeds()) > 1 else "± std over episodes"
 
 
-def _curve(ax, res, line_colour: str, name: str, band_label: bool = True) -> np.ndarray:
-    curve = res.curve()
-    ax.plot(curve["round"], curve["mean"], "o-", color=line_colour, label=name)
-    ax.fill_between(curve["round"], curve["low"], curve["high"], color=line_colour, alpha=0.2,
-                    label=f"{name}: {band_name(res)}, {CLIPPED}" if band_label else None)
+def _curve(ax, res, run_name: str, name: str, band_label: bool = True) -> np.ndarray:
+    curve, line_style = res.curve(), style(run_name)
+    ax.plot(curve["round"], curve["mean"], marker="o", **line_style, label=name)
+    ax.fill_between(curve["round"], curve["low"], curve["high"], color=line_style["color"],
+                    alpha=0.2, label=f"{name}: {band_name(res)},\n{CLIPPED}" if band_label else None)
     return curve["round"]
 
 
@@ -125,14 +125,14 @@ def plot_dagger_curve(found: dict, difficulty: str, path: Path) -> bool:
     res = found.get(("dagger", difficulty))
     if res is None:
         return False
-    fig, ax = plt.subplots(figsize=(6, 4))
-    rounds = _curve(ax, res, COLOURS["dagger"], "DAgger")
+    fig, ax = plt.subplots(figsize=(9, 4))
+    rounds = _curve(ax, res, "dagger", "DAgger")
     bc = found.get(("bc_reg", difficulty))
     if bc is not None:
-        ax.axhline(final(bc)[0], color=COLOURS["bc_reg"], linestyle=":",
-                   label=f"BC regression: the bc_reg run ({_trained_on(bc)}), not round 1")
+        ax.axhline(final(bc)[0], **style("bc_reg"),
+                   label=f"BC regression: the bc_reg run\n({_trained_on(bc)}), not round 1")
     _finish_curve(ax, rounds, f"DAgger on {difficulty} mode")
-    ax.legend(loc="lower right", fontsize="x-small")
+    legend_outside(ax)
     save_figure(fig, path)
     return True
 
@@ -147,7 +147,7 @@ def _trained_on(res) -> str:
 
 
 def _finish_curve(ax, rounds, title: str) -> None:
-    ax.axhline(MAX_EPISODE_STEPS, color=EXPERT, linestyle="--", label="expert / episode limit")
+    ax.axhline(MAX_EPISODE_STEPS, **EXPERT_STYLE, label="expert / episode limit")
     ax.set_xticks(rounds)
     ax.set_ylim(0, MAX_EPISODE_STEPS * 1.02)  # the expert's line at 1000 stays in view
     ax.set_xlabel("DAgger round (1 = BC on expert demonstrations)")
@@ -160,7 +160,7 @@ def plot_ablations_figure(found: dict, difficulty: str, path: Path) -> bool:
     if not any((run_name, difficulty) in found for run_name in ABLATION_RUN_NAMES
                if run_name not in BASELINES):
         return False
-    fig, (bars, curves) = plt.subplots(1, 2, figsize=(13, 4.5), width_ratios=(3, 2))
+    fig, (bars, curves) = plt.subplots(1, 2, figsize=(16, 4.5), width_ratios=(3, 2))
     _bars(bars, found, ABLATION_RUN_NAMES, difficulty)
     bars.set_title(f"Ablations on {difficulty} mode (held-out seeds)", pad=24)
     bars.tick_params(axis="x", labelrotation=30)
@@ -168,12 +168,12 @@ def plot_ablations_figure(found: dict, difficulty: str, path: Path) -> bool:
     for run_name in ABLATION_RUN_NAMES:
         res = found.get((run_name, difficulty))
         if res is not None and res.column("round").max() > 1:
-            drawn = _curve(curves, res, colour(run_name),
-                           label(run_name, ABLATION_RUN_NAMES[run_name]), band_label=False)
+            drawn = _curve(curves, res, run_name, label(run_name, ABLATION_RUN_NAMES[run_name]),
+                           band_label=False)
             rounds = drawn if len(drawn) > len(rounds) else rounds  # ticks for the longest
             bands = band_name(res)
     _finish_curve(curves, rounds, f"DAgger methods per round\n(bands: {bands})")  # one line overran the figure
-    curves.legend(loc="center right", fontsize="x-small")
+    legend_outside(curves)
     save_figure(fig, path)
     return True
 

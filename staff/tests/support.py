@@ -49,3 +49,80 @@ def has_colour(image, colour, tolerance=12) -> bool:
     pixels = (iio.imread(image) if isinstance(image, (str, Path)) else image)[..., :3].astype(int)
     want = np.array(matplotlib.colors.to_rgb(colour)) * 255
     return bool((np.abs(pixels - want).max(axis=-1) <= tolerance).any())
+
+
+def keep_figures(monkeypatch) -> dict:
+    """{file name: Figure} of each figure `python main.py --plot` saves from now on, kept
+    after the save laid it out (results_plots, records_plots, replays, questions)."""
+    from experiments import palette, questions, records_plots, replays, results_plots
+
+    figures, save = {}, palette.save_figure
+
+    def keep(fig, path, tight=True):
+        save(fig, path, tight)
+        figures[Path(path).name] = fig
+
+    for module in (questions, records_plots, replays, results_plots):
+        monkeypatch.setattr(module, "save_figure", keep)
+    return figures
+
+
+def figure_faults(fig) -> list[str]:
+    """What in a saved figure breaks experiments/palette.py's rules, in words: a line with
+    no legend entry that looks like it (its colour, marker and dash pattern), two legend
+    lines of one colour or one dash pattern, a legend over an axes, the expert's black line
+    under another line, band or bar."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.colors import to_hex
+    from matplotlib.container import ErrorbarContainer
+
+    from experiments.palette import EXPERT
+
+    canvas = FigureCanvasAgg(fig)  # closing the figure after its save took its canvas
+    canvas.draw()
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend()] + fig.legends
+    faults = [fault for legend in legends for fault in _shared_looks(legend)]
+    keys = {_look(line) for legend in legends for line in legend.get_lines()}
+    for ax in fig.axes:
+        name = ax.get_title() or ax.get_ylabel()
+        caps = {id(cap) for c in ax.containers if isinstance(c, ErrorbarContainer)
+                for cap in c.lines[1]}  # a bar's error bar: its axis label says what it is
+        lines = [line for line in ax.lines if len(line.get_xdata()) and id(line) not in caps]
+        faults += [f"{name!r}: the line {line.get_label()!r} has no legend entry of its look "
+                   f"{_look(line)}" for line in lines if _look(line) not in keys]
+        expert = [line for line in lines if to_hex(line.get_color()) == to_hex(EXPERT)]
+        others = [a.get_zorder() for a in [*lines, *ax.collections, *ax.patches] if a not in expert]
+        if expert and others and min(line.get_zorder() for line in expert) <= max(others):
+            faults.append(f"{name!r}: the expert is drawn under another line, band or bar")
+        box = ax.get_window_extent(canvas.get_renderer())
+        for legend in legends:
+            drawn = legend.get_window_extent(canvas.get_renderer())
+            if min(box.x1, drawn.x1) - max(box.x0, drawn.x0) > 1 \
+                    and min(box.y1, drawn.y1) - max(box.y0, drawn.y0) > 1:
+                faults.append(f"{name!r}: a legend lies over the axes' data")
+    return faults
+
+
+def _look(line) -> tuple:
+    """A line's colour, marker and dash pattern (the public get_linestyle says "--" for
+    every pattern; matplotlib is pinned)."""
+    from matplotlib.colors import to_hex
+
+    drawn = line.get_linestyle() != "None"
+    return to_hex(line.get_color()), line.get_marker(), line._unscaled_dash_pattern if drawn else None
+
+
+def _shared_looks(legend) -> list[str]:
+    """The legend's lines (not its marks) that share a colour or a dash pattern."""
+    from matplotlib.lines import Line2D
+
+    faults = []
+    keyed = [(text.get_text(), _look(line)) for text, line in zip(legend.get_texts(), legend.legend_handles)
+             if isinstance(line, Line2D) and line.get_linestyle() != "None"]
+    for what, part in (("colour", 0), ("dash pattern", 2)):
+        seen = {}
+        for text, look in keyed:
+            if look[part] in seen:
+                faults.append(f"legend entries {seen[look[part]]!r} and {text!r} share a {what}")
+            seen.setdefault(look[part], text)
+    return faults

@@ -3,12 +3,13 @@ the training loss and the survival curve, drawn from what the results files reco
 
 import numpy as np
 
-from support import has_colour
+from support import figure_faults, has_colour, keep_figures
 from env.flappy import DOUBLE_GAP_PIPE, OFF_SCREEN, SURVIVED
 from experiments.palette import COLOURS, CRASH
-from experiments.records_plots import episodes, loss_curve, still_flying
+from experiments.records_plots import ROUND_STARTS, episodes, loss_curve, still_flying
 from experiments.results import read_results, with_episode_ci, write_results
 from experiments.results_plots import make_plots
+from provided.settings import DAGGER
 
 
 def recorded_row(seed, dagger_round, lengths, ends, loss_steps, loss):
@@ -62,3 +63,24 @@ def test_files_without_records_get_no_training_or_survival_figure(tmp_path):
     assert make_plots(tmp_path) == 0
     assert not (tmp_path / "training_hard.png").exists()
     assert not (tmp_path / "survival_hard.png").exists()
+
+
+def test_every_round_is_named_the_jump_explained_the_legends_off_the_data_the_expert_on_top(
+        tmp_path, monkeypatch):
+    figures = keep_figures(monkeypatch)
+    write_results_files(tmp_path)
+    wall = ([238, 238, 238, 600], [DOUBLE_GAP_PIPE] * 3 + [OFF_SCREEN])
+    write_results(tmp_path / "dagger_hard.txt", {"method": "dagger", "env": "hard", "seed": "0"},
+                  [recorded_row(0, r, *wall, [10, 20], [0.5 / r, 0.25 / r])
+                   for r in range(1, DAGGER.rounds + 1)])
+    write_results(tmp_path / "bc_flow_hard.txt", {"method": "bc_flow", "env": "hard", "seed": "0"},
+                  [recorded_row(0, 1, *wall, [10, 20], [0.6, 0.1])])
+    assert make_plots(tmp_path) == 0
+    for name in ("training_hard.png", "survival_hard.png"):
+        assert not figure_faults(figures[name]), (f"{name}: {figure_faults(figures[name])}: "
+                                                  f"experiments/records_plots.py")
+    legend = [t.get_text() for t in figures["survival_hard.png"].axes[0].get_legend().get_texts()]
+    for r in range(1, DAGGER.rounds + 1):
+        assert any(f"DAgger round {r}" in text for text in legend), (r, legend)
+    training = [t.get_text() for t in figures["training_hard.png"].axes[0].get_legend().get_texts()]
+    assert ROUND_STARTS in training, "the loss plot's legend says why DAgger's loss jumps"

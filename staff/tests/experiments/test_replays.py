@@ -6,7 +6,7 @@ import torch
 from PIL import Image, ImageSequence
 
 import main
-from support import TINY, TINY_DAGGER, has_colour
+from support import TINY, TINY_DAGGER, figure_faults, has_colour, keep_figures
 from env.batch import FlappyBirdBatch
 from env.flappy import BIRD_RADIUS, BIRD_X, DEFAULT_PIPE_SPEED, MAX_EPISODE_STEPS
 from env.render import FRAME_SIZE
@@ -14,7 +14,7 @@ from provided.chunks import ACTION_CHUNK
 from provided.evaluation import rollout_batch
 from provided.policy import ChunkPolicy
 from experiments.checkpoints import load_policy
-from experiments.palette import COLOURS, CRASH
+from experiments.palette import COLOURS, CRASH, round_style
 from experiments.replays import (CAPTION_HEIGHT, FRAME_STRIDE, GIF_FPS, HOLD_MS, centre_x,
                                    collision_walls, end_frame, gif_frame, rollout_states)
 from provided.seeds import eval_seeds
@@ -93,15 +93,22 @@ def test_crash_marks_sit_on_the_walls_widened_by_the_birds_radius():
     assert (before < -BIRD_RADIUS - rounding).all(), "the last state before the crash is short of it"
 
 
-def test_plot_draws_distribution_shift_and_coverage_from_dagger_checkpoints(tmp_path):
+def test_plot_draws_distribution_shift_and_coverage_from_dagger_checkpoints(tmp_path, monkeypatch):
+    figures = keep_figures(monkeypatch)
     assert main.main(["--method", "dagger", "--rounds", "3", "--results-dir", str(tmp_path),
                       *TINY_DAGGER]) == 0
     assert main.main(["--plot", "--results-dir", str(tmp_path)]) == 0
     for name in ("distribution_shift_hard.png", "coverage_hard.png"):
         image = iio.imread(tmp_path / name)
         assert image.ndim == 3 and image.shape[1] > image.shape[0], name
+        assert not figure_faults(figures[name]), (f"{name}: {figure_faults(figures[name])}: "
+                                                  f"experiments/replays.py")
     shift = tmp_path / "distribution_shift_hard.png"
-    assert has_colour(shift, COLOURS["bc_reg"]) and has_colour(shift, COLOURS["dagger"])
+    assert has_colour(shift, COLOURS["dagger"]) and has_colour(shift, round_style(1, 3)["color"])
+    legend = [t.get_text() for t in figures["distribution_shift_hard.png"].legends[0].get_texts()]
+    assert [r for r in (1, 2, 3) if not any(f"DAgger round {r}" in t for t in legend)] == []
+    assert not any(" = " in fig.get_suptitle() for fig in figures.values()), \
+        "the legends name the marks: no key in a title"
 
 
 def test_plot_names_a_corrupt_checkpoint_and_still_plots_the_rest(tmp_path, capsys):

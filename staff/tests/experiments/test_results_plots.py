@@ -1,6 +1,6 @@
 """`python main.py --plot` (experiments/results_plots.py): what it draws from the results files."""
 
-from support import has_colour
+from support import figure_faults, has_colour, keep_figures
 from experiments.palette import COLOURS, CRASH, SETTINGS_COLOUR, colour
 from experiments.results_plots import ABLATION_RUN_NAMES, make_plots
 from experiments.results import with_episode_ci, write_results
@@ -68,6 +68,18 @@ def test_the_axes_stop_at_1000_and_the_labels_say_what_is_clipped_and_what_bc_is
                    "settings": to_json(settings_for("bc_reg", {"steps": 700}, "hard"))}, rows)
     assert make_plots(tmp_path) == 0
     assert figures["comparison_hard.png"].axes[0].get_ylim()[1] == 1000
-    labels = [t.get_text() for t in figures["dagger_curve_hard.png"].axes[0].get_legend().get_texts()]
+    labels = [" ".join(t.get_text().split())  # one line, however it is broken
+              for t in figures["dagger_curve_hard.png"].axes[0].get_legend().get_texts()]
     assert any("clipped at 1000" in t for t in labels), labels
     assert any("bc_reg run (50 demonstrations, 700 steps)" in t for t in labels), labels
+
+
+def test_every_line_has_a_legend_entry_off_the_data_and_the_expert_is_on_top(tmp_path, monkeypatch):
+    figures = keep_figures(monkeypatch)
+    for run_name, method in ABLATION_RUN_NAMES.items():
+        write(tmp_path, run_name, "hard", [250, 600, 990] if method in DAGGER_METHODS else [250])
+    assert make_plots(tmp_path) == 0
+    assert {"comparison_hard.png", "dagger_curve_hard.png", "ablations_hard.png"} <= set(figures)
+    for name, fig in figures.items():
+        assert not figure_faults(fig), (f"{name}: {figure_faults(fig)}: experiments/results_plots.py, "
+                                        f"with experiments/palette.py's styles")
