@@ -104,7 +104,8 @@ def plot_training(found: dict, run_names: dict, difficulty: str, path: Path) -> 
                 steps, loss, starts = loss_curve(res, seed)
                 ax.plot(steps, loss, **style(run_name), linewidth=1.5,
                         label=label(run_name, method) if k == 0 else None)
-                marked = starts if run_name == "dagger" and not marked else marked
+                if run_name == "dagger" and not marked:
+                    marked = starts
         _mark_rounds(ax, marked)
         ax.set_yscale("log")
         ax.set_xlabel("optimiser step" + ("\n(DAgger: round 1's training, then each round's "

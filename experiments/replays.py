@@ -261,10 +261,10 @@ def _crashes(ax, crashes: np.ndarray, earlier: bool = False) -> None:
     """Mark where each crash near a double-gap pipe happened: a red x, or for round 1's
     crashes drawn behind a later round's (`earlier`), a faded hollow red circle."""
     near = crashes[_near_double_pipe(crashes)]
-    style_ = dict(marker="o", markerfacecolor="none", alpha=0.5, markersize=5) if earlier \
+    mark = dict(marker="o", markerfacecolor="none", alpha=0.5, markersize=5) if earlier \
         else dict(marker="x")
     ax.plot(centre_x(near), near[:, 0], color=CRASH, linestyle="none",
-            label=CRASHES[earlier], **style_)
+            label=CRASHES[earlier], **mark)
 
 
 # The legend's names of the crash marks, the panel's own (False) and round 1's behind them.
@@ -344,6 +344,7 @@ def replay_near_pipes(checkpoint_dir, difficulty: str, seed: int, paths: list[Pa
 
 
 def _is_path(handle) -> bool:
+    """Whether a legend handle is a drawn line (not a mark or the walls)."""
     return isinstance(handle, matplotlib.lines.Line2D) and handle.get_linestyle() != "None"
 
 
