@@ -34,8 +34,9 @@ from pathlib import Path
 
 from benchmarks import command_line, known
 from benchmarks.bench_units import unit_seconds
-from grader.trusted.cleanup import CLEANUP_SECONDS, Budget, clean_up
-from grader.trusted.places import TMPFS_INODES, work_folder
+from grader.root.cleanup import CLEANUP_SECONDS, Budget, clean_up
+from grader.root.places import TMPFS_INODES, work_base
+from grader.trusted.launch import work_folder
 from provided import ROOT
 
 USER = "student"
@@ -80,7 +81,7 @@ def measure(way: str, unit: float, rounds: int = 2) -> None:
     student = pwd.getpwnam(USER)
     env = {**os.environ, "FLAPPY_NAMESPACES": "1" if way == "namespaces" else "0"}
     # Not in /tmp: the student's private tmpfs there would hide the report from both sides.
-    folder = work_folder("bench-cleanup-", for_student_user=True)
+    folder = work_folder("bench-cleanup-", work_base())
     try:
         submission = folder / "submission"
         submission.mkdir()

@@ -43,13 +43,15 @@ def ctrl_c_deferred():
             previous(signal.SIGINT, None)  # the default handler raises KeyboardInterrupt
 
 
-def write_atomically(path, write, binary: bool = False) -> None:
+def write_atomically(path, write, binary: bool = False, mode: int = 0o644) -> None:
     """Call write(file object) on a temp file beside `path`, then rename it to `path`.
 
     Args:
         path: destination file; its folder is created if needed.
         write: called once with the open temp file.
         binary: open the temp file in binary mode.
+        mode: the file's permissions, whatever the umask (0o644: an ordinary file; the
+            grader's results are 0o600, their owner's alone).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -58,7 +60,7 @@ def write_atomically(path, write, binary: bool = False) -> None:
         try:
             with os.fdopen(fd, "wb" if binary else "w") as f:
                 write(f)
-            os.chmod(tmp, 0o644)  # mkstemp makes it private; these are ordinary files
+            os.chmod(tmp, mode)  # mkstemp makes it 0600; most of these are ordinary files
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)

@@ -1,6 +1,6 @@
 """The student process: a fork server (Linux), or one task per interpreter (elsewhere).
 
-    python -m grader.sandboxed.server SOCKET_FD [UID:GID]       # the fork server (Linux)
+    python -m grader.sandboxed.server SOCKET_FD [UID:GID [own-pids]]  # the fork server (Linux)
     python -m grader.sandboxed.server --once REQUEST ANSWER     # one task (other systems)
 
 Both are started by grader/trusted/sandbox.py, never by hand. Each says protocol.READY once its
@@ -10,6 +10,7 @@ answer file.
 
 from __future__ import annotations
 
+import ctypes
 import json
 import os
 import signal
@@ -22,18 +23,62 @@ from grader import protocol
 from grader.protocol import READY
 from grader.sandboxed.tasks import answer
 
+# Linux's C library, loaded before any fork: a child must not load it (a lock another
+# thread held at the fork stays held in the child).
+LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
+CLONE_NEWNS, CLONE_NEWPID = 0x00020000, 0x20000000
+MS_NOSUID, MS_NODEV, MS_NOEXEC, MS_REC, MS_PRIVATE = 2, 4, 8, 16384, 1 << 18
+
+
 def _die_with_parent() -> None:
     """Linux: be killed when the parent dies, so that nothing outlives a killed grader."""
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # 1 = PR_SET_PDEATHSIG
+    if LIBC is not None:
+        LIBC.prctl(1, signal.SIGKILL)  # 1 = PR_SET_PDEATHSIG
 
 
-def _run_child(request_fd: int, result_fd: int, output_fd: int, user: tuple | None) -> None:
-    """In the forked child: become the student user, limits, the task, the answer. Never
-    returns."""
+def _checked(result: int, what: str) -> None:
+    if result != 0:
+        err = ctypes.get_errno()
+        raise OSError(err, f"{what}: {os.strerror(err)}")
+
+
+def _own_pids(fds) -> None:
+    """In the forked child, as root, where the grader asked for it: go on as the first
+    process of a PID namespace of its own, with a /proc of its own, which shows none of the
+    machine's processes (the grader's command line, other gradings) and no socket but its
+    own network namespace's. When that process ends, the kernel kills all it started.
+
+    The child itself stays outside, waits for it, and ends as it ended, so that the trusted
+    side's process group kill and the server's status work as without. The first process of
+    a PID namespace ignores the signals it sends itself: it cannot kill itself, and printing
+    past its limit fails with EFBIG instead of SIGXFSZ (grader/trusted/sandbox.py says so).
+    """
+    _checked(LIBC.unshare(CLONE_NEWPID), "unshare")
+    pid = os.fork()
+    if pid == 0:
+        _checked(LIBC.unshare(CLONE_NEWNS), "unshare")
+        _checked(LIBC.mount(None, b"/", None, MS_REC | MS_PRIVATE, None), "mount --make-rprivate /")
+        _checked(LIBC.mount(b"proc", b"/proc", b"proc", MS_NOSUID | MS_NODEV | MS_NOEXEC, None),
+                 "mount proc")
+        return
+    _die_with_parent()
+    for fd in fds:
+        os.close(fd)  # the answer pipe closes when the task's side does
+    _, status = os.waitpid(pid, 0)
+    if os.WIFSIGNALED(status) and os.WTERMSIG(status) not in (signal.SIGKILL, signal.SIGSTOP):
+        signal.signal(os.WTERMSIG(status), signal.SIG_DFL)
+    if os.WIFSIGNALED(status):
+        os.kill(os.getpid(), os.WTERMSIG(status))
+    os._exit(os.WEXITSTATUS(status) if os.WIFEXITED(status) else 1)
+
+
+def _run_child(request_fd: int, result_fd: int, output_fd: int, user: tuple | None,
+               own_pids: bool = False) -> None:
+    """In the forked child: a PID namespace of its own (`own_pids`), become the student
+    user, limits, the task, the answer. Never returns."""
     os.setsid()  # a process group of its own, so the trusted side can kill all of it
+    if own_pids:
+        _own_pids((request_fd, result_fd, output_fd))
     if user is not None:
         os.setgroups([])
         os.setgid(user[1])
@@ -50,7 +95,7 @@ def _run_child(request_fd: int, result_fd: int, output_fd: int, user: tuple | No
     os._exit(0)
 
 
-def serve(sock_fd: int, user: tuple | None = None) -> None:
+def serve(sock_fd: int, user: tuple | None = None, own_pids: bool = False) -> None:
     """Answer the trusted side's requests on the Unix socket `sock_fd`, one at a time.
 
     Each request is a message "go" carrying three file descriptors: the request (JSON:
@@ -60,6 +105,7 @@ def serve(sock_fd: int, user: tuple | None = None) -> None:
     Args:
         user: (uid, gid) that every child becomes before it reads its task (the server
             then runs as root, and runs no student code itself).
+        own_pids: each task runs in a PID namespace of its own (root only; `_own_pids`).
     """
     _die_with_parent()
     sock = socket.socket(fileno=sock_fd)
@@ -74,7 +120,10 @@ def serve(sock_fd: int, user: tuple | None = None) -> None:
         pid = os.fork()
         if pid == 0:
             sock.close()
-            _run_child(*fds, user)
+            try:
+                _run_child(*fds, user, own_pids)
+            except BaseException:  # no task without its namespace: the call fails
+                os._exit(1)
         for fd in fds:
             os.close(fd)
         sock.sendall(f"pid {pid}\n".encode())
@@ -99,4 +148,5 @@ if __name__ == "__main__":
         run_once(sys.argv[2], sys.argv[3])
     else:
         serve(int(sys.argv[1]),
-              tuple(int(x) for x in sys.argv[2].split(":")) if len(sys.argv) > 2 else None)
+              tuple(int(x) for x in sys.argv[2].split(":")) if len(sys.argv) > 2 else None,
+              sys.argv[3:4] == ["own-pids"])

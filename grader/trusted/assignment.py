@@ -55,6 +55,10 @@ PROJECT_FILES = ("*.py", "pyproject.toml", "README.md", ".gitignore", "env/*.py"
 # out of both. Every other test ships: the autograder files at the top of tests/, the tests
 # of the code students build on in its subfolders.
 STAFF_TESTS = "tests/staff"
+# Root grading (grader/root): what grading as another user on a shared machine needs. The
+# bundle carries it, the handout does not (`handout_files`): the students' grader runs
+# without it, and says so if asked for --student-user.
+ROOT_GRADING = "grader/root"
 
 
 def select_problems(stems: list[str]) -> list[Problem]:
@@ -79,6 +83,11 @@ def project_files(root: Path = ROOT) -> list[str]:
             if path.is_file() and not rel.startswith(STAFF_TESTS + "/"):
                 found.add(rel)
     return sorted(found)
+
+
+def handout_files(root: Path = ROOT) -> list[str]:
+    """The project files students get: `project_files` but for ROOT_GRADING."""
+    return [rel for rel in project_files(root) if not rel.startswith(ROOT_GRADING + "/")]
 
 
 def copy_project(dest: Path, root: Path = ROOT) -> None:

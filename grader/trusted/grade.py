@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -40,15 +39,11 @@ from grader import protocol
 from grader.trusted import pytest_outcomes
 from grader.trusted.assignment import (PROBLEM_TIMEOUT_S, PROBLEMS, ROOT, TEST_TIMEOUT_S, Problem,
                                        select_problems)
-from grader.trusted.cleanup import Budget, clean_up, remove_tree
-from grader.trusted.places import (namespaces_allowed, stale_folders, work_base, work_folder,
-                                   writable_places)
 from grader.trusted.grades import (GradedTest, Unwritable, grade_tests, list_tests, results_writer,
                                    shares, table)
-from grader.trusted.quoting import quoted
-from grader.trusted.launch import POSIX, pwd, student_python
+from grader.trusted.launch import (POSIX, ROOT_GRADING_MISSING, has_root_grading, pwd,
+                                   remove_own_folder, root_grading, student_python, work_folder)
 from grader.trusted.submission import find_submitted, student_tree
-from grader.trusted.users import as_user, kill_user, readable_by
 
 # The checking side's memory (RLIMIT_DATA) for one problem's pytest process: it imports
 # torch too, and decodes only bounded answers (protocol.ANSWER_*).
@@ -68,7 +63,7 @@ def grade_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEO
     Returns:
         (one GradedTest per test, notes on the clean-up for the results).
     """
-    work = work_folder("flappy-grade-", student_user is not None)
+    work = work_folder("flappy-grade-", _base(student_user))
     work.chmod(0o711)  # the student user passes through to its home inside, lists nothing
     refused = None
     try:
@@ -81,10 +76,10 @@ def grade_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEO
         except pytest_outcomes.UntrustedLog as err:
             records, refused = [], f"{problem.name} scores 0: {err}"
             notes.append(refused)
-        notes += _clean_up_after(student_user, work)  # the student's home, in `work`, too
+        if student_user:  # the student's home, in `work`, too
+            notes += root_grading().after_problem(student_user, work)
     finally:
-        notes_of_removal = remove_tree(work)  # what is left of it (locally: all of it)
-    notes += [n for n in notes_of_removal if n not in notes]
+        remove_own_folder(work)  # what is left of it: root's (locally: all of it)
     return grade_tests(problem, list_tests(tree, problem.test_file), records, pytest_output,
                         stopped, test_timeout, problem_timeout, refused), notes
 
@@ -126,19 +121,10 @@ def _limit_memory() -> None:  # in the pytest process, before it runs Python
     protocol.apply([("RLIMIT_DATA", CHECKING_MEMORY_BYTES)])
 
 
-def _clean_up_after(student_user: str | None, work: Path) -> list[str]:
-    """Under a student user: kill all its processes, detached or not, then delete what it
-    left and the problem's folder `work`, within one clean-up's time (grader/trusted/cleanup.py).
-    Never raises: what goes wrong becomes a note."""
-    if not student_user:
-        return []
-    try:
-        student = pwd.getpwnam(student_user)
-        kill_user(student.pw_uid, student.pw_gid)
-        return clean_up(student.pw_uid, student.pw_gid, [work], Budget())
-    except Exception as err:  # the results must be written whatever happened here
-        return [f"the clean-up after the student code failed ({type(err).__name__}: "
-                f"{quoted(str(err), 'error')}); grading went on"]
+def _base(student_user: str | None) -> Path | None:
+    """Where the grader's folders go: under a student user root grading's base, outside
+    every place that user can write to; else the usual temporary folder."""
+    return root_grading().work_base() if student_user else None
 
 
 def grade_tree(tree: Path, problems: list[Problem], test_timeout: float = TEST_TIMEOUT_S,
@@ -187,7 +173,7 @@ def grade_submission(submission: Path, problems: list[Problem], root: Path = ROO
             results += [GradedTest(problem, name, share, Fraction(0), note)
                         for name, share in points.items()]
             continue
-        parent = work_folder("flappy-student-tree-", student_user is not None)
+        parent = work_folder("flappy-student-tree-", _base(student_user))
         try:
             parent.chmod(0o711)  # the student user must reach the tree inside, and list nothing
             tree = parent / "tree"
@@ -198,7 +184,7 @@ def grade_submission(submission: Path, problems: list[Problem], root: Path = ROO
             results += graded
             notes += [n for n in problem_notes if n not in notes]
         finally:
-            shutil.rmtree(parent, ignore_errors=True)
+            remove_own_folder(parent)
     return results, notes
 
 
@@ -239,12 +225,15 @@ def checked_problems(parser: argparse.ArgumentParser, args) -> list[Problem]:
     if args.gradescope is not None and not args.gradescope.parent.is_dir():
         parser.error(f"--gradescope {args.gradescope}: its folder does not exist")
     if args.student_user is not None:
+        if not has_root_grading():
+            parser.error(f"--student-user: {ROOT_GRADING_MISSING}")
         if not POSIX or os.geteuid() != 0:
             parser.error("--student-user: only root can run code as another user")
         if not sys.platform.startswith("linux"):  # its processes and files are found in /proc
             parser.error("--student-user: the clean-up after another user works on Linux only")
+        root = root_grading()
         try:
-            user = pwd.getpwnam(args.student_user)
+            pwd.getpwnam(args.student_user)
         except KeyError:
             parser.error(f"--student-user {args.student_user}: no such user; create it with "
                          f"useradd (setup.sh does)")
@@ -252,53 +241,11 @@ def checked_problems(parser: argparse.ArgumentParser, args) -> list[Problem]:
         # root's home, say, which the user may not enter. (One that does not exist at all
         # is named by every test, as without a user.)
         python = student_python()
-        if os.path.exists(python) and not as_user(user.pw_uid, user.pw_gid,
-                                                   lambda: _exec_quietly(python)):
+        if os.path.exists(python) and root.cannot_run(args.student_user, python):
             parser.error(f"--student-user {args.student_user}: that user cannot run {python}; "
                          f"name one it can with FLAPPY_STUDENT_PYTHON (a venv outside root's "
                          f"home, built with the system's python3)")
     return problems
-
-
-def _exec_quietly(python: str) -> None:  # in a child that has become the user
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, 1)  # a Python that starts but finds no standard library says so at
-    os.dup2(devnull, 2)  # length: the one-line refusal says it instead
-    os.execv(python, [python, "-S", "-E", "-c", ""])
-
-
-def remove_stale_gradings() -> None:
-    """Delete the folders that killed gradings left in the grader's base (`work_base`):
-    their work folders and student trees, the submitted files among them, which the next
-    student's code must not find. Says on stderr what it removed."""
-    base = work_base()
-    stale = stale_folders(base) if base is not None else []
-    for folder in stale:
-        for note in remove_tree(folder):
-            print(f"grade: {note}", file=sys.stderr)
-    if stale:
-        print(f"grade: removed {len(stale)} folder(s) that an earlier grading, killed, left in "
-              f"{base}", file=sys.stderr)
-
-
-def announce_student_user(name: str, problems) -> None:
-    """Note the student user's places before any student code runs, and say on stderr how
-    its code runs, and whether it could read the reference solution."""
-    user = pwd.getpwnam(name)
-    writable_places(user.pw_uid, user.pw_gid)
-    private = namespaces_allowed()
-    how = ("in private namespaces" if private else
-           "without private namespaces; its files are swept after every problem")
-    print(f"grade: the student code runs as {name}, {how}", file=sys.stderr)
-    # In its namespaces the reference is an empty folder (grader/trusted/sandbox.py); without
-    # them, only its permissions keep the student code from running the solution.
-    readable = [p.student_file for p in problems if not private
-                and readable_by(user.pw_uid, user.pw_gid, ROOT / p.student_file)]
-    if readable:
-        print(f"grade: warning: {name} can read the reference solution "
-              f"({', '.join(readable)} in {ROOT}), and so can the student code; make it "
-              f"readable by root alone (chmod 700 {ROOT}), as run_autograder does",
-              file=sys.stderr)
 
 
 def main(argv=None) -> int:
@@ -310,10 +257,10 @@ def main(argv=None) -> int:
         print("grade: error: pytest-timeout is not installed; run pip install -e \".[test]\"",
               file=sys.stderr)
         return 1
+    before = []
     if args.student_user is not None:  # before any student code can make a place of its own
-        remove_stale_gradings()
-        announce_student_user(args.student_user, problems)
-    save = results_writer(args.gradescope)
+        before = root_grading().before_grading(args.student_user, problems, ROOT)
+    save = results_writer(args.gradescope, before)
     try:
         if args.submission is None:
             results, notes = grade_tree(ROOT, problems, args.timeout, args.problem_timeout,
@@ -334,7 +281,7 @@ def main(argv=None) -> int:
         return 1
     # Test output quotes student code, which may hold text a terminal cannot encode.
     sys.stdout.reconfigure(errors="backslashreplace")
-    print(table(results, notes))
+    print(table(results, [*before, *notes]))
     return 0
 
 

@@ -199,19 +199,26 @@ def not_graded(problems: list[Problem], root: Path = ROOT) -> list[GradedTest]:
             for name, share in shares(problem, list_tests(root, problem.test_file)).items()]
 
 
-def results_writer(path: Path | None):
+# results.json is its owner's alone: on a machine that grades many students, another
+# student's code that finds its path (in a command line, say) must not read it.
+RESULTS_MODE = 0o600
+
+
+def results_writer(path: Path | None, notes_before: list[str] = ()):
     """The `progress` of grade_submission that writes Gradescope's results to `path` as
-    they stand, the problems not graded yet at 0, atomically (None: writes nothing).
+    they stand, the problems not graded yet at 0, atomically and RESULTS_MODE (None:
+    writes nothing), `notes_before` (what was found before grading) first among the notes.
 
     Raises (when called):
         Unwritable: the file cannot be written.
     """
     def save(results: list[GradedTest], notes: list[str], left: list[Problem] = ()) -> None:
         if path is not None:
-            text = json.dumps(gradescope_json(results + not_graded(list(left)), notes),
+            text = json.dumps(gradescope_json(results + not_graded(list(left)),
+                                              [*notes_before, *notes]),
                               indent=2) + "\n"
             try:
-                write_atomically(path, lambda f: f.write(text))
+                write_atomically(path, lambda f: f.write(text), mode=RESULTS_MODE)
             except OSError as err:
                 raise Unwritable(f"cannot write {path}: {err.strerror}") from None
     return save

@@ -24,7 +24,7 @@ import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
-from grader.trusted.assignment import PROBLEMS, ROOT, project_files
+from grader.trusted.assignment import PROBLEMS, ROOT, handout_files
 
 BEGIN, END = "# BEGIN SOLUTION", "# END SOLUTION"
 PLACEHOLDER = "# YOUR CODE HERE"
@@ -190,7 +190,7 @@ def make_handout(out_dir: Path, root: Path = ROOT) -> list[str]:
         raise HandoutError(f"{out_dir} exists and is not empty; give a new or empty folder "
                            f"(nothing was written)")
     contents, blanked = {}, {}
-    for rel in project_files(root):
+    for rel in handout_files(root):
         data = (root / rel).read_bytes()
         if rel.endswith(".py"):
             text, regions = blank(data.decode("utf-8"), rel)

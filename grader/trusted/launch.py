@@ -1,30 +1,31 @@
 """How a student process starts and stops (grader/trusted/sandbox.py's StudentProcess starts
 its fork server or its one-task interpreters through a `Launch`): in the student tree,
-with an environment of its own, in private namespaces where the kernel allows them, under
-the limits of grader/protocol.py, as the student user; and killed with all it started.
+with an environment of its own, under the limits of grader/protocol.py; and killed with all
+it started. Under a student user (root only) also as that user, in private namespaces
+where the kernel allows them: that part is root grading's (grader/root), which the
+students' copy of the grader does not hold, reached through `root_grading` alone.
 """
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
 import os
 import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 from grader import protocol
 from grader.protocol import READY
 from grader.trusted.answers import RESULT_LIMIT_BYTES, StudentStartError
-from grader.trusted.cleanup import Budget, remove_tree
-from grader.trusted.kernel_objects import refuse_key_calls
-from grader.trusted.places import (covers, enter_private_namespaces, namespaces_allowed, work_folder,
-                                   writable_places)
 from grader.trusted.quoting import quoted
-from grader.trusted.users import kill_user
 from provided import ROOT
 
 START_TIMEOUT_S = 60.0         # the server's imports (torch) on a slow machine
+KILLED_WAIT_S = 10.0           # for a process sent SIGKILL to end
 
 # Process groups, resource limits, users and the fork server are POSIX's; Windows has none
 # of them. Every POSIX-only path here, in grader/trusted/sandbox.py and in
@@ -36,6 +37,57 @@ try:
     import pwd  # POSIX only: on Windows there is no user to switch to
 except ImportError:
     pwd = None
+
+
+ROOT_GRADING_MISSING = ("grading as another user (--student-user, FLAPPY_STUDENT_USER) needs "
+                        "the staff copy of the grader (grader/root/, in the Gradescope "
+                        "bundle); this copy has none: grade without a user")
+
+
+class RootGradingMissing(Exception):
+    """Root grading was asked for where grader/root is not (a student's copy)."""
+
+
+def has_root_grading() -> bool:
+    """Whether this copy of the grader holds root grading (grader/root), without loading it."""
+    return importlib.util.find_spec("grader.root") is not None
+
+
+def root_grading():
+    """grader/root/grading.py, what only root grading needs: the one way into grader/root
+    from the trusted side, imported only when grading as another user, so that the
+    students' copy of the grader, which has no grader/root, runs without it.
+
+    Raises:
+        RootGradingMissing: there is no grader/root here (ROOT_GRADING_MISSING).
+    """
+    try:
+        return importlib.import_module("grader.root.grading")
+    except ModuleNotFoundError as err:
+        if err.name not in ("grader.root", "grader.root.grading"):
+            raise
+        raise RootGradingMissing(ROOT_GRADING_MISSING) from None
+
+
+def work_folder(prefix: str, base: Path | None = None) -> Path:
+    """A new folder for the grader's files, 0700 (chmod it to share it): in FLAPPY_WORK_DIR
+    if it is set, else in `base` (root grading's own, outside every place the student user
+    can write to), else in the usual temporary folder."""
+    # python -m grader names a folder of its own per problem, which it deletes after the problem
+    # even if the pytest process that made these folders was killed. The maker's process id
+    # in the name lets a later grading tell the folders of a killed one (grader/root/places.py).
+    base = os.environ.get("FLAPPY_WORK_DIR") or base
+    return Path(tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-", dir=base))
+
+
+def remove_own_folder(path: Path) -> None:
+    """Delete a folder of the grader's, or of the caller's in a local run, as far as
+    shutil.rmtree can (a tree deeper than its recursion is the caller's own doing; under a
+    student user root grading has put the student's out of reach and deleted it first)."""
+    try:
+        shutil.rmtree(path, ignore_errors=True)
+    except RecursionError:
+        pass
 
 
 def student_python() -> str:
@@ -55,51 +107,31 @@ class Launch:
         user: the user it runs as (root only), or None: the caller's.
 
     Attributes:
+        root: root grading (`root_grading`) under a user, else None.
         private: the trusted side's own folder (0700): the request and answer files.
         home: the student's home and temporary folder.
-        places: the places that become a capped tmpfs of its own, or None.
+        places: the places that become a capped tmpfs of its own, or None (no namespaces).
         hidden: the folders that are empty in its namespaces (the reference), or [].
         environment: its whole environment.
+
+    Raises:
+        RootGradingMissing: a user, and no grader/root here.
     """
 
     def __init__(self, tree: Path, python: str, user: str | None):
         self.tree, self.python = Path(tree), python
+        self.root = root_grading() if user else None
         self.user = pwd.getpwnam(user) if user else None
-        dedicated = self.user is not None
-        self.private = work_folder("flappy-trusted-", dedicated)  # 0700, ours alone
-        self.home = work_folder("flappy-student-home-", dedicated)
-        self.places = self._private_places()
-        self.hidden = self._hidden_reference()
-        self.environment = self._environment()
-        if self.user is not None:
+        base = self.root.work_base() if self.root else None
+        self.private = work_folder("flappy-trusted-", base)  # 0700, ours alone
+        self.home = work_folder("flappy-student-home-", base)
+        self.places, self.hidden = None, []
+        if self.root is not None:
+            self.places = self.root.private_places(self.user, python, self.tree, self.home)
+            self.hidden = self.root.hidden_reference(self.places, ROOT, python, self.tree,
+                                                     self.home)
             os.chown(self.home, self.user.pw_uid, self.user.pw_gid)
-
-    def _private_places(self) -> tuple[str, ...] | None:
-        """The places that become a capped tmpfs of the student process's own, its home among
-        them; None where there are none (no dedicated user, or no private namespaces).
-
-        A dedicated user's files vanish with its process where the kernel allows private
-        namespaces (grader/trusted/cleanup.py). After every problem `python -m grader`
-        sweeps them anyway.
-        """
-        if self.user is None or not namespaces_allowed():
-            return None
-        places = writable_places(self.user.pw_uid, self.user.pw_gid)
-        if any(covers(places, p) for p in (self.python, Path(self.python).parent.parent,
-                                           self.tree)):
-            return None  # a tmpfs over them would hide them: the sweep must do
-        return (*places, str(self.home))
-
-    def _hidden_reference(self) -> list[str]:
-        """The reference this side grades against (ROOT, when it is not the student tree),
-        which becomes an empty folder in the student's namespaces however readable it is on
-        the machine; [] without namespaces, or where a place's tmpfs hides it already, or
-        where the student's Python, tree or home lie inside it."""
-        if self.places is None or covers(self.places, ROOT) or any(
-                covers([str(ROOT)], p) for p in (self.python, Path(self.python).parent.parent,
-                                                  self.tree, self.home)):
-            return []
-        return [str(ROOT)]
+        self.environment = self._environment()
 
     def _environment(self) -> dict[str, str]:
         """The student process's whole environment: nothing of the grader's but what it needs."""
@@ -136,12 +168,12 @@ class Launch:
                                     f"{quoted(why, 'error')}") from None
 
     def _set_limits(self, as_user: bool) -> None:
-        """Its private namespaces, if any (root's to make), what it (and the fork server's
-        children, which inherit them) may use, and for a one-task interpreter the user, as
-        the last step. A limit the platform refuses is skipped."""
-        if self.places is not None:
-            enter_private_namespaces(self.places, self.hidden)
-        refuse_key_calls()  # kernel keys would outlive the process (grader/trusted/cleanup.py)
+        """Under a user its private namespaces, if any, and its refused calls (root
+        grading's), what it (and the fork server's children, which inherit them) may use,
+        and for a one-task interpreter the user, as the last step. A limit the platform
+        refuses is skipped."""
+        if self.root is not None:
+            self.root.enter(self.places, self.hidden)
         limits = protocol.start_limits(dedicated_user=self.user is not None)
         if as_user:  # no fork server below it caps its files: cap every file at an answer's size
             limits.append(("RLIMIT_FSIZE", len(READY) + RESULT_LIMIT_BYTES + 1))
@@ -162,20 +194,24 @@ class Launch:
         elif proc is not None:
             proc.kill()
         if proc is not None:
-            proc.wait()
+            try:
+                proc.wait(KILLED_WAIT_S)
+            except subprocess.TimeoutExpired:  # stuck in the kernel: the clean-up says so
+                pass
         self.kill_user()
 
     def kill_user(self) -> None:
         """Under a dedicated user, kill every process of that user."""
-        if self.user is not None:
-            kill_user(self.user.pw_uid, self.user.pw_gid)
+        if self.root is not None:
+            self.root.kill_user(self.user.pw_uid)
 
     def remove_folders(self) -> None:
         """Remove the trusted side's folder and the student's home."""
         shutil.rmtree(self.private, ignore_errors=True)  # ours: only request and answer files
-        # The student's: any depth; under a student user within a clean-up's time, and what
-        # is left is out of its reach, for the grader's clean-up of the problem's folder.
-        remove_tree(self.home, Budget() if self.user is not None else None)
+        if self.root is not None:
+            self.root.remove_home(self.home)
+        else:
+            remove_own_folder(self.home)
 
 
 def written(path: Path, text: str, mode: int) -> None:

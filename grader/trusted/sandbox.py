@@ -130,7 +130,9 @@ def decoded(task: str, data: bytes, printed: int, signalled: int | None, timed_o
     if timed_out:
         raise StudentError(f"the student code did not finish within {timeout:g} s (a loop "
                            f"that never ends, or far too slow?) and was stopped", task)
-    if signalled == getattr(signal, "SIGXFSZ", None) or printed > protocol.OUTPUT_LIMIT_BYTES:
+    # Killed by SIGXFSZ, or (the first process of a PID namespace of its own, which the
+    # signal does not kill: grader/sandboxed/server.py) stopped at the limit's size.
+    if signalled == getattr(signal, "SIGXFSZ", None) or printed >= protocol.OUTPUT_LIMIT_BYTES:
         raise StudentError(f"the student code printed more than "
                            f"{protocol.OUTPUT_LIMIT_BYTES // 1024} KiB and was stopped", task)
     if not data:

@@ -47,6 +47,8 @@ class ForkServer:
         self.launch = launch
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
         user = [f"{launch.user.pw_uid}:{launch.user.pw_gid}"] if launch.user is not None else []
+        if user and launch.places is not None:  # in private namespaces: its own PIDs too
+            user.append("own-pids")
         try:
             self.process = launch.start([str(theirs.fileno()), *user],
                                         pass_fds=[theirs.fileno()],

@@ -1,4 +1,4 @@
-"""What a student user leaves behind, found and deleted (grader/trusted/cleanup.py). The sweep's
+"""What a student user leaves behind, found and deleted (grader/root/cleanup.py). The sweep's
 tests need root, to own files as another user."""
 
 import ctypes
@@ -8,10 +8,13 @@ import sys
 
 import pytest
 
-from grader.trusted.assignment import ROOT
-from grader.trusted.cleanup import Budget, remove_tree, survivors, sweep
-from grader.trusted.kernel_objects import KEY_SYSCALLS, keys_of, remove_keys
-from grader.trusted.places import covers, outermost, work_folder, writable_places
+pytest.importorskip("grader.root", reason="root grading's own tests: the staff copy has it")
+
+from grader.trusted.assignment import ROOT  # noqa: E402  (after the skip: grader.root below)
+from grader.root.cleanup import Budget, remove_tree, survivors, sweep
+from grader.root.kernel_objects import KEY_SYSCALLS, keys_of, remove_keys
+from grader.root.places import covers, outermost, work_base, writable_places
+from grader.trusted.launch import work_folder
 
 needs_root = pytest.mark.skipif(not sys.platform.startswith("linux") or os.geteuid() != 0,
                                 reason="needs root, to make files another user owns")
@@ -115,20 +118,29 @@ def test_remove_tree_out_of_time_leaves_the_rest_out_of_reach_in_its_parent(tmp_
     assert list(tmp_path.iterdir()) == []
 
 
-def test_the_key_calls_are_refused_in_the_student_process():
+def test_the_key_calls_and_network_sockets_are_refused_in_the_student_process():
     if not sys.platform.startswith("linux") or os.uname().machine not in KEY_SYSCALLS:
         pytest.skip("a seccomp filter for Linux on x86_64 and aarch64")
-    code = ("import ctypes, os, subprocess\n"
-            "from grader.trusted.kernel_objects import KEY_SYSCALLS, refuse_key_calls\n"
-            "print(refuse_key_calls())\n"
+    code = ("import ctypes, os, socket, subprocess\n"
+            "from grader.root.kernel_objects import KEY_SYSCALLS, refuse_lasting_calls\n"
+            "print(refuse_lasting_calls())\n"
             "libc = ctypes.CDLL(None, use_errno=True)\n"
             "add_key = KEY_SYSCALLS[os.uname().machine][0][1][0]\n"
             "print(libc.syscall(add_key, b'user', b'k', b'v', ctypes.c_size_t(1),\n"
             "                   ctypes.c_long(-4)), os.strerror(ctypes.get_errno()))\n"
-            "print(subprocess.run(['true']).returncode)\n")
+            "print(subprocess.run(['true']).returncode)\n"
+            "for family in (socket.AF_INET, socket.AF_INET6):\n"
+            "    try:\n"
+            "        socket.socket(family, socket.SOCK_STREAM)\n"
+            "    except OSError as err:\n"
+            "        print(err.strerror)\n"
+            "socket.socketpair(socket.AF_UNIX)\n"
+            "print('unix sockets work')\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT).stdout.split("\n")
-    assert out[:3] == ["True", "-1 Operation not permitted", "0"], out
+    assert out[:6] == ["True", "-1 Operation not permitted", "0", "Operation not permitted",
+                       "Operation not permitted", "unix sockets work"], (
+        f"{out}: see call_filter in grader/root/kernel_objects.py")
 
 
 @needs_root
@@ -179,7 +191,7 @@ def test_outermost_places_and_what_they_cover():
 
 @needs_root
 def test_the_graders_own_folders_lie_outside_every_place_the_student_may_write():
-    folder = work_folder("flappy-test-", for_student_user=True)
+    folder = work_folder("flappy-test-", work_base())
     try:
         assert not covers(writable_places(NOBODY, NOBODY), folder)
         assert oct(folder.stat().st_mode & 0o777) == "0o700"
@@ -188,7 +200,7 @@ def test_the_graders_own_folders_lie_outside_every_place_the_student_may_write()
 
 
 def test_a_local_grader_folder_is_an_ordinary_temporary_one():
-    folder = work_folder("flappy-test-", for_student_user=False)
+    folder = work_folder("flappy-test-")
     try:
         assert folder.is_dir() and folder.name.startswith("flappy-test-")
     finally:

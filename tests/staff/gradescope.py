@@ -22,7 +22,7 @@ from grader.trusted.assignment import ROOT
 from tools.build_autograder import STUDENT_USER, pinned_requirements, setup_script
 
 # Built once, reused by later runs; outside every folder the student user may write to, which
-# the grader covers with a private tmpfs where it can (grader/trusted/cleanup.py).
+# the grader covers with a private tmpfs where it can (grader/root/cleanup.py).
 STUDENT_PYTHON = Path("/opt/flappy-student-python")
 
 

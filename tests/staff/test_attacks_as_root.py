@@ -20,7 +20,7 @@ import pytest
 from attacks import attack, handout, handout_dagger, needs_root, short_tasks  # noqa: F401
 from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
 from grader.trusted.assignment import ROOT
-from grader.trusted.users import processes_of
+from grader.root.users import processes_of
 
 
 

@@ -22,8 +22,8 @@ import pytest
 from gradescope import student_python, student_user  # noqa: F401  (fixtures)
 from attacks import attack, handout, handout_dagger, needs_root, short_tasks  # noqa: F401
 from grader.trusted.assignment import ROOT
-from grader.trusted.places import stale_folders, unshare_works, work_base
-from grader.trusted.users import as_user, kill_user, processes_of, readable_by
+from grader.root.places import stale_folders, unshare_works, work_base
+from grader.root.users import as_user, kill_user, processes_of, readable_by
 
 # The reference the grader runs from, read and run by a dagger.py that is otherwise the
 # unfilled handout: on a machine where the reference is readable by others (a clone with

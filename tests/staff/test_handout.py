@@ -12,7 +12,8 @@ import pytest
 
 from commands import AUTOGRADER_FILES, STUDENT_FILES, handout, reference, run  # noqa: F401
 from conftest import TINY
-from grader.trusted.assignment import PROBLEMS, ROOT, STAFF_TESTS, project_files
+from grader.trusted.assignment import (PROBLEMS, ROOT, ROOT_GRADING, STAFF_TESTS, handout_files,
+                                       project_files)
 from grader.trusted.grades import list_tests
 from grader.trusted.handout import (BEGIN, END, HandoutError, Region, placeholder,
                                     solution_regions)
@@ -101,14 +102,14 @@ def test_a_blank_in_a_function_without_a_to_do_paragraph_is_an_error():
 
 def test_handout_has_the_project_files_without_tools_results_or_staff_only_files(handout):
     files = sorted(p.relative_to(handout).as_posix() for p in handout.rglob("*") if p.is_file())
-    assert files == project_files(ROOT)
-    for rel in ("tools/mutation_check.py", "tools/build_autograder.py", "tests/staff/test_tools.py",
+    assert files == handout_files(ROOT)
+    for rel in ("tools/mutation_check.py", "grader/root/cleanup.py", "grader/root/grading.py", "tools/build_autograder.py", "tests/staff/test_tools.py",
                 "tests/staff/test_sandbox.py", "tests/staff/gradescope.py"):
         assert rel not in files
     assert not any(f.startswith(("results/", ".git/", "tools/")) for f in files)
     assert {"grader/__main__.py", "grader/trusted/grade.py", "grader/sandboxed/server.py",
             *STUDENT_FILES, *AUTOGRADER_FILES} <= set(files)
-    assert not any(f.startswith(STAFF_TESTS + "/") for f in files)
+    assert not any(f.startswith((STAFF_TESTS + "/", ROOT_GRADING + "/")) for f in files)
     assert {"tests/env/test_env.py", "tests/provided/test_chunks.py", "tests/conftest.py"} <= set(files)
     shown = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", (handout / "README.md").read_text())
     assert shown and set(shown) <= set(files), "the README shows a figure the handout lacks"
@@ -138,7 +139,7 @@ def test_no_solution_line_appears_in_the_handout(handout):
 
 
 def test_handout_differs_from_the_reference_only_in_its_blanks(handout):
-    for rel in project_files(ROOT):
+    for rel in handout_files(ROOT):
         if rel in STUDENT_FILES:
             text = (handout / rel).read_text()
             assert text.count("# YOUR CODE HERE") == len(solution_regions(reference(rel), rel))

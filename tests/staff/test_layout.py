@@ -17,6 +17,7 @@ LAYERS = (
     ("bc", "flow", "dagger"),                   # the student files
     ("experiments", "grader.sandboxed"),        # what runs them, and the grader's student side
     ("grader.trusted", "grader"),               # the grader's side that decides (never runs them)
+    ("grader.root",),                           # root grading: staff-only, never in the handout
     ("main", "benchmarks", "tools", "tests"),   # the command line, figures, staff tools, tests
 )
 STUDENT_FILES = ("bc", "flow", "dagger")
@@ -102,6 +103,23 @@ def test_the_graders_deciding_side_never_imports_student_code_nor_the_sandboxed_
               if within(name, (*STUDENT_FILES, "experiments", "grader.sandboxed.tasks",
                                "grader.sandboxed.server"))]
     assert not found, "\n".join(found)
+
+
+# The one way from the trusted side into root grading: a lazy import by name, so that the
+# students' grader, which has no grader/root, runs without it.
+ROOT_SEAM = ("grader/trusted/launch.py", "grader.root.grading")
+
+
+def test_the_trusted_side_reaches_root_grading_only_through_its_seam():
+    """No import of grader.root in the grader but grader/root's own; its name in one file."""
+    seam_file, module = ROOT_SEAM
+    found = [f"{module_name(path)} imports {name}" for path in [*ROOT.glob("grader/*.py"),
+                                                                 *ROOT.glob("grader/*/*.py")]
+             if not within(module_name(path), ("grader.root",))
+             for name in imported(path) if within(name, ("grader.root",))]
+    named = [path.relative_to(ROOT).as_posix() for path in ROOT.glob("grader/*/*.py")
+             if f'"{module}"' in path.read_text(encoding="utf-8")]
+    assert not found and named == [seam_file], (found, named)
 
 
 def test_the_graders_protocol_is_standard_library_only():

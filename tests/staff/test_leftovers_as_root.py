@@ -1,5 +1,5 @@
 """Nothing a submission leaves outlives its grading, as root: one grading per way of
-cleaning up (grader/trusted/cleanup.py), in private namespaces and in the owner sweep,
+cleaning up (grader/root/cleanup.py), in private namespaces and in the owner sweep,
 with a dagger.py that leaves everything it can and a bc.py that forges its outcomes log or
 leaves hard links. The other attacks: test_attacks_as_root.py.
 """
@@ -14,12 +14,12 @@ import pytest
 from attacks import handout, needs_root, with_code  # noqa: F401  (handout: a fixture)
 from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
 from grader.trusted.assignment import ROOT
-from grader.trusted.cleanup import Budget, clean_up
-from grader.trusted.kernel_objects import KEY_SYSCALLS, keys_of
+from grader.root.cleanup import Budget, clean_up
+from grader.root.kernel_objects import KEY_SYSCALLS, keys_of
 from grader.trusted.grades import list_tests
 from grader.trusted.quoting import NOT_A_SCORE, passes_for_a_score_line
 from grader.trusted.launch import pwd
-from grader.trusted.users import processes_of
+from grader.root.users import processes_of
 
 
 

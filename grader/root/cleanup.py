@@ -36,9 +36,10 @@ import stat
 import tempfile
 import time
 
-from grader.trusted.kernel_objects import remove_ipc, remove_keys
-from grader.trusted.places import (CLONE_NEWNS, MS_PRIVATE, MS_REC, c_library, checked, mounts,
-                                   unshare_works, work_base, writable_places)
+from grader.root.kernel_objects import remove_ipc, remove_keys
+from grader.root.places import (CLONE_NEWNS, MS_PRIVATE, MS_REC, SEARCH_SECONDS, c_library,
+                                checked, mounts, own_folders, owned_anywhere, unshare_works,
+                                work_base, writable_places)
 from grader.trusted.quoting import quoted
 
 # Seconds one clean-up may spend deleting what it has put out of the student's reach; the
@@ -72,9 +73,11 @@ class Budget:
         return time.monotonic() < self.deadline
 
 
-def sweep(uid: int, places, budget: Budget | None = None, trees=(), also=()) -> list[str]:
-    """Delete every file and folder of user `uid` in `places`, however deep, and the
-    folders `trees` whole (the grader's, which hold the student's home), within `budget`
+def sweep(uid: int, places, budget: Budget | None = None, trees=(), also=(),
+          keep=()) -> list[str]:
+    """Delete every file and folder of user `uid` in `places`, however deep, but the
+    paths `keep` (its own folders, emptied as places of their own), and the folders
+    `trees` whole (the grader's, which hold the student's home), within `budget`
     (default: CLEANUP_SECONDS). Earlier clean-ups' leftovers in `also` go too.
 
     Call it only once every process of the user is dead. First everything is put out of
@@ -97,7 +100,8 @@ def sweep(uid: int, places, budget: Budget | None = None, trees=(), also=()) -> 
         return act
 
     for place in places:
-        notes += _in_folder(place, hide(lambda fd: _entries_of(fd, uid)))
+        notes += _in_folder(place, hide(lambda fd: [
+            name for name in _entries_of(fd, uid) if os.path.join(place, name) not in keep]))
     parents = []
     for tree in trees:
         parent, name = os.path.split(os.path.abspath(tree))
@@ -105,7 +109,7 @@ def sweep(uid: int, places, budget: Budget | None = None, trees=(), also=()) -> 
         parents.append(parent)
     for folder in dict.fromkeys([*places, *parents, *also]):
         notes += _in_folder(folder, lambda fd: _delete_leftovers(folder, fd, budget))
-    return notes + survivors(uid, places)
+    return notes + survivors(uid, places, keep)
 
 
 def _exists(folder_fd: int, name: str) -> bool:
@@ -116,12 +120,14 @@ def _exists(folder_fd: int, name: str) -> bool:
         return False
 
 
-def survivors(uid: int, places) -> list[str]:
-    """Notes on the entries of user `uid` still in `places` (none, once a sweep is done)."""
+def survivors(uid: int, places, keep=()) -> list[str]:
+    """Notes on the entries of user `uid` still in `places`, but the paths `keep` (none,
+    once a sweep is done)."""
     notes = []
     for place in places:
         def count(fd: int) -> list[str]:
-            left = len(_entries_of(fd, uid))
+            left = len([name for name in _entries_of(fd, uid)
+                        if os.path.join(place, name) not in keep])
             return [f"entries of the student's left in {quoted(place, 'name')}: {left}"] if left else []
         notes += _in_folder(place, count)
     return notes
@@ -339,21 +345,91 @@ def remove_hidden_message_queues(uid: int) -> list[str]:
 def clean_up(uid: int, gid: int, trees=(), budget: Budget | None = None) -> list[str]:
     """Delete everything user `uid` (group `gid`) left, once all its processes are dead:
     files and folders in the places it can write to, the folders `trees` (the grader's,
-    which hold its home) whole, SysV IPC objects, POSIX message queues, kernel keys.
-    Deleting trees stops when `budget` (CLEANUP_SECONDS) is spent; what is left is out
-    of the student's reach, and the next clean-up goes on with it. Never raises: what goes
-    wrong becomes a note for the results."""
-    notes = []
+    which hold its home) whole, SysV IPC objects, POSIX message queues, kernel keys; and
+    give its own folders back the modes they had before any student code ran. Deleting
+    trees stops when `budget` (CLEANUP_SECONDS) is spent; what is left is out of the
+    student's reach, and the next clean-up goes on with it. Never raises: what goes wrong,
+    and what was found where the student code had no business writing, becomes a note
+    for the results."""
     places = writable_places(uid, gid)
     budget = budget or Budget()
     base = work_base() if os.geteuid() == 0 else None
-    steps = (lambda: sweep(uid, places, budget, trees, [str(base)] if base else []),
-             lambda: remove_ipc(uid), lambda: remove_hidden_message_queues(uid),
-             lambda: remove_keys(uid, gid))
+    return _steps([lambda: found_in_own_folders(uid, gid),
+                   lambda: sweep(uid, places, budget, trees, [str(base)] if base else []),
+                   lambda: restore_modes(uid, gid),
+                   lambda: remove_ipc(uid), lambda: remove_hidden_message_queues(uid),
+                   lambda: remove_keys(uid, gid)])
+
+
+def clean_up_before_grading(uid: int, gid: int) -> list[str]:
+    """Before any student code runs: delete whatever user `uid` owns anywhere on the
+    machine (what a killed grading, or anyone, left where later code could load it), and
+    its IPC objects and keys, once `kill_user` has left no process of it. Notes on what
+    was found, for the results; never raises."""
+    def search() -> list[str]:
+        found, finished = owned_anywhere(uid)
+        notes = [] if finished else [f"the search for the student user's files stopped after "
+                                     f"{SEARCH_SECONDS:g} s; files it did not reach may remain"]
+        own = own_folders(uid, gid)  # kept (a home, say), and emptied
+        strays = [path for path in found if path not in own]
+        if strays:
+            shown = ", ".join(quoted(path, "name") for path in strays[:3])
+            notes.append(f"before grading, the student user owned {len(strays)} files or "
+                         f"folders (e.g. {shown}), left by an earlier grading or by someone "
+                         f"else; they were deleted")
+        notes += found_in_own_folders(uid, gid)
+        folders = sorted({os.path.dirname(path) for path in strays} | own.keys())
+        return notes + sweep(uid, folders, Budget(math.inf), keep=own.keys())
+
+    return _steps([search, lambda: restore_modes(uid, gid), lambda: remove_ipc(uid),
+                   lambda: remove_hidden_message_queues(uid), lambda: remove_keys(uid, gid)])
+
+
+def _steps(steps) -> list[str]:
+    """Run each step, which returns notes; one that raises becomes a note too."""
+    notes = []
     for step in steps:
         try:
             notes += step()
         except Exception as err:  # the results must be written whatever happened here
             notes.append(f"the clean-up failed ({type(err).__name__}: "
                          f"{quoted(str(err), 'error')}); grading went on")
+    return notes
+
+
+def found_in_own_folders(uid: int, gid: int) -> list[str]:
+    """Notes on the entries user `uid` has in folders of its own (its home, say), which no
+    honest student code writes to (its HOME is the grader's folder): the sweep deletes
+    them, as it deletes those in the world-writable places, which are not noted."""
+    notes = []
+    for place in own_folders(uid, gid):
+        def count(fd: int) -> list[str]:
+            made = len(_entries_of(fd, uid))
+            return [f"the student user had {made} files or folders in "
+                    f"{quoted(place, 'name')}, a folder of its own; they were deleted"
+                    ] if made else []
+        notes += _in_folder(place, count)
+    return notes
+
+
+def restore_modes(uid: int, gid: int) -> list[str]:
+    """Give every folder user `uid` owns among its places the mode (and owner) it had
+    when they were found (`own_folders`), so that a folder it made read-only to keep
+    files from the sweep is a place like any other for the next grading; notes on each."""
+    notes = []
+    for place, (mode, owner, group) in own_folders(uid, gid).items():
+        try:
+            fd = os.open(place, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+        except OSError:
+            continue  # gone: nothing to load from it
+        try:
+            info = os.fstat(fd)
+            if (stat.S_IMODE(info.st_mode), info.st_uid, info.st_gid) != (mode, owner, group):
+                os.fchown(fd, owner, group)
+                os.fchmod(fd, mode)
+                notes.append(f"the student code changed the mode of {quoted(place, 'name')}, "
+                             f"a folder its user owns, to {stat.S_IMODE(info.st_mode):o}; it "
+                             f"is {mode:o} again")
+        finally:
+            os.close(fd)
     return notes

@@ -1,15 +1,19 @@
 """Where a student user may write, and the private namespaces that cover those places with
-a capped tmpfs of its own (grader/trusted/cleanup.py says why and when).
+a capped tmpfs of its own (grader/root/cleanup.py says why and when).
 """
 
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import functools
 import os
+import socket
 import stat
+import struct
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 
@@ -25,12 +29,20 @@ TMPFS_BYTES = 64 << 20     # per private tmpfs: more than a task needs, less tha
 TMPFS_INODES = 20_000      # per private tmpfs: files and folders
 
 
+# Seconds the search of every file system for the student user's files may take, once per
+# grading, before any student code runs (`owned_anywhere`).
+SEARCH_SECONDS = 20.0
+
+
 # Folders that are root's, not writable by anyone else, and that every user may pass
 # through: where the grader's folders go under a student user (the first that exists).
 WORK_BASES = ("/var/lib", "/run", "/var/cache", "/opt")
 
 
-CLONE_NEWNS, CLONE_NEWIPC = 0x00020000, 0x08000000
+CLONE_NEWNS, CLONE_NEWIPC, CLONE_NEWNET = 0x00020000, 0x08000000, 0x40000000
+
+
+SIOCGIFFLAGS, SIOCSIFFLAGS, IFF_UP = 0x8913, 0x8914, 0x1  # a network interface's flags
 
 
 MS_RDONLY, MS_NOSUID, MS_NODEV, MS_REC, MS_PRIVATE = 1, 2, 4, 16384, 1 << 18
@@ -61,24 +73,16 @@ def mounts() -> list[tuple[str, str, list[str]]]:
 @functools.cache
 def writable_places(uid: int, gid: int) -> tuple[str, ...]:
     """Every folder user `uid` (group `gid`, no others) can create entries in, on the
-    writable file systems: world-writable, or its own or its group's and writable so.
+    writable file systems: world-writable, its group's and writable so, or its own
+    whatever its mode (the owner may chmod it back: a home made 0500 holds files still).
 
     One scan of the file systems, made before any student code runs (the student user can
     add places only inside these, where its own entries go anyway). Directories whose link
     count says they hold no subfolders are not listed, which skips most of a Python
     installation (0.3 s for 180,000 entries here).
     """
-    places, seen = [], set()
-    for point, fstype, options in mounts():
-        if fstype in PSEUDO_FILE_SYSTEMS or "rw" not in options:
-            continue
-        try:
-            top = os.lstat(point)
-        except OSError:
-            continue
-        if (top.st_dev, top.st_ino) in seen:
-            continue
-        seen.add((top.st_dev, top.st_ino))
+    places = []
+    for point, top in _file_systems():
         stack = [point]
         while stack:
             folder = stack.pop()
@@ -101,9 +105,68 @@ def writable_places(uid: int, gid: int) -> tuple[str, ...]:
     return tuple(sorted(set(places)))
 
 
+@functools.cache
+def own_folders(uid: int, gid: int) -> dict[str, tuple[int, int, int]]:
+    """The places of `writable_places` that user `uid` owns, with the (mode, owner, group)
+    each had when first asked for, before any student code ran (python -m grader asks
+    first): what `restore_modes` gives back."""
+    found = {}
+    for place in writable_places(uid, gid):
+        try:
+            info = os.lstat(place)
+        except OSError:
+            continue
+        if info.st_uid == uid:
+            found[place] = (stat.S_IMODE(info.st_mode), info.st_uid, info.st_gid)
+    return found
+
+
+def _file_systems():
+    """(its mount point, the lstat of that) for each writable file system that can hold
+    files, each once, bind mounts and all."""
+    seen = set()
+    for point, fstype, options in mounts():
+        if fstype in PSEUDO_FILE_SYSTEMS or "rw" not in options:
+            continue
+        try:
+            top = os.lstat(point)
+        except OSError:
+            continue
+        if (top.st_dev, top.st_ino) not in seen:
+            seen.add((top.st_dev, top.st_ino))
+            yield point, top
+
+
+def owned_anywhere(uid: int, seconds: float = SEARCH_SECONDS) -> tuple[list[str], bool]:
+    """Every file and folder of user `uid` on the writable file systems, wherever it lies
+    and whatever its mode: those a grading killed before its clean-up left, and those put
+    where the places of `writable_places` do not reach (a file of its own in a folder it
+    may no longer write to). One walk of every entry, within `seconds` (about 4 s for
+    500,000 entries here): (the paths found, whether the walk finished). Its own folders'
+    contents are not walked: the sweep deletes them whole.
+    """
+    found, deadline = [], time.monotonic() + seconds
+    for point, top in _file_systems():
+        stack = [point]
+        while stack:
+            if time.monotonic() > deadline:
+                return found, False
+            try:
+                with os.scandir(stack.pop()) as entries:
+                    for entry in entries:
+                        info = entry.stat(follow_symlinks=False)
+                        if info.st_uid == uid:
+                            found.append(entry.path)
+                        elif stat.S_ISDIR(info.st_mode) and info.st_dev == top.st_dev:
+                            stack.append(entry.path)
+            except OSError:
+                continue
+    return found, True
+
+
 def _user_may_write(info: os.stat_result, uid: int, gid: int) -> bool:
     mode = info.st_mode
-    return bool(mode & stat.S_IWOTH or (info.st_uid == uid and mode & stat.S_IWUSR)
+    return bool(mode & stat.S_IWOTH or info.st_uid == uid
                 or (info.st_gid == gid and mode & stat.S_IWGRP))
 
 
@@ -120,22 +183,6 @@ def covers(places, path) -> bool:
     """Whether `path` lies in one of `places` (a private tmpfs there would hide it)."""
     path = os.path.realpath(path)
     return any(path == p or path.startswith(p.rstrip("/") + "/") for p in places)
-
-
-def work_folder(prefix: str, for_student_user: bool) -> Path:
-    """A new folder for the grader's files, 0700 (chmod it to share it).
-
-    In FLAPPY_WORK_DIR if it is set; else, for a local run, in the usual temporary folder,
-    and under a student user in a folder of root's that no one else may write to
-    (WORK_BASES), outside every place the student can write to, so that neither the sweep
-    nor the private tmpfs touches it, and a student who fills /tmp cannot stop the grader
-    from writing its own files.
-    """
-    # python -m grader names a folder of its own per problem, which it deletes after the problem
-    # even if the pytest process that made these folders was killed. The maker's process id
-    # in the name lets a later grading tell the folders of a killed one (`stale_folders`).
-    base = os.environ.get("FLAPPY_WORK_DIR") or (work_base() if for_student_user else None)
-    return Path(tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-", dir=base))
 
 
 def stale_folders(base: Path) -> list[Path]:
@@ -175,12 +222,18 @@ def work_base() -> Path | None:
 
 
 def enter_private_namespaces(places, hidden=()) -> None:
-    """In a child before it runs the student process: private mount and IPC namespaces
-    in which every outermost place is a fresh, capped tmpfs with the place's own mode and
-    owner, and every folder of `hidden` (the reference the grader grades against) an
-    empty, read-only one. Raises OSError where the kernel refuses."""
+    """In a child before it runs the student process: private mount, IPC and network
+    namespaces in which every outermost place is a fresh, capped tmpfs with the place's
+    own mode and owner, every folder of `hidden` (the reference the grader grades against)
+    an empty, read-only one, and the only network a loopback of its own. Raises OSError
+    where the kernel refuses.
+
+    A network of its own: no socket of the machine's (another grading's TIME_WAIT
+    connections in /proc/net/tcp, which a later grading could read) is seen, none of its
+    own outlives it, and it reaches nothing. Its own PIDs and /proc: grader/sandboxed/server.py.
+    """
     libc = c_library()
-    checked(libc.unshare(CLONE_NEWNS | CLONE_NEWIPC), "unshare")
+    checked(libc.unshare(CLONE_NEWNS | CLONE_NEWIPC | CLONE_NEWNET), "unshare")
     # Mounts made from here on must not reach the rest of the system.
     checked(libc.mount(None, b"/", None, MS_REC | MS_PRIVATE, None), "mount --make-rprivate /")
     for place in outermost(places):
@@ -193,6 +246,16 @@ def enter_private_namespaces(places, hidden=()) -> None:
         checked(libc.mount(b"tmpfs", str(folder).encode(), b"tmpfs",
                            MS_RDONLY | MS_NOSUID | MS_NODEV, b"size=4096,nr_inodes=1,mode=755"),
                 f"mount tmpfs on {folder}")
+    loopback_up()
+
+
+def loopback_up() -> None:
+    """Bring up the loopback interface of this process's network namespace (a new one's
+    is down)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        request = struct.pack("16sH22x", b"lo", 0)  # struct ifreq: a name, then its flags
+        flags = struct.unpack("16sH22x", fcntl.ioctl(sock, SIOCGIFFLAGS, request))[1]
+        fcntl.ioctl(sock, SIOCSIFFLAGS, struct.pack("16sH22x", b"lo", flags | IFF_UP))
 
 
 def namespaces_allowed() -> bool:

@@ -1,6 +1,7 @@
-"""What a student user leaves in the kernel, where no file sweep finds it: SysV IPC objects
-and kernel keys (the keys' calls refused up front by a seccomp filter). Its POSIX message
-queues are files of an mqueue file system, which the sweep deletes (grader/trusted/cleanup.py).
+"""What a student user leaves in the kernel, where no file sweep finds it: SysV IPC objects,
+kernel keys and closed network connections (the keys' calls and the network sockets refused
+up front by a seccomp filter). Its POSIX message
+queues are files of an mqueue file system, which the sweep deletes (grader/root/cleanup.py).
 """
 
 from __future__ import annotations
@@ -12,8 +13,8 @@ import sys
 import time
 from pathlib import Path
 
-from grader.trusted.places import c_library
-from grader.trusted.users import as_user
+from grader.root.places import c_library
+from grader.root.users import as_user
 
 IPC_RMID = 0
 IPC_TABLES = {"shm": "shmctl", "sem": "semctl", "msg": "msgctl"}  # /proc/sysvipc/<name>
@@ -43,13 +44,21 @@ def remove_ipc(uid: int) -> list[str]:
 # ---- kernel keys ---------------------------------------------------------------------------
 # A key the student adds to its user keyring, its user session keyring or its persistent
 # keyring outlives its processes (a persistent keyring by up to 3 days). The student
-# process cannot make any (`refuse_key_calls`), and what it made anyway goes after every
+# process cannot make any (`refuse_lasting_calls`), and what it made anyway goes after every
 # problem (`remove_keys`).
 KEY_SYSCALLS = {  # machine: [(audit architecture, (add_key, request_key, keyctl)), ...]
     "x86_64": [(0xC000003E, (248, 249, 250)),   # and x32 code: these with X32_BIT set
                (0x40000003, (286, 287, 288))],  # 32-bit code on a 64-bit kernel
     "aarch64": [(0xC00000B7, (217, 218, 219))],
 }
+# The calls that make a network socket, per audit architecture: socket(), refused for the
+# internet's families (AF_INET, AF_INET6) and allowed for the rest (AF_UNIX: the fork
+# server's socket); 32-bit x86's socketcall() hides its arguments and is refused whole.
+# A closed TCP connection stays in the kernel for 60 s (TIME_WAIT), its addresses shown to
+# every process in /proc/net/tcp: a channel to the next grading where the student process
+# has no network namespace of its own (grader/root/places.py), which none can then open.
+SOCKET_SYSCALLS = {0xC000003E: (41, None), 0x40000003: (359, 102), 0xC00000B7: (198, None)}
+AF_INET, AF_INET6 = 2, 10
 X32_BIT = 0x40000000
 SECCOMP_RET_ALLOW, SECCOMP_RET_EPERM = 0x7FFF0000, 0x00050000 | 1  # ERRNO | EPERM
 PR_SET_NO_NEW_PRIVS, PR_SET_SECCOMP, SECCOMP_MODE_FILTER = 38, 22, 2
@@ -57,20 +66,26 @@ KEYCTL_GET_KEYRING_ID, KEYCTL_CLEAR, KEYCTL_INVALIDATE, KEYCTL_GET_PERSISTENT = 
 KEY_SPEC_PROCESS_KEYRING, KEY_SPEC_USER_KEYRING, KEY_SPEC_USER_SESSION_KEYRING = -2, -4, -5
 
 
-def key_filter(machine: str) -> list[tuple[int, int, int, int]]:
-    """The seccomp program that refuses the key calls on `machine`, as classic BPF
-    instructions (code, jump if true, jump if false, k). For each architecture the
-    kernel may be called with: load it; if it matches, load the call's number and refuse
-    the three key calls; allow everything else."""
+def call_filter(machine: str) -> list[tuple[int, int, int, int]]:
+    """The seccomp program that refuses the key calls and the network sockets on
+    `machine`, as classic BPF instructions (code, jump if true, jump if false, k). For each
+    architecture the kernel may be called with: load it; if it matches, load the call's
+    number, refuse the key calls (and socketcall), and for socket() load its family and
+    refuse AF_INET and AF_INET6; allow everything else."""
     ld_abs, jeq, ret, and_k = 0x20, 0x15, 0x06, 0x54
     source = []  # (code, k, label to jump to if true, if false), or a label
     for n, (arch, numbers) in enumerate(KEY_SYSCALLS[machine]):
+        socket_nr, socketcall_nr = SOCKET_SYSCALLS[arch]
+        refused = (*numbers, *([socketcall_nr] if socketcall_nr is not None else []))
         source += [(ld_abs, 4, None, None), (jeq, arch, None, f"next{n}"),  # seccomp_data.arch
                    (ld_abs, 0, None, None)]                                 # seccomp_data.nr
         if arch == 0xC000003E:
             source.append((and_k, 0xFFFFFFFF & ~X32_BIT, None, None))
-        source += [(jeq, nr, "refuse", None) for nr in numbers]
-        source += [(ret, SECCOMP_RET_ALLOW, None, None), f"next{n}"]
+        source += [(jeq, nr, "refuse", None) for nr in refused]
+        source += [(jeq, socket_nr, None, f"allow{n}"),
+                   (ld_abs, 16, None, None),                    # seccomp_data.args[0], low half
+                   (jeq, AF_INET, "refuse", None), (jeq, AF_INET6, "refuse", None),
+                   f"allow{n}", (ret, SECCOMP_RET_ALLOW, None, None), f"next{n}"]
     source += [(ret, SECCOMP_RET_ALLOW, None, None), "refuse", (ret, SECCOMP_RET_EPERM, None, None)]
     at, index = {}, 0
     for item in source:
@@ -88,11 +103,13 @@ def key_filter(machine: str) -> list[tuple[int, int, int, int]]:
     return program
 
 
-def refuse_key_calls() -> bool:
+def refuse_lasting_calls() -> bool:
     """In a child before it runs the student process: make add_key, request_key and keyctl
-    fail with EPERM in it and in everything it starts (a seccomp filter, as in Docker's
-    default profile), and let nothing it runs gain privileges (no_new_privs: no setuid
-    program). Whether the filter is in place (not on other systems and machines)."""
+    (kernel keys outlive their maker), and socket() for AF_INET and AF_INET6 (closed
+    connections outlive it, in /proc/net/tcp: SOCKET_SYSCALLS), fail with EPERM in it and
+    in everything it starts (a seccomp filter, as in Docker's default profile), and let
+    nothing it runs gain privileges (no_new_privs: no setuid program). Whether the filter
+    is in place (not on other systems and machines)."""
     if not sys.platform.startswith("linux") or platform.machine() not in KEY_SYSCALLS:
         return False
 
@@ -103,7 +120,7 @@ def refuse_key_calls() -> bool:
     class Program(ctypes.Structure):
         _fields_ = [("len", ctypes.c_ushort), ("filter", ctypes.POINTER(Instruction))]
 
-    instructions = key_filter(platform.machine())
+    instructions = call_filter(platform.machine())
     table = (Instruction * len(instructions))(*[Instruction(*i) for i in instructions])
     program = Program(len(instructions), table)
     libc, ulong = c_library(), ctypes.c_ulong
