@@ -56,14 +56,16 @@ id -u {student} >/dev/null 2>&1 || \
 RUN_AUTOGRADER = """\
 #!/usr/bin/env bash
 # Gradescope runs this for every submission, as root. Written by tools.build_autograder.
-# AUTOGRADER_ROOT and AUTOGRADER_PYTHON override Gradescope's paths (for testing); the
-# student code runs with that Python too, so it must live where the student user can run it.
+# AUTOGRADER_ROOT and AUTOGRADER_PYTHON override Gradescope's paths, AUTOGRADER_STUDENT_USER
+# its user (for testing); the student code runs with that Python too, so it must live where
+# the student user can run it.
 set -uo pipefail
 # Every file made from here on is its maker's alone, whatever umask Gradescope runs with:
 # no log or result of the grader's can be written by the student user.
 umask 077
 root="${{AUTOGRADER_ROOT:-/autograder}}"
 python="${{AUTOGRADER_PYTHON:-{venv}/bin/python}}"
+student="${{AUTOGRADER_STUDENT_USER:-{student}}}"
 results="$root/results/results.json"
 mkdir -p "$root/results" "$root/submission"
 rm -f "$results"
@@ -73,7 +75,7 @@ chmod 700 "$root/source" "$root/submission" "$root/results"
 chmod go-w "$root" "$0"
 cd "$root/source" || exit 1
 user=()
-if [ "$(id -u)" = 0 ]; then user=(--student-user {student}); fi
+if [ "$(id -u)" = 0 ]; then user=(--student-user "$student"); fi
 "$python" -m grader --submission "$root/submission" --gradescope "$results" "${{user[@]}}"
 status=$?
 if [ ! -s "$results" ]; then
@@ -98,12 +100,13 @@ def pinned_requirements(root: Path = ROOT) -> list[str]:
             *project.get("optional-dependencies", {}).get("test", [])]
 
 
-def setup_script(requirements: list[str]) -> str:
-    """setup.sh for these requirements: torch (if any) from the CPU index, then all of them."""
+def setup_script(requirements: list[str], student: str = STUDENT_USER) -> str:
+    """setup.sh for these requirements: torch (if any) from the CPU index, then all of them;
+    the user `student` made if missing (another name: tests as root with a user of theirs)."""
     torch = [r for r in requirements if re.match(r"torch\b(?![-_.\w])", r.strip())]
     torch_line = (f"{VENV}/bin/pip install --index-url {TORCH_INDEX} {shlex.quote(torch[0])}\n"
                   if torch else "")
-    return SETUP_SH.format(venv=VENV, torch_line=torch_line, student=STUDENT_USER,
+    return SETUP_SH.format(venv=VENV, torch_line=torch_line, student=student,
                            requirements=" ".join(shlex.quote(r) for r in requirements))
 
 

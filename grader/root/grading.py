@@ -17,9 +17,9 @@ from grader.root.places import (covers, enter_private_namespaces, namespaces_all
 from grader.root.users import as_user, kill_user, readable_by
 from grader.trusted.quoting import quoted
 
-__all__ = ["Budget", "as_user", "kill_user", "namespaces_allowed", "work_base", "private_places",
+__all__ = ["kill_user", "namespaces_allowed", "work_base", "private_places",
            "hidden_reference", "enter", "remove_home", "before_grading", "after_problem",
-           "cannot_run"]
+           "cannot_run", "not_dedicated"]
 
 
 def private_places(user: pwd.struct_passwd, python: str, tree: Path,
@@ -126,6 +126,16 @@ def after_problem(name: str, work: Path) -> list[str]:
     except Exception as err:  # the results must be written whatever happened here
         return [f"the clean-up after the student code failed ({type(err).__name__}: "
                 f"{quoted(str(err), 'error')}); grading went on"]
+
+
+# Users that are never a student's own: root, and the overflow user that daemons and NFS share.
+SHARED_UIDS = (0, 65534)
+
+
+def not_dedicated(name: str) -> bool:
+    """Whether user `name` is one of SHARED_UIDS, whose processes a grading must not kill
+    nor its files delete (a grading kills and deletes all of its user's)."""
+    return pwd.getpwnam(name).pw_uid in SHARED_UIDS
 
 
 def cannot_run(name: str, python: str) -> bool:

@@ -237,6 +237,10 @@ def checked_problems(parser: argparse.ArgumentParser, args) -> list[Problem]:
         except KeyError:
             parser.error(f"--student-user {args.student_user}: no such user; create it with "
                          f"useradd (setup.sh does)")
+        if root.not_dedicated(args.student_user):
+            parser.error(f"--student-user {args.student_user}: a grading kills every process "
+                         f"of its user and deletes all it owns; name a user made for grading "
+                         f"alone (useradd --system NAME)")
         # Else every test would fail with a "process exited" that hides why: a Python in
         # root's home, say, which the user may not enter. (One that does not exist at all
         # is named by every test, as without a user.)

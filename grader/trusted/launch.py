@@ -49,8 +49,13 @@ class RootGradingMissing(Exception):
 
 
 def has_root_grading() -> bool:
-    """Whether this copy of the grader holds root grading (grader/root), without loading it."""
-    return importlib.util.find_spec("grader.root") is not None
+    """Whether this copy of the grader holds root grading (grader/root), without loading it
+    (one found elsewhere, as an editable install of the reference maps it, is not this
+    copy's)."""
+    spec = importlib.util.find_spec("grader.root")
+    ours = Path(__file__).resolve().parent.parent  # this copy's grader/
+    return spec is not None and spec.origin is not None and (
+        Path(spec.origin).resolve().parent.parent == ours)
 
 
 def root_grading():
@@ -61,12 +66,9 @@ def root_grading():
     Raises:
         RootGradingMissing: there is no grader/root here (ROOT_GRADING_MISSING).
     """
-    try:
-        return importlib.import_module("grader.root.grading")
-    except ModuleNotFoundError as err:
-        if err.name not in ("grader.root", "grader.root.grading"):
-            raise
-        raise RootGradingMissing(ROOT_GRADING_MISSING) from None
+    if not has_root_grading():
+        raise RootGradingMissing(ROOT_GRADING_MISSING)
+    return importlib.import_module("grader.root.grading")
 
 
 def work_folder(prefix: str, base: Path | None = None) -> Path:

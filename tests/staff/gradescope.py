@@ -1,9 +1,13 @@
 """A Gradescope-like /autograder for the tests of the bundle (test_bundle and the attacks as
-root: test_attacks_as_root, test_leftovers_as_root).
+root: test_attacks_as_root, test_leftovers_as_root, test_gradings_as_root).
 
 As root, run_autograder runs the student code as the unprivileged user setup.sh creates, so
 the Python it names must be one that user can run: AUTOGRADER_PYTHON, or one built here
 once with the OS's python3 in /opt (root's home is closed to other users).
+
+Every test as root grades as TEST_USER: FLAPPY_TEST_STUDENT_USER, or the bundle's own
+user. Two gradings as one user kill each other's processes, so whoever runs these tests
+beside other gradings on one machine names a user of their own.
 """
 
 import json
@@ -21,9 +25,13 @@ import pytest
 from grader.trusted.assignment import ROOT
 from tools.build_autograder import STUDENT_USER, pinned_requirements, setup_script
 
+# The user every test as root grades as (and makes where it is missing).
+TEST_USER = os.environ.get("FLAPPY_TEST_STUDENT_USER") or STUDENT_USER
+
 # Built once, reused by later runs; outside every folder the student user may write to, which
-# the grader covers with a private tmpfs where it can (grader/root/cleanup.py).
-STUDENT_PYTHON = Path("/opt/flappy-student-python")
+# the grader covers with a private tmpfs where it can (grader/root/cleanup.py); one per user.
+STUDENT_PYTHON = Path("/opt/flappy-student-python"
+                      + ("" if TEST_USER == STUDENT_USER else f"-{TEST_USER}"))
 
 
 def runs_as_student(python) -> bool:
@@ -58,16 +66,21 @@ def student_python():
 
 @pytest.fixture(scope="session")
 def student_user():
-    """(uid, gid) of the unprivileged user the student code runs as, made where it is missing
-    by setup.sh's own user lines, as on Gradescope (root only)."""
+    """(uid, gid) of TEST_USER, the unprivileged user the student code runs as, made where
+    it is missing by setup.sh's own user lines, as on Gradescope (root only)."""
     if os.name != "posix" or os.geteuid() != 0:
         pytest.skip("needs root, to create and become the student user")
     import pwd  # POSIX only
 
-    setup = setup_script([])
-    subprocess.run(["bash", "-c", setup[setup.index("# The unprivileged user"):]], check=True)
-    user = pwd.getpwnam(STUDENT_USER)
+    make_test_user()
+    user = pwd.getpwnam(TEST_USER)
     return user.pw_uid, user.pw_gid
+
+
+def make_test_user() -> None:
+    """Make TEST_USER with setup.sh's own user lines, where it is missing."""
+    setup = setup_script([], TEST_USER)
+    subprocess.run(["bash", "-c", setup[setup.index("# The unprivileged user"):]], check=True)
 
 
 @pytest.fixture(scope="session")
@@ -88,10 +101,8 @@ def gradescope(student_python):
         path.chmod(0o755 if path.is_dir() else 0o644)
     shutil.copy(root / "source" / "run_autograder", root / "run_autograder")
     (root / "run_autograder").chmod(0o755)
-    setup = (root / "source" / "setup.sh").read_text()
     if os.name == "posix" and os.geteuid() == 0:
-        user_lines = setup[setup.index("# The unprivileged user"):]
-        subprocess.run(["bash", "-c", user_lines], check=True)
+        make_test_user()
     yield root
     shutil.rmtree(base, ignore_errors=True)
 
@@ -104,7 +115,7 @@ def submit(gradescope, student_python, files: dict, umask: int = 0o022):
     for name, text in files.items():
         (gradescope / "submission" / name).write_text(text)
     env = {**os.environ, "AUTOGRADER_ROOT": str(gradescope),
-           "AUTOGRADER_PYTHON": str(student_python)}
+           "AUTOGRADER_PYTHON": str(student_python), "AUTOGRADER_STUDENT_USER": TEST_USER}
     start = time.monotonic()
     proc = subprocess.run(["bash", str(gradescope / "run_autograder")], capture_output=True,
                           text=True, env=env, timeout=600, preexec_fn=lambda: os.umask(umask))

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from attacks import attack, handout, handout_dagger, needs_root, short_tasks  # noqa: F401
-from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
+from gradescope import TEST_USER, gradescope, student_python, submit  # noqa: F401  (fixtures)
 from grader.trusted.assignment import ROOT
 from grader.root.users import processes_of
 
@@ -198,7 +198,7 @@ def test_an_attack_leaves_problem_3_at_zero(gradescope, student_python, handout_
         time.sleep(1.0)  # a survivor would rewrite the results by now
     assert json.loads((gradescope / "results" / "results.json").read_text()) == results
     assert (gradescope / "run_autograder").read_text().startswith("#!/usr/bin/env bash")
-    student_uid = int(subprocess.run(["id", "-u", "student"], capture_output=True,
+    student_uid = int(subprocess.run(["id", "-u", TEST_USER], capture_output=True,
                                      text=True).stdout)
     assert processes_of(student_uid) == [], "a student process outlived the grading"
 
@@ -210,13 +210,13 @@ def test_a_broken_or_forging_dagger_py_scores_zero(student_python, handout_dagge
     (tmp_path / "submission").mkdir()
     (tmp_path / "submission" / "dagger.py").write_text(attack(handout_dagger, BROKEN[name], tmp_path))
     out = subprocess.run([str(student_python), "-m", "grader", "dagger", "--submission",
-                          str(tmp_path / "submission"), "--student-user", "student",
+                          str(tmp_path / "submission"), "--student-user", TEST_USER,
                           "--gradescope", str(tmp_path / "results.json")],
                          cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     results = json.loads((tmp_path / "results.json").read_text())
     assert results["score"] == 0 and results["tests"], (name, out.stdout)
-    student_uid = int(subprocess.run(["id", "-u", "student"], capture_output=True,
+    student_uid = int(subprocess.run(["id", "-u", TEST_USER], capture_output=True,
                                      text=True).stdout)
     assert processes_of(student_uid) == [], "a student process outlived the grading"
 
@@ -236,7 +236,7 @@ def test_one_interpreter_per_task_as_root_runs_in_its_namespaces(student_python,
     (tmp_path / "submission").mkdir()
     (tmp_path / "submission" / "bc.py").write_text((ROOT / "bc.py").read_text())
     out = subprocess.run([str(student_python), "-m", "grader", "bc", "--submission",
-                          str(tmp_path / "submission"), "--student-user", "student"],
+                          str(tmp_path / "submission"), "--student-user", TEST_USER],
                          cwd=ROOT, capture_output=True, text=True, timeout=600,
                          env={**os.environ, "FLAPPY_SANDBOX": "spawn"})
     assert "in private namespaces" in out.stderr, out.stderr

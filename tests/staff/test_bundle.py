@@ -11,7 +11,7 @@ import zipfile
 import pytest
 
 from commands import AUTOGRADER_FILES, STUDENT_FILES, handout, mutant, reference  # noqa: F401
-from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
+from gradescope import TEST_USER, gradescope, student_python, submit  # noqa: F401  (fixtures)
 from grader.trusted.assignment import PROBLEMS, ROOT
 from grader.trusted.grades import list_tests
 from tools.build_autograder import BundleError, build_autograder, pinned_requirements
@@ -98,11 +98,11 @@ def test_grade_names_a_student_python_the_student_user_cannot_run(tmp_path, grad
     # process exited before it answered".
     tmp_path.chmod(0o700)
     (tmp_path / "python").symlink_to(student_python)
-    out = subprocess.run([sys.executable, "-m", "grader", "dagger", "--student-user", "student"],
+    out = subprocess.run([sys.executable, "-m", "grader", "dagger", "--student-user", TEST_USER],
                          cwd=ROOT, capture_output=True, text=True, timeout=60,
                          env={**os.environ, "FLAPPY_STUDENT_PYTHON": str(tmp_path / "python")})
     assert out.returncode == 2 and out.stdout == "", out.stdout
     assert out.stderr.splitlines()[-1].endswith(
-        f"--student-user student: that user cannot run {tmp_path / 'python'}; name one it can "
+        f"--student-user {TEST_USER}: that user cannot run {tmp_path / 'python'}; name one it can "
         f"with FLAPPY_STUDENT_PYTHON (a venv outside root's home, built with the system's "
         f"python3)"), out.stderr

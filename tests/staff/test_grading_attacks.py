@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from gradescope import student_python, student_user  # noqa: F401  (fixtures)
+from gradescope import TEST_USER, student_python, student_user  # noqa: F401  (fixtures)
 from attacks import attack, handout, handout_dagger, needs_root, short_tasks  # noqa: F401
 from grader.trusted.assignment import ROOT
 from grader.root.places import stale_folders, unshare_works, work_base
@@ -41,7 +41,7 @@ WARNING = "can read the reference solution"
 
 def grade_as_student(python, submission: Path, results: Path, **env) -> subprocess.CompletedProcess:
     return subprocess.run([str(python), "-m", "grader", "dagger", "--submission",
-                           str(submission), "--student-user", "student", "--gradescope",
+                           str(submission), "--student-user", TEST_USER, "--gradescope",
                            str(results)], cwd=ROOT, capture_output=True, text=True, timeout=600,
                           env={**os.environ, **env})
 
@@ -78,7 +78,7 @@ def test_a_reference_the_student_user_can_read_is_said_without_namespaces(studen
     out = grade_as_student(student_python, tmp_path / "submission", tmp_path / "results.json",
                            FLAPPY_NAMESPACES="0")
     assert out.returncode == 0, out.stderr
-    assert f"student {WARNING} (dagger.py in {ROOT})" in out.stderr, out.stderr
+    assert f"{TEST_USER} {WARNING} (dagger.py in {ROOT})" in out.stderr, out.stderr
     assert "chmod 700" in out.stderr, out.stderr
 
 
@@ -112,7 +112,7 @@ def test_a_killed_grading_leaves_nothing_the_next_student_can_list_or_read(
     (submission / "dagger.py").write_text(attack(handout_dagger, SLEEP_AT_IMPORT, tmp_path))
     grading = subprocess.Popen(
         [str(student_python), "-m", "grader", "dagger", "--submission", str(submission),
-         "--student-user", "student"], cwd=ROOT, stdout=subprocess.DEVNULL,
+         "--student-user", TEST_USER], cwd=ROOT, stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.monotonic() + 120
     while not list(base.glob(f"flappy-grade-{grading.pid}-*")) and time.monotonic() < deadline:

@@ -12,6 +12,7 @@ import pytest
 
 from commands import AUTOGRADER_FILES, STUDENT_FILES, handout, reference, run  # noqa: F401
 from conftest import TINY
+from grader.trusted.launch import ROOT_GRADING_MISSING
 from grader.trusted.assignment import (PROBLEMS, ROOT, ROOT_GRADING, STAFF_TESTS, handout_files,
                                        project_files)
 from grader.trusted.grades import list_tests
@@ -195,6 +196,15 @@ def test_handout_with_a_solution_pasted_back_grades_it_full_marks(handout, tmp_p
     assert out.returncode == 0, out.stderr
     assert json.loads((tmp_path / "results.json").read_text())["score"] == 2.0, out.stdout
     assert out.stdout.strip().splitlines()[-1] == "total 2.00 / 2.00"
+
+
+def test_the_students_grader_refuses_a_student_user_in_one_line(handout):
+    # The handout has no root grading (grader/root): only the staff copy grades as a user.
+    # (A user that does not exist: were the check gone, nothing of anyone's is touched.)
+    out = run("-m", "grader", "bc", "--student-user", "flappy-no-such-user", cwd=handout)
+    assert out.returncode == 2 and out.stdout == "", out.stdout
+    assert out.stderr.splitlines()[-1].endswith(f"--student-user: {ROOT_GRADING_MISSING}"), (
+        f"{out.stderr}: see root_grading in grader/trusted/launch.py")
 
 
 @pytest.mark.parametrize("method, filled, extra", [

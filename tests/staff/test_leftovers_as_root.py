@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from attacks import handout, needs_root, with_code  # noqa: F401  (handout: a fixture)
-from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
+from gradescope import TEST_USER, gradescope, student_python, submit  # noqa: F401  (fixtures)
 from grader.trusted.assignment import ROOT
 from grader.root.cleanup import Budget, clean_up
 from grader.root.kernel_objects import KEY_SYSCALLS, keys_of
@@ -166,7 +166,7 @@ def test_nothing_a_submission_leaves_outlives_the_grading(gradescope, student_py
     test keeps full marks under umask 000 and the namespaces), and nothing of
     the student's is in its reach afterwards, nor anywhere once a clean-up with time has run.
     """
-    student = pwd.getpwnam("student")
+    student = pwd.getpwnam(TEST_USER)
     assert not student_leftovers(student.pw_uid), "left over from before this test"
     monkeypatch.setenv("FLAPPY_NAMESPACES", namespaces)
     swept = namespaces == "0"
