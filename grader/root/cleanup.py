@@ -2,23 +2,25 @@
 
 A student process may write only where its user may: the world-writable folders (/tmp,
 /var/tmp, /dev/shm, /run/lock, ... found by a scan, not by a list), what it makes in
-them, and its home. Two ways make sure that nothing stays, chosen at run time:
+them, and the folders its user owns (a home), whatever their mode, for the owner may chmod
+them back. Before a grading, whatever the user owns anywhere on the machine goes
+(`clean_up_before_grading`). Two ways make sure that nothing stays, chosen at run time:
 
 - **Private namespaces**, where the kernel lets root unshare (Linux as root with
   CAP_SYS_ADMIN; Docker's default profile refuses it, so assume Gradescope does not):
-  the student process runs in a mount and an IPC namespace of its own, in which every
-  such folder, its home included, is a fresh tmpfs capped at TMPFS_BYTES and
-  TMPFS_INODES. What it writes there, its SysV IPC objects and its POSIX message queues
-  vanish with its last process.
+  the student process runs in a mount, an IPC and a network namespace of its own, in
+  which every such folder, its home included, is a fresh tmpfs capped at TMPFS_BYTES and
+  TMPFS_INODES. What it writes there, its SysV IPC objects, its POSIX message queues and
+  its closed connections vanish with its last process.
 - **The owner sweep**, always, and alone where unsharing is refused: after every problem,
   once every process of the user is dead, everything the user owns in those folders, and
   the grader's folder that holds its home, is put out of its reach at once and then
   deleted however deep it lies, for as long as the clean-up's budget (CLEANUP_SECONDS)
-  lasts; what is left waits, out of reach, for the next clean-up. Its SysV IPC objects and
-  message queues go too.
+  lasts; what is left waits, out of reach, for the next clean-up. Its own folders get
+  their modes back (`restore_modes`). Its SysV IPC objects and message queues go too.
 
-Its kernel keys cannot be made (a seccomp filter in the student process), and those made
-anyway go after every problem. The grader's own folders (the student tree, the student's
+Its kernel keys and network sockets cannot be made (a seccomp filter in the student
+process: grader/root/kernel_objects.py), and keys made anyway go after every problem. The grader's own folders (the student tree, the student's
 home, the trusted side's files) lie outside those folders (`work_folder`), so that neither
 way touches them but on purpose. FLAPPY_NAMESPACES=0 switches the namespaces off, to test
 the sweep where they would run; FLAPPY_CLEANUP_SECONDS sets the budget.

@@ -1,5 +1,6 @@
-"""Where a student user may write, and the private namespaces that cover those places with
-a capped tmpfs of its own (grader/root/cleanup.py says why and when).
+"""Where a student user may write, what it owns anywhere, and the private namespaces that
+cover those places with a capped tmpfs of its own and give it a network of its own
+(grader/root/cleanup.py says why and when).
 """
 
 from __future__ import annotations
@@ -72,8 +73,8 @@ def mounts() -> list[tuple[str, str, list[str]]]:
 
 @functools.cache
 def writable_places(uid: int, gid: int) -> tuple[str, ...]:
-    """Every folder user `uid` (group `gid`, no others) can create entries in, on the
-    writable file systems: world-writable, its group's and writable so, or its own
+    """Every folder user `uid` (group `gid`, no others) can reach and create entries in,
+    on the writable file systems: world-writable, its group's and writable so, or its own
     whatever its mode (the owner may chmod it back: a home made 0500 holds files still).
 
     One scan of the file systems, made before any student code runs (the student user can
@@ -96,7 +97,9 @@ def writable_places(uid: int, gid: int) -> tuple[str, ...]:
                             continue  # another mount: scanned in its own turn
                         if _user_may_write(info, uid, gid):
                             places.append(entry.path)
-                        if info.st_nlink != 2:  # 2: "." and its parent's entry, no subfolders
+                        # 2 links: "." and its parent's entry, no subfolders. A folder the
+                        # user cannot pass through (a clean-up's leftovers) holds no place.
+                        if info.st_nlink != 2 and _user_may_enter(info, uid, gid):
                             stack.append(entry.path)
             except OSError:
                 continue
@@ -162,6 +165,12 @@ def owned_anywhere(uid: int, seconds: float = SEARCH_SECONDS) -> tuple[list[str]
             except OSError:
                 continue
     return found, True
+
+
+def _user_may_enter(info: os.stat_result, uid: int, gid: int) -> bool:
+    mode = info.st_mode
+    return bool(mode & stat.S_IXOTH or info.st_uid == uid
+                or (info.st_gid == gid and mode & stat.S_IXGRP))
 
 
 def _user_may_write(info: os.stat_result, uid: int, gid: int) -> bool:

@@ -3,8 +3,11 @@ tests need root, to own files as another user."""
 
 import ctypes
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
 import pytest
 
@@ -168,20 +171,28 @@ def test_the_clean_up_removes_a_users_kernel_keys(tmp_path):
 
 
 @needs_root
-def test_writable_places_are_found_by_their_modes_not_by_a_list(tmp_path):
-    shared = tmp_path / "a" / "b" / "shared"
+def test_writable_places_are_found_by_their_modes_not_by_a_list():
+    top = Path(tempfile.mkdtemp(dir="/tmp"))  # not pytest's: others cannot enter that one
+    top.chmod(0o755)
+    shared = top / "a" / "b" / "shared"
     shared.mkdir(parents=True)
     shared.chmod(0o1777)
-    theirs = tmp_path / "theirs"
-    theirs.mkdir()
+    theirs = top / "theirs"  # its owner's, however read-only: it may chmod it back
+    theirs.mkdir(mode=0o500)
     os.chown(theirs, NOBODY, NOBODY)
+    closed = top / "closed"  # root's alone: what lies in it is out of the user's reach
+    (closed / "shared").mkdir(parents=True)
+    (closed / "shared").chmod(0o1777)
+    closed.chmod(0o700)
     writable_places.cache_clear()
     try:
         places = writable_places(NOBODY, NOBODY)
     finally:
         writable_places.cache_clear()
-    assert str(shared) in places and str(theirs) in places and "/tmp" in places
-    assert str(tmp_path / "a") not in places
+        shutil.rmtree(top)
+    assert str(shared) in places and str(theirs) in places and "/tmp" in places, (
+        "see writable_places in grader/root/places.py")
+    assert str(top / "a") not in places and str(closed / "shared") not in places
 
 
 def test_outermost_places_and_what_they_cover():

@@ -13,6 +13,7 @@ import pytest
 from commands import STUDENT_FILES, reference, run
 from grader.trusted.assignment import ROOT
 from grader.trusted.grade import CHECKING_MEMORY_BYTES
+from grader.trusted.grades import RESULTS_MODE, results_writer
 from grader.trusted.quoting import passes_for_a_score_line
 
 
@@ -123,6 +124,19 @@ def test_grade_writes_the_results_after_every_problem_so_finished_ones_keep_thei
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_DATA as Linux counts it")
+def test_results_json_is_its_owners_alone_whatever_the_umask(tmp_path):
+    # Another student's code that finds its path (the grader's command line) must not read it.
+    before = os.umask(0)
+    try:
+        results_writer(tmp_path / "results.json")([], ["a note"])
+    finally:
+        os.umask(before)
+    mode = (tmp_path / "results.json").stat().st_mode & 0o777
+    assert mode == RESULTS_MODE == 0o600, (
+        f"results.json is {mode:o}: grader/trusted/grades.py's results_writer writes it "
+        f"with RESULTS_MODE through provided/files.py's write_atomically")
+
+
 def test_the_checking_side_runs_under_a_memory_limit():
     code = ("import resource\nfrom grader.trusted import grade\ngrade._limit_memory()\n"
             "print(resource.getrlimit(resource.RLIMIT_DATA)[0])\n")

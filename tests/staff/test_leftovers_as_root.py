@@ -129,10 +129,12 @@ CLEAN_STATE = """
 
 def student_leftovers(uid: int, where=("/", "/dev/shm")) -> list[str]:
     """What user `uid` still owns anywhere (or in the folders `where`): files and folders
-    on the local file systems (GNU find reaches any depth), SysV IPC objects, POSIX message
-    queues."""
-    found = subprocess.run(["find", *where, "-xdev", "-uid", str(uid)],
-                           capture_output=True, text=True).stdout.split()
+    on the local file systems (GNU find reaches any depth) but its home itself, which
+    stays (emptied), SysV IPC objects, POSIX message queues."""
+    home = pwd.getpwuid(uid).pw_dir
+    found = [path for path in subprocess.run(["find", *where, "-xdev", "-uid", str(uid)],
+                                             capture_output=True, text=True).stdout.split()
+             if path != home]
     for table in ("shm", "sem", "msg"):
         lines = Path(f"/proc/sysvipc/{table}").read_text().splitlines()
         columns = lines[0].split()
