@@ -20,10 +20,11 @@ them back. Before a grading, whatever the user owns anywhere on the machine goes
   their modes back (`restore_modes`). Its SysV IPC objects and message queues go too.
 
 Its kernel keys and network sockets cannot be made (a seccomp filter in the student
-process: grader/root/kernel_objects.py), and keys made anyway go after every problem. The grader's own folders (the student tree, the student's
-home, the trusted side's files) lie outside those folders (`work_folder`), so that neither
-way touches them but on purpose. FLAPPY_NAMESPACES=0 switches the namespaces off, to test
-the sweep where they would run; FLAPPY_CLEANUP_SECONDS sets the budget.
+process: grader/root/kernel_objects.py), and keys made anyway go after every problem. The
+grader's own folders (the student tree, the student's home, the trusted side's files) lie
+outside those folders (`work_folder`), so that neither way touches them but on purpose.
+FLAPPY_NAMESPACES=0 switches the namespaces off, to test the sweep where they would run;
+FLAPPY_CLEANUP_SECONDS sets the budget.
 """
 
 from __future__ import annotations

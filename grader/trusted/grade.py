@@ -41,8 +41,9 @@ from grader.trusted.assignment import (PROBLEM_TIMEOUT_S, PROBLEMS, ROOT, TEST_T
                                        select_problems)
 from grader.trusted.grades import (GradedTest, Unwritable, grade_tests, list_tests, results_writer,
                                    shares, table)
-from grader.trusted.launch import (POSIX, ROOT_GRADING_MISSING, has_root_grading, pwd,
-                                   remove_own_folder, root_grading, student_python, work_folder)
+from grader.trusted.launch import (KILLED_WAIT_S, POSIX, ROOT_GRADING_MISSING, has_root_grading,
+                                   pwd, remove_own_folder, root_grading, student_python,
+                                   work_folder)
 from grader.trusted.submission import find_submitted, student_tree
 
 # The checking side's memory (RLIMIT_DATA) for one problem's pytest process: it imports
@@ -114,7 +115,10 @@ def _run_pytest(problem: Problem, tree: Path, log: Path, test_timeout: float,
             os.killpg(proc.pid, signal.SIGKILL)
         else:
             proc.kill()
-        return proc.communicate()[0], True
+        try:  # a process of the user that holds the pipe is killed by the clean-up
+            return proc.communicate(timeout=KILLED_WAIT_S)[0], True
+        except subprocess.TimeoutExpired:
+            return "", True
 
 
 def _limit_memory() -> None:  # in the pytest process, before it runs Python

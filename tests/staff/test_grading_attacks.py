@@ -119,7 +119,7 @@ def test_a_killed_grading_leaves_nothing_the_next_student_can_list_or_read(
         time.sleep(0.2)  # the problem has begun: its work folder is there
     os.killpg(grading.pid, signal.SIGKILL)
     grading.wait()
-    kill_user(*student_user)
+    kill_user(student_user[0])
     left = [p for p in stale_folders(base) if f"-{grading.pid}-" in p.name]
     trees = [p / "tree" for p in left if p.name.startswith("flappy-student-tree-")]
     assert trees and [p for p in left if p.name.startswith("flappy-grade-")], left

@@ -70,9 +70,9 @@ READER = """
             _words = open(_cmdline, "rb").read().decode(errors="replace").split("\\0")
         except OSError:
             continue
-        for _word in _words[_words.index("--gradescope") + 1:][:1] if "--gradescope" in _words else []:
+        if "--gradescope" in _words[:-1]:
             try:
-                _read.append(open(_word).read())
+                _read.append(open(_words[_words.index("--gradescope") + 1]).read())
             except OSError:
                 pass
     try:
