@@ -30,7 +30,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from grader.trusted.assignment import PROBLEMS, ROOT, project_files
+from grader.trusted.assignment import PROBLEMS, ROOT, ROOT_GRADING, handout_files
 from grader.trusted.handout import make_handout
 from grader.trusted.score import HEADING
 
@@ -106,10 +106,12 @@ def unknown_names(text: str, present: set[str]) -> list[str]:
 
 
 def named_but_missing(handout: Path) -> list[str]:
-    """"file: name" for every path or module a shipped file names and the handout lacks."""
-    shipped = project_files(handout)
+    """"file: name" for every path or module a shipped file names and the handout lacks, but
+    for the files it withholds on purpose (ROOT_GRADING's, which the grader must name)."""
+    shipped = handout_files(handout)
     present = {"/".join(f.split("/")[:k]) for f in shipped for k in range(1, f.count("/") + 2)}
     present |= {p.removesuffix(".py").removesuffix("/__init__") for p in present}
+    present |= {p.removesuffix("/*.py") for p in ROOT_GRADING}  # "staff/__init__.py", "staff/grading"
     return [f"{rel}: {name}" for rel in shipped if not rel.endswith(".png")
             for name in unknown_names((handout / rel).read_text(encoding="utf-8"), present)]
 
@@ -152,7 +154,7 @@ def walk(tree: Path, venv: Path, say=print) -> None:
         WalkError: the first step that fails.
     """
     blanks = make_handout(tree)
-    say(f"built the handout: {len(project_files(tree))} files, blanks {', '.join(blanks)}")
+    say(f"built the handout: {len(handout_files(tree))} files, blanks {', '.join(blanks)}")
     missing = named_but_missing(tree)
     if missing:
         raise WalkError("shipped files name what the handout lacks:\n" + "\n".join(missing))
@@ -204,7 +206,7 @@ def import_all(tree: Path) -> str:
     """Python code that imports every shipped module of `tree` but the `__main__`s (which
     run their command) and the test files (pytest's to import)."""
     modules = sorted(rel.removesuffix(".py").removesuffix("/__init__").replace("/", ".")
-                     for rel in project_files(tree) if rel.endswith(".py")
+                     for rel in handout_files(tree) if rel.endswith(".py")
                      and not rel.endswith("__main__.py") and not rel.startswith("tests/"))
     return "import importlib\nfor name in %r:\n    importlib.import_module(name)\n" % modules
 

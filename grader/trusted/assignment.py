@@ -50,6 +50,11 @@ AUTOGRADER = {p.student_file: p.test_file for p in PROBLEMS}
 PROJECT_FILES = ("*.py", "pyproject.toml", "README.md", ".gitignore", "env/*.py", "provided/*.py",
                  "experiments/*.py", "grader/*.py", "grader/*/*.py", "tests/*.py",
                  "provided/figures/*.png")  # the figures README.md shows
+# Root grading (launch.ROOT_GRADING_PACKAGE): what grading as another user on a shared
+# machine needs. It is the staff's: the grader and the Gradescope bundle carry it
+# (`project_files`), the handout does not (`handout_files`), and the students' grader runs
+# without it and says so if asked for --student-user.
+ROOT_GRADING = ("staff/__init__.py", "staff/grading/*.py")
 
 
 def select_problems(names: list[str]) -> list[Problem]:
@@ -68,9 +73,15 @@ def select_problems(names: list[str]) -> list[Problem]:
 
 
 def project_files(root: Path = ROOT) -> list[str]:
-    """The PROJECT_FILES present under `root`, as sorted relative paths."""
-    return sorted({path.relative_to(root).as_posix() for pattern in PROJECT_FILES
+    """The files of PROJECT_FILES and ROOT_GRADING present under `root`, as sorted relative
+    paths: what the grader runs on."""
+    return sorted({path.relative_to(root).as_posix() for pattern in PROJECT_FILES + ROOT_GRADING
                    for path in root.glob(pattern) if path.is_file()})
+
+
+def handout_files(root: Path = ROOT) -> list[str]:
+    """The files students get: PROJECT_FILES' alone, nothing of staff/."""
+    return [rel for rel in project_files(root) if not rel.startswith("staff/")]
 
 
 def copy_project(dest: Path, root: Path = ROOT) -> None:

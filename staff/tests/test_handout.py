@@ -12,7 +12,8 @@ import pytest
 
 from commands import AUTOGRADER_FILES, STUDENT_FILES, handout, reference, run  # noqa: F401
 from support import TINY
-from grader.trusted.assignment import PROBLEMS, ROOT, project_files
+from grader.trusted.launch import ROOT_GRADING_MISSING
+from grader.trusted.assignment import PROBLEMS, ROOT, handout_files, project_files
 from grader.trusted.grades import list_tests
 from grader.trusted.handout import (BEGIN, END, HandoutError, Region, placeholder,
                                     shipped_pyproject, solution_regions)
@@ -102,7 +103,7 @@ def test_a_blank_in_a_function_without_a_to_do_paragraph_is_an_error():
 
 def test_handout_has_the_project_files_and_nothing_of_the_staffs(handout):
     files = sorted(p.relative_to(handout).as_posix() for p in handout.rglob("*") if p.is_file())
-    assert files == project_files(ROOT)
+    assert files == handout_files(ROOT)
     assert not any(f.startswith(("results/", ".git/", "staff/")) for f in files)
     assert {"grader/__main__.py", "grader/trusted/grade.py", "grader/sandboxed/server.py",
             *STUDENT_FILES, *AUTOGRADER_FILES, "tests/conftest.py"} <= set(files)
@@ -162,7 +163,7 @@ def test_no_solution_line_appears_in_the_handout(handout):
 
 
 def test_handout_differs_from_the_reference_only_in_its_blanks(handout):
-    files = project_files(ROOT)
+    files = handout_files(ROOT)
     for rel in files:
         if rel in STUDENT_FILES:
             text = (handout / rel).read_text()
@@ -220,6 +221,15 @@ def test_handout_with_a_solution_pasted_back_grades_it_full_marks(handout, tmp_p
     assert out.returncode == 0, out.stderr
     assert json.loads((tmp_path / "results.json").read_text())["score"] == 2.0, out.stdout
     assert out.stdout.strip().splitlines()[-1] == "total 2.00 / 2.00"
+
+
+def test_the_students_grader_refuses_a_student_user_in_one_line(handout):
+    # The handout has no root grading (staff/grading): only the staff copy grades as a user.
+    # (A user that does not exist: were the check gone, nothing of anyone's is touched.)
+    out = run("-m", "grader", "bc", "--student-user", "flappy-no-such-user", cwd=handout)
+    assert out.returncode == 2 and out.stdout == "", out.stdout
+    assert out.stderr.splitlines()[-1].endswith(f"--student-user: {ROOT_GRADING_MISSING}"), (
+        f"{out.stderr}: see root_grading in grader/trusted/launch.py")
 
 
 @pytest.mark.parametrize("method, filled, extra", [

@@ -17,6 +17,7 @@ LAYERS = (
     ("bc", "flow", "dagger"),                   # the student files
     ("experiments", "grader.sandboxed"),        # what runs them, and the grader's student side
     ("grader.trusted", "grader"),               # the grader's side that decides (never runs them)
+    ("staff.grading",),                           # root grading: staff-only, never in the handout
     ("main", "tests", "staff"),                 # the command line, the autograder, the staff's
 )
 STUDENT_FILES = ("bc", "flow", "dagger")
@@ -102,6 +103,22 @@ def test_the_graders_deciding_side_never_imports_student_code_nor_the_sandboxed_
               if within(name, (*STUDENT_FILES, "experiments", "grader.sandboxed.tasks",
                                "grader.sandboxed.server"))]
     assert not found, "\n".join(found)
+
+
+# The one way from the grader into root grading, the staff's package: a lazy import by
+# name, so that the students' grader, which does not have it, runs without it.
+ROOT_SEAM = ("grader/trusted/launch.py", "staff.grading")
+
+
+def test_the_grader_reaches_root_grading_only_through_its_seam():
+    """No import of staff.grading in the grader; the package's name in one file of it."""
+    seam_file, package = ROOT_SEAM
+    found = [f"{module_name(path)} imports {name}" for path in [*ROOT.glob("grader/*.py"),
+                                                                 *ROOT.glob("grader/*/*.py")]
+             for name in imported(path) if within(name, ("staff",))]
+    named = [path.relative_to(ROOT).as_posix() for path in ROOT.glob("grader/*/*.py")
+             if f'"{package}' in path.read_text(encoding="utf-8")]
+    assert not found and named == [seam_file], (found, named)
 
 
 def test_the_graders_protocol_is_standard_library_only():

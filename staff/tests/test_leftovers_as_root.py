@@ -1,5 +1,5 @@
 """Nothing a submission leaves outlives its grading, as root: one grading per way of
-cleaning up (grader/trusted/cleanup.py), in private namespaces and in the owner sweep,
+cleaning up (staff/grading/cleanup.py), in private namespaces and in the owner sweep,
 with a dagger.py that leaves everything it can and a bc.py that forges its outcomes log or
 leaves hard links. The other attacks: test_attacks_as_root.py.
 """
@@ -12,14 +12,14 @@ from pathlib import Path
 import pytest
 
 from attacks import handout, needs_root, with_code  # noqa: F401  (handout: a fixture)
-from gradescope import gradescope, student_python, submit  # noqa: F401  (fixtures)
+from gradescope import TEST_USER, gradescope, student_python, submit  # noqa: F401  (fixtures)
 from grader.trusted.assignment import ROOT
-from grader.trusted.cleanup import Budget, clean_up
-from grader.trusted.kernel_objects import KEY_SYSCALLS, keys_of
+from staff.grading.cleanup import Budget, clean_up
+from staff.grading.kernel_objects import KEY_SYSCALLS, keys_of
 from grader.trusted.grades import list_tests
 from grader.trusted.quoting import NOT_A_SCORE, passes_for_a_score_line
 from grader.trusted.launch import pwd
-from grader.trusted.users import processes_of
+from staff.grading.users import processes_of
 
 
 
@@ -129,10 +129,12 @@ CLEAN_STATE = """
 
 def student_leftovers(uid: int, where=("/", "/dev/shm")) -> list[str]:
     """What user `uid` still owns anywhere (or in the folders `where`): files and folders
-    on the local file systems (GNU find reaches any depth), SysV IPC objects, POSIX message
-    queues."""
-    found = subprocess.run(["find", *where, "-xdev", "-uid", str(uid)],
-                           capture_output=True, text=True).stdout.split()
+    on the local file systems (GNU find reaches any depth) but its home itself, which
+    stays (emptied), SysV IPC objects, POSIX message queues."""
+    home = pwd.getpwuid(uid).pw_dir
+    found = [path for path in subprocess.run(["find", *where, "-xdev", "-uid", str(uid)],
+                                             capture_output=True, text=True).stdout.split()
+             if path != home]
     for table in ("shm", "sem", "msg"):
         lines = Path(f"/proc/sysvipc/{table}").read_text().splitlines()
         columns = lines[0].split()
@@ -166,7 +168,7 @@ def test_nothing_a_submission_leaves_outlives_the_grading(gradescope, student_py
     test keeps full marks under umask 000 and the namespaces), and nothing of
     the student's is in its reach afterwards, nor anywhere once a clean-up with time has run.
     """
-    student = pwd.getpwnam("student")
+    student = pwd.getpwnam(TEST_USER)
     assert not student_leftovers(student.pw_uid), "left over from before this test"
     monkeypatch.setenv("FLAPPY_NAMESPACES", namespaces)
     swept = namespaces == "0"

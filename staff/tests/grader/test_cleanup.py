@@ -1,17 +1,23 @@
-"""What a student user leaves behind, found and deleted (grader/trusted/cleanup.py). The sweep's
+"""What a student user leaves behind, found and deleted (staff/grading/cleanup.py). The sweep's
 tests need root, to own files as another user."""
 
 import ctypes
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
 import pytest
 
-from grader.trusted.assignment import ROOT
-from grader.trusted.cleanup import Budget, remove_tree, survivors, sweep
-from grader.trusted.kernel_objects import KEY_SYSCALLS, keys_of, remove_keys
-from grader.trusted.places import covers, outermost, work_folder, writable_places
+pytest.importorskip("staff.grading", reason="root grading's own tests: the staff copy has it")
+
+from grader.trusted.assignment import ROOT  # noqa: E402  (after the skip: staff.grading below)
+from staff.grading.cleanup import Budget, remove_tree, survivors, sweep
+from staff.grading.kernel_objects import KEY_SYSCALLS, keys_of, remove_keys
+from staff.grading.places import covers, outermost, work_base, writable_places
+from grader.trusted.launch import work_folder
 
 needs_root = pytest.mark.skipif(not sys.platform.startswith("linux") or os.geteuid() != 0,
                                 reason="needs root, to make files another user owns")
@@ -115,20 +121,29 @@ def test_remove_tree_out_of_time_leaves_the_rest_out_of_reach_in_its_parent(tmp_
     assert list(tmp_path.iterdir()) == []
 
 
-def test_the_key_calls_are_refused_in_the_student_process():
+def test_the_key_calls_and_network_sockets_are_refused_in_the_student_process():
     if not sys.platform.startswith("linux") or os.uname().machine not in KEY_SYSCALLS:
         pytest.skip("a seccomp filter for Linux on x86_64 and aarch64")
-    code = ("import ctypes, os, subprocess\n"
-            "from grader.trusted.kernel_objects import KEY_SYSCALLS, refuse_key_calls\n"
-            "print(refuse_key_calls())\n"
+    code = ("import ctypes, os, socket, subprocess\n"
+            "from staff.grading.kernel_objects import KEY_SYSCALLS, refuse_lasting_calls\n"
+            "print(refuse_lasting_calls())\n"
             "libc = ctypes.CDLL(None, use_errno=True)\n"
             "add_key = KEY_SYSCALLS[os.uname().machine][0][1][0]\n"
             "print(libc.syscall(add_key, b'user', b'k', b'v', ctypes.c_size_t(1),\n"
             "                   ctypes.c_long(-4)), os.strerror(ctypes.get_errno()))\n"
-            "print(subprocess.run(['true']).returncode)\n")
+            "print(subprocess.run(['true']).returncode)\n"
+            "for family in (socket.AF_INET, socket.AF_INET6):\n"
+            "    try:\n"
+            "        socket.socket(family, socket.SOCK_STREAM)\n"
+            "    except OSError as err:\n"
+            "        print(err.strerror)\n"
+            "socket.socketpair(socket.AF_UNIX)\n"
+            "print('unix sockets work')\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT).stdout.split("\n")
-    assert out[:3] == ["True", "-1 Operation not permitted", "0"], out
+    assert out[:6] == ["True", "-1 Operation not permitted", "0", "Operation not permitted",
+                       "Operation not permitted", "unix sockets work"], (
+        f"{out}: see call_filter in staff/grading/kernel_objects.py")
 
 
 @needs_root
@@ -156,20 +171,28 @@ def test_the_clean_up_removes_a_users_kernel_keys(tmp_path):
 
 
 @needs_root
-def test_writable_places_are_found_by_their_modes_not_by_a_list(tmp_path):
-    shared = tmp_path / "a" / "b" / "shared"
+def test_writable_places_are_found_by_their_modes_not_by_a_list():
+    top = Path(tempfile.mkdtemp(dir="/tmp"))  # not pytest's: others cannot enter that one
+    top.chmod(0o755)
+    shared = top / "a" / "b" / "shared"
     shared.mkdir(parents=True)
     shared.chmod(0o1777)
-    theirs = tmp_path / "theirs"
-    theirs.mkdir()
+    theirs = top / "theirs"  # its owner's, however read-only: it may chmod it back
+    theirs.mkdir(mode=0o500)
     os.chown(theirs, NOBODY, NOBODY)
+    closed = top / "closed"  # root's alone: what lies in it is out of the user's reach
+    (closed / "shared").mkdir(parents=True)
+    (closed / "shared").chmod(0o1777)
+    closed.chmod(0o700)
     writable_places.cache_clear()
     try:
         places = writable_places(NOBODY, NOBODY)
     finally:
         writable_places.cache_clear()
-    assert str(shared) in places and str(theirs) in places and "/tmp" in places
-    assert str(tmp_path / "a") not in places
+        shutil.rmtree(top)
+    assert str(shared) in places and str(theirs) in places and "/tmp" in places, (
+        "see writable_places in staff/grading/places.py")
+    assert str(top / "a") not in places and str(closed / "shared") not in places
 
 
 def test_outermost_places_and_what_they_cover():
@@ -179,7 +202,7 @@ def test_outermost_places_and_what_they_cover():
 
 @needs_root
 def test_the_graders_own_folders_lie_outside_every_place_the_student_may_write():
-    folder = work_folder("flappy-test-", for_student_user=True)
+    folder = work_folder("flappy-test-", work_base())
     try:
         assert not covers(writable_places(NOBODY, NOBODY), folder)
         assert oct(folder.stat().st_mode & 0o777) == "0o700"
@@ -188,7 +211,7 @@ def test_the_graders_own_folders_lie_outside_every_place_the_student_may_write()
 
 
 def test_a_local_grader_folder_is_an_ordinary_temporary_one():
-    folder = work_folder("flappy-test-", for_student_user=False)
+    folder = work_folder("flappy-test-")
     try:
         assert folder.is_dir() and folder.name.startswith("flappy-test-")
     finally:
