@@ -16,6 +16,7 @@ from staff.grading.places import (covers, enter_private_namespaces, namespaces_a
                                 stale_folders, work_base, writable_places)
 from staff.grading.users import as_user, kill_user, readable_by
 from grader.trusted.quoting import quoted
+from provided import ROOT
 
 __all__ = ["kill_user", "namespaces_allowed", "work_base", "private_places",
            "hidden_reference", "enter", "remove_home", "before_grading", "after_problem",
@@ -132,10 +133,14 @@ def after_problem(name: str, work: Path) -> list[str]:
 SHARED_UIDS = (0, 65534)
 
 
-def not_dedicated(name: str) -> bool:
-    """Whether user `name` is one of SHARED_UIDS, whose processes a grading must not kill
-    nor its files delete (a grading kills and deletes all of its user's)."""
-    return pwd.getpwnam(name).pw_uid in SHARED_UIDS
+def not_dedicated(name: str, tree: Path = ROOT) -> bool:
+    """Whether user `name` is someone's own, whose processes a grading must not kill nor its
+    files delete (a grading kills and deletes all of its user's): one of SHARED_UIDS, the
+    user who ran sudo, or the owner of `tree`, the one being graded (a TA's checkout)."""
+    uid = pwd.getpwnam(name).pw_uid
+    ran_sudo = os.environ.get("SUDO_UID")
+    return (uid in SHARED_UIDS or (ran_sudo is not None and uid == int(ran_sudo))
+            or uid == tree.stat().st_uid)
 
 
 def cannot_run(name: str, python: str) -> bool:

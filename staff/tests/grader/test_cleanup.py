@@ -3,6 +3,7 @@ tests need root, to own files as another user."""
 
 import ctypes
 import os
+import pwd
 import shutil
 import subprocess
 import sys
@@ -246,3 +247,19 @@ def test_the_sweep_deletes_from_a_full_file_system_whatever_its_budget(tmp_path)
         assert sorted(p.name for p in place.iterdir()) == ["lost+found"]
     finally:
         subprocess.run(["umount", str(place)], check=True)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="gives a folder to another user")
+def test_a_grading_refuses_the_user_who_ran_sudo_and_the_owner_of_the_tree(monkeypatch,
+                                                                           tmp_path):
+    """Its clean-up deletes all its user owns: a TA's own account is never a grading user."""
+    from staff.grading.grading import not_dedicated
+
+    daemon = pwd.getpwnam("daemon").pw_uid
+    monkeypatch.delenv("SUDO_UID", raising=False)
+    assert not not_dedicated("daemon", tmp_path), "a system user of its own grades"
+    monkeypatch.setenv("SUDO_UID", str(daemon))
+    assert not_dedicated("daemon", tmp_path), "see not_dedicated in staff/grading/grading.py"
+    monkeypatch.delenv("SUDO_UID")
+    os.chown(tmp_path, daemon, -1)
+    assert not_dedicated("daemon", tmp_path), "the owner of the tree being graded is a person"
