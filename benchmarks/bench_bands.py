@@ -49,6 +49,7 @@ def verdict(name: str, means: list[list[float]]) -> str:
 
 def child(isa: str, names: list[str]) -> None:
     """Run the chosen bands' seeds here (MKL already started with this process's code path)."""
+    from env.flappy import DEFAULT_PIPE_SPEED
     from experiments.methods import train_and_evaluate
     from provided.seeds import seed_everything
     from provided.settings import Run, settings_for
@@ -60,7 +61,7 @@ def child(isa: str, names: list[str]) -> None:
         for seed in band.seeds:
             seed_everything(seed, 1)
             rows = train_and_evaluate(Run(band.method, settings_for(band.method, {}, band.env),
-                                          band.env, 0.005, seed))
+                                          band.env, DEFAULT_PIPE_SPEED, seed))
             means.append([round(r["mean"], 2) for r in rows])
         print(json.dumps({"isa": isa, "band": band.name, "means": means,
                           "seconds": round(time.perf_counter() - start, 1)}), flush=True)
@@ -103,14 +104,16 @@ def conditions() -> dict:
 def changed_since_recorded(band, recorded: dict | None = None) -> list[str]:
     """What the `recorded` figures of `band` (default: benchmarks/measured_bands.py's) rest
     on that is not what it is today: the constants of the env, the experts and the chunks,
-    and the band's settings; [] if nothing changed."""
+    and the band's settings, one line per knob with its home (experiments/knobs.py's
+    `changed_knobs`); [] if nothing changed."""
+    from experiments.knobs import changed_knobs
+
     if recorded is None:
         recorded = runpy.run_path(str(RECORD))["MEASURED_WITH"]
     now, then = conditions(), dict(recorded)
-    now["settings"] = now["settings"].get(band.name)
-    then["settings"] = then.get("settings", {}).get(band.name)
-    return [f"{key} {then.get(key)!r} then, {now.get(key)!r} now"
-            for key in sorted(set(now) | set(then)) if then.get(key) != now.get(key)]
+    now["settings"] = {band.name: now["settings"].get(band.name)}
+    then["settings"] = {band.name: then.get("settings", {}).get(band.name)}
+    return changed_knobs(then, now)
 
 
 def record(isa: str, name: str, means: list[list[float]]) -> None:

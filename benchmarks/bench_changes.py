@@ -1,20 +1,24 @@
 """A TA's typical changes, each made in its one home in a copy of this tree: does the lesson
-hold, what do the real runs say, what does the grader give the reference, and which tests
-ask for an update.
+hold, what do the real runs say, what do health and the grader say of the reference, and
+which tests ask for an update.
 
-    python -m benchmarks.bench_changes                  # every change (~25 minutes on 2 cores)
-    python -m benchmarks.bench_changes A C              # some changes ("none": the tree as it is)
-    python -m benchmarks.bench_changes --no-tests       # skip the tests of provided/env/experiments
-    python -m benchmarks.bench_changes --bandwidths 0.015 0.02 0.025 --only-averager
-                                                        # the lesson's averager at other widths
+    python -m benchmarks.bench_changes                  # every change (~80 minutes on 2 cores)
+    python -m benchmarks.bench_changes A F              # some changes ("none": the tree as it is)
+    python -m benchmarks.bench_changes --no-tests       # skip the grader and the tests of
+                                                        # provided/env/experiments
 
-The changes (issue #30's trial): A re-plans every 5 steps, B runs 8 DAgger rounds, C cuts
-chunks of 16 and executes 8, E moves the pipes at 0.006. Each is one edit of a knob's line
+The changes: issue #30's A re-plans every 5 steps, B runs 8 DAgger rounds, C cuts chunks of
+16 and executes 8, E moves the pipes at 0.006; issue #41's F moves the double-gap pipe's
+gaps 30% nearer the middle, G halves BC's demonstrations, H makes the experts commit 1.5x
+earlier; and #41's own trial, chosen before the lesson's test was written, T1 five times
+the gusts, T2 narrower gaps, T3 a quicker bird. Each is one edit of a knob's line
 (experiments/knobs.py) in a copy of the working tree (`git ls-files`). In the copy it runs
-`python -m pytest -m lesson` (the lesson's verdict), `python main.py --method bc_reg` and
-`--method dagger` on hard, seeds 0-2 (the lesson as it is), `python -m grader` (the
-reference's score) and the tests of tests/provided, tests/env and tests/experiments (the
-places that ask for an update). Prints one block per change; asserts nothing.
+`python -m pytest -m lesson` (the lesson's verdict), then the runs the lesson is about with
+`python main.py` on training seeds 0-2 (the lesson as it is: per seed the mean and how many
+of 100 episodes ended at a double-gap pipe or survived, and every "likely bug" health
+printed), `python -m grader` (the reference's score) and the tests of tests/provided,
+tests/env and tests/experiments (the places that ask for an update). Prints one block per
+change; asserts nothing.
 """
 
 from __future__ import annotations
@@ -27,8 +31,11 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from benchmarks import command_line, known
-from experiments.knobs import KNOBS
+from env.flappy import DOUBLE_GAP_PIPE, SURVIVED
+from experiments.knobs import KNOBS, line_number
 from experiments.results import read_results
 from provided import ROOT
 
@@ -36,39 +43,29 @@ from provided import ROOT
 CHANGES = {
     "none": ("the tree as it is", []),
     "A": ("re-plan every 5 steps", [("EXECUTE_STEPS", "5")]),
-    "B": ("8 DAgger rounds", [("rounds", "8")]),
+    "B": ("8 DAgger rounds", [("DaggerSettings.rounds", "8")]),
     "C": ("chunks of 16, executing 8", [("ACTION_CHUNK", "16"), ("EXECUTE_STEPS", "8")]),
     "E": ("pipe speed 0.006", [("DEFAULT_PIPE_SPEED", "0.006")]),
+    "F": ("the gaps 30% nearer the middle", [("DOUBLE_GAP_CENTRES", "(0.654, 0.346)")]),
+    "G": ("half BC's demonstrations", [("BCSettings.demo_episodes", "25")]),
+    "H": ("the experts commit 1.5x earlier", [("commit_dist", "0.327")]),
+    "T1": ("five times the gusts", [("GUST_STD", "0.001")]),
+    "T2": ("narrower gaps", [("GAP_HALF_HEIGHT", "0.10")]),
+    "T3": ("a quicker bird", [("INERTIA", "0.25")]),
 }
 SEEDS = ("0", "1", "2")
+RUNS = (("bc_reg", "hard"), ("bc_reg", "easy"), ("dagger", "hard"), ("bc_flow", "hard"))
 TESTS = ("tests/provided", "tests/env", "tests/experiments")
-# In a copy: how many of 100 held-out episodes experiments/lesson.py's Averager, at each
-# bandwidth, flies into the first double-gap pipe, from the demonstrations of starts
-# 0, 1000 and 2000 (three sets of demonstrations, as three training seeds would have).
-AVERAGER = """
-import sys
-from env.flappy import DEFAULT_PIPE_SPEED
-from experiments.lesson import Averager, demonstrations, first_pipe_deaths
-from provided.seeds import eval_seeds
-for width in map(float, sys.argv[1:]):
-    died = []
-    for seed in (0, 1000, 2000):
-        states, chunks, _ = demonstrations(seed=seed)
-        policy = Averager(states, chunks, DEFAULT_PIPE_SPEED, bandwidth=width)
-        died.append(first_pipe_deaths(policy, eval_seeds(0, 100)))
-    print(f"    bandwidth {width:g}: dies at the first double-gap pipe in "
-          + " / ".join(str(d) for d in died) + " of 100 episodes", flush=True)
-"""
 
 
 def set_knob(tree: Path, name: str, value: str) -> None:
     """Write `value` as knob `name`'s default on its line (experiments/knobs.py's home)."""
-    path, start, _ = KNOBS[name]
-    file = tree / path
+    file = tree / KNOBS[name].path
     lines = file.read_text(encoding="utf-8").splitlines(keepends=True)
-    at = next(i for i, line in enumerate(lines) if line.startswith(start))
-    # The first number after the "=" or "option(" of the line is the default.
-    lines[at] = re.sub(r"(=\s*(?:option\()?)[0-9.]+", rf"\g<1>{value}", lines[at], count=1)
+    at = line_number(name) - 1
+    # The first number (or tuple) after the "=" or "option(" of the line is the default.
+    lines[at] = re.sub(r"(=\s*(?:option\()?)(\([^)]*\)|[0-9.e-]+)", rf"\g<1>{value}", lines[at],
+                       count=1)
     file.write_text("".join(lines), encoding="utf-8")
 
 
@@ -94,16 +91,25 @@ def run(tree: Path, *args: str, timeout: int = 1800) -> subprocess.CompletedProc
                           timeout=timeout)
 
 
-def final_means(tree: Path, method: str, results: Path) -> str:
-    """Each seed's rounds of `method` on hard, "248 284 1000 | ..."."""
-    out = run(tree, "main.py", "--method", method, "--env", "hard", "--seeds", *SEEDS,
-              "--results-dir", str(results), "--no-progress", "--no-health")
+def how_they_ended(tree: Path, method: str, env: str, results: Path) -> str:
+    """Each seed's rounds, "241 [100 dg, 0 sv]" (of its episodes: at a double-gap pipe,
+    survived), and every line of health's that says "likely bug"."""
+    out = run(tree, "main.py", "--method", method, "--env", env, "--seeds", *SEEDS,
+              "--results-dir", str(results), "--no-progress")
     if out.returncode:
         return f"failed: {out.stderr.strip().splitlines()[-1:]}"
-    res = read_results(results / f"{method}_hard.txt")
-    seeds = res.column("seed")
-    return " | ".join(" ".join(f"{m:.0f}" for m in res.column("mean")[seeds == s])
-                      for s in res.seeds())
+    res = read_results(results / f"{method}_{env}.txt")
+    seeds = []
+    for seed in res.seeds():
+        rounds = []
+        for r in res.rounds(seed):
+            ends = res.record("ends", seed, r)
+            mean = res.column("mean")[(res.column("seed") == seed) & (res.column("round") == r)][0]
+            rounds.append(f"{mean:.0f} [{int(np.sum(ends == DOUBLE_GAP_PIPE))} dg, "
+                          f"{int(np.sum(ends == SURVIVED))} sv]")
+        seeds.append(" -> ".join(rounds))
+    bugs = [line for line in out.stdout.splitlines() if "likely bug" in line]
+    return " | ".join(seeds) + "".join(f"\n      {line[:300]}" for line in bugs)
 
 
 def first_line(text: str, pattern: str) -> str:
@@ -111,34 +117,28 @@ def first_line(text: str, pattern: str) -> str:
     return found[0].strip() if found else "(none)"
 
 
-def trial(name: str, base: Path, with_tests: bool, bandwidths=(), only_averager=False) -> None:
+def trial(name: str, base: Path, with_tests: bool) -> None:
     what, edits = CHANGES[name]
     print(f"== {name}: {what}", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         tree = Path(tmp) / "tree"
         trial_tree(base, tree, edits)
-        if bandwidths:
-            print("  the lesson's averager (experiments/lesson.py) at other bandwidths:")
-            print(run(tree, "-c", AVERAGER, *map(str, bandwidths)).stdout, end="", flush=True)
-            if only_averager:
-                return
         start = time.perf_counter()
         lesson = run(tree, "-m", "pytest", "-m", "lesson", "-q", "-p", "no:cacheprovider")
         verdict = "passes" if lesson.returncode == 0 else "FAILS"
         print(f"  pytest -m lesson: {verdict} ({time.perf_counter() - start:.0f} s)")
-        if lesson.returncode:
-            for line in lesson.stdout.splitlines():
-                if line.startswith("FAILED") or line.startswith("E   "):
-                    print(f"    {line.strip()[:400]}")
-        for method in ("bc_reg", "dagger"):
-            print(f"  {method} hard, seeds 0-2: {final_means(tree, method, Path(tmp) / 'results')}",
-                  flush=True)
-        graded = run(tree, "-m", "grader")
-        print(f"  python -m grader: {first_line(graded.stdout, r'^total')}")
-        for line in graded.stdout.splitlines():
-            if "FAILED" in line:
-                print(f"    {line.strip()[:300]}")
+        for line in lesson.stdout.splitlines():
+            if line.startswith("FAILED") or line.startswith("E   ") or "UserWarning" in line:
+                print(f"    {line.strip()[:600]}")
+        for method, env in RUNS:
+            print(f"  {method} {env}, seeds 0-2: "
+                  f"{how_they_ended(tree, method, env, Path(tmp) / 'results')}", flush=True)
         if with_tests:
+            graded = run(tree, "-m", "grader")
+            print(f"  python -m grader: {first_line(graded.stdout, r'^total')}")
+            for line in graded.stdout.splitlines():
+                if "FAILED" in line:
+                    print(f"    {line.strip()[:300]}")
             tests = run(tree, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rfs", *TESTS)
             failed = [line for line in tests.stdout.splitlines() if line.startswith("FAILED")]
             skipped = [line for line in tests.stdout.splitlines() if line.startswith("SKIPPED")]
@@ -153,18 +153,14 @@ def main(argv=None) -> int:
     parser.add_argument("changes", nargs="*", metavar="CHANGE",
                         help=f"which changes ({', '.join(CHANGES)}); default: all")
     parser.add_argument("--no-tests", action="store_true",
-                        help=f"skip the tests of {', '.join(TESTS)}")
-    parser.add_argument("--bandwidths", type=float, nargs="+", default=(), metavar="H",
-                        help="also fly the lesson's averager at these bandwidths")
-    parser.add_argument("--only-averager", action="store_true",
-                        help="with --bandwidths: nothing else")
+                        help=f"skip the grader and the tests of {', '.join(TESTS)}")
     args = parser.parse_args(argv)
     known(parser, args.changes, CHANGES, "change")
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp) / "base"  # the tree as it was when the benchmark started
         copy_tree(base)
         for name in args.changes or CHANGES:
-            trial(name, base, not args.no_tests, args.bandwidths, args.only_averager)
+            trial(name, base, not args.no_tests)
     return 0
 
 

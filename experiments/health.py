@@ -37,11 +37,14 @@ from provided.settings import DAGGER_METHODS, FLOW_DAGGERS, defaults, from_json,
 STUCK_BELOW = 500            # a final DAgger round under this: the data is still multimodal
 # A drop worth a word with any settings; the band's max_drop holds for the defaults.
 DIP_NOTICE = 100
-COMMIT_DIST = GapTrackingExpert().commit_dist
+_EXPERT = GapTrackingExpert()
+COMMIT_DIST = _EXPERT.commit_dist
 UPPER, LOWER = DOUBLE_GAP_CENTRES
 # Once committed at a double-gap pipe, the deterministic label moves from wherever its
-# smoothed target was (the midpoint, 0.5) most of the way to the upper gap in one step.
-HEADING_UP = 0.55
+# smoothed target was (the midpoint between the gaps) the share 1 - smoothing of the way to
+# the upper gap in one step, and on from there: a label past half that first step heads up
+# (0.588 today), whatever the gaps and the smoothing.
+HEADING_UP = sum(DOUBLE_GAP_CENTRES) / 2 + (1 - _EXPERT.smoothing) * (UPPER - LOWER) / 4
 
 # The thresholds of the checks that read the records, their one home. Measured with
 # `python -m benchmarks.bench_health` on the reference (training seeds 0-4, hard mode) and
@@ -91,10 +94,17 @@ def check_results(results_path, checkpoint_dir) -> list[str]:
     except (ResultsError, KeyError, ValueError) as err:
         return [f"health: cannot read the results ({err})"]
     pipe_speed = float(results.meta.get("pipe_speed", DEFAULT_PIPE_SPEED))
-    lines = []
+    lines, band = [], band_of(method, difficulty)
+    stale = stale_band(band)
     if replan != EXECUTE_STEPS:  # the bands were measured re-planning every EXECUTE_STEPS
         lines.append(f"health: re-planning every {replan} steps, not {EXECUTE_STEPS}: no "
                      f"expected figures apply (guide Q7, tools/ANSWERS.md)")
+        settings = None
+    elif stale:  # a knob changed since the band was measured: it cannot judge this run
+        lines.append(f"health: the bands were measured under other constants "
+                     f"({'; '.join(stale)}): re-measure with python -m benchmarks.bench_bands "
+                     f"--record --bands {band.name} (tools/README.md, \"Typical changes\"); "
+                     f"until then no expected figures apply")
         settings = None
     for seed in results.seeds():
         mine = results.column("seed") == seed
@@ -260,10 +270,26 @@ def wall_health(difficulty: str, pipe_speed: float, lengths: np.ndarray,
 ORDINALS = ("first", "second", "third")  # of the double-gap pipes (double_gap_arrivals)
 
 
+def stale_band(band) -> list[str]:
+    """The knobs that differ from those `band` was measured under (benchmarks/bench_bands.py's
+    record, whose test skips on the same difference), one line each; [] for no band."""
+    if band is None:
+        return []
+    from benchmarks.bench_bands import changed_since_recorded  # reads the record: only here
+
+    return changed_since_recorded(band)
+
+
 def is_default(method: str, difficulty: str, settings) -> bool:
     """Whether `settings` are the method's defaults on `difficulty`, for which the
     expected figures were measured (None: a run the figures do not apply to at all)."""
     return settings == defaults(method, difficulty)
+
+
+def _not_judged(settings) -> str:
+    """Why a run gets no verdict from the expected figures (settings None: check_results
+    said why, in its first line)."""
+    return "the settings are not the defaults" if settings is not None else "as said above"
 
 
 def bc_health(method: str, difficulty: str, settings, mean: float) -> list[str]:
@@ -273,8 +299,8 @@ def bc_health(method: str, difficulty: str, settings, mean: float) -> list[str]:
         return []
     expected = in_words(band.final)
     if not is_default(method, difficulty, settings):
-        return [f"{mean:.0f}; the settings are not the defaults, so the expected "
-                f"{expected} does not apply"]
+        return [f"{mean:.0f}; {_not_judged(settings)}, so the expected {expected} does not "
+                f"apply"]
     low, high = band.final
     if within(mean, band.final):
         return [f"{mean:.0f}, in the expected {expected}"
@@ -329,7 +355,7 @@ def dagger_health(method: str, difficulty: str, settings, means: list[float],
     if band is None:
         return lines  # expected figures exist for the homework's DAgger on hard only
     if not is_default(method, difficulty, settings):
-        return lines + [f"the settings are not the defaults, so the expected figures "
+        return lines + [f"{_not_judged(settings)}, so the expected figures "
                         f"({band.expected()}) do not apply"]
     for dagger_round, (before, after) in enumerate(zip(means, means[1:]), start=2):
         if band.max_drop is not None and after < before - band.max_drop:

@@ -1,134 +1,153 @@
-"""The lesson in code: what BC learns from the random expert dies at hard mode's first
-double-gap pipe, what keeps one gap gets through it, and the timing that decides which.
+"""The lesson, run: the real methods at today's settings, and what their episodes did.
 
-`python -m pytest -m lesson` (tests/experiments/test_lesson.py) checks the lesson itself,
-in seconds and without today's measured numbers: a change of a knob (the chunk length,
-EXECUTE_STEPS, the pipe speed, the rounds; experiments/knobs.py) that breaks the lesson
-fails there, naming the re-plan interval, the steps and the figure, and one that keeps it
-passes however the measured figures move.
+`python -m pytest -m lesson` (tests/experiments/test_lesson.py) trains and evaluates the
+runs of `RUNS` as main.py does (experiments/methods.py's `train_and_evaluate`, default
+settings, 100 held-out episodes each) and checks the lesson's four legs on how each
+episode ended (the results rows' "ends", env.flappy.ENDS):
 
-What BC learns, without training it: regression with a mean squared error converges to
-the mean of the demonstrations' chunks at each state. `Averager` computes that mean from
-the expert's demonstrations directly (a kernel regression over the demonstrations at the
-same pipe phase, weighted by how near their heights are), and the evaluator flies it under
-the current re-plan schedule. Its demonstrations (`demonstrations`) take each gap of every
-double-gap pipe equally often, from the same starts and gusts: the mean of a fair coin,
-not of one seed's throws, so that the verdict does not hang on a seed's luck.
+- BC regression (bc_reg) on hard mode mostly dies at double-gap pipes, on every seed;
+- BC regression on easy mode, single gaps only, survives;
+- DAgger climbs from BC's level (its round 1 mostly dies at double-gap pipes) to the
+  expert's (its last round survives);
+- flow matching (bc_flow) survives hard mode.
+
+No measured mean is read, so a knob's change that keeps the lesson passes however the
+figures move. A leg that fails says what the runs did and why (`explanation`): which knobs
+differ from those the bands were measured under (benchmarks/measured_bands.py, named by
+their homes in experiments/knobs.py), and how the first double-gap pipe's timing (`Timing`)
+moved with them: a policy that averages the gaps needs two re-plans between the expert's
+commitment and the last moment to turn, and the homework's timing gives it one.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
-from env.flappy import (BIRD_X, DEFAULT_PIPE_SPEED, DOUBLE_GAP_CENTRES, DOUBLE_GAP_PIPE,
-                        PIPE_SPACING, FlappyBirdEnv, bird_dynamics, double_gap_arrivals,
+from env.flappy import (BIRD_X, DEFAULT_PIPE_SPEED, DOUBLE_GAP_CENTRES, DOUBLE_GAP_PIPE, ENDS,
+                        SURVIVED, FlappyBirdEnv, bird_dynamics, double_gap_arrivals,
                         pipe_collision)
-from expert import Expert, GapTrackingExpert, collect_expert_data
-from experiments.health import WALL_SHARE, WALL_STEPS  # a wall, as the health checks see one
-from provided import evaluation
-from provided.chunks import ACTION_CHUNK
-from provided.policy import ChunkPolicy
+from expert import GapTrackingExpert
+from experiments.health import WALL_STEPS  # "at one step", as the health checks say it
+from experiments.knobs import changed_knobs
 
-# The heights over which BC cannot tell the two gaps' demonstrations apart: the kernel's
-# width in bird_y (and the gap centres). Measured against BC regression itself on today's
-# settings and on four changes of a knob (tools/README.md, "The lesson's test"): the mean
-# flown at 0.02 dies at the first double-gap pipe wherever real BC did, and passes it where
-# real BC survived (re-planning every 5 steps). It is a calibration: at 0.015 the chunks of
-# 16 (BC held there) already pass the pipe a third of the time, at 0.025 re-planning every
-# 5 steps (BC broke there) stays dead.
-HEIGHT_BANDWIDTH = 0.02
-DEMO_STARTS = 25   # starts of the demonstrations, each flown once through every gap: 50 episodes
-
-
-class Coin:
-    """Stands in for an expert's generator: `Expert` takes gap 1 when random() < 0.5, so
-    Coin(0.0) always takes the upper gap and Coin(0.99) always the lower one."""
-
-    def __init__(self, value: float):
-        self.value = value
-
-    def random(self) -> float:
-        return self.value
+# The runs the legs read: (method, env, training seeds). Seeds 0-2 of BC and DAgger on hard,
+# where seeds differ most (bc_reg 241 / 340 / 264 today); one seed where every seed
+# survives (bc_reg easy and bc_flow hard: 1000 and 992-1000 on seeds 0-2). About 65 s of
+# CPU on the 2-core development machine, 35-40 s with both cores (benchmarks/README.md).
+RUNS = (("bc_flow", "hard", (0,)), ("dagger", "hard", (0, 1, 2)), ("bc_reg", "hard", (0, 1, 2)),
+        ("bc_reg", "easy", (0,)))
+# "Mostly" and "survives", in shares of one evaluation's episodes: at least this share ends
+# at a double-gap pipe, or survives all MAX_EPISODE_STEPS. Measured on seeds 0-2 (100
+# episodes; tools/README.md, "Typical changes"): today bc_reg hard puts 97-100% at
+# double-gap pipes, DAgger's round 1 98-100%, and its last round, bc_reg easy and bc_flow
+# survive in 99-100%; where the lesson broke, BC put 83% (EXECUTE_STEPS 5, seed 1) and 87%
+# (commit_dist x 1.5, seed 2) at double-gap pipes, DAgger's round 1 79% and 60%.
+MOST = 0.9
 
 
-UPPER_GAP, LOWER_GAP = Coin(0.0), Coin(0.99)
+def _train(job: tuple) -> tuple[tuple, list[dict]]:
+    """One run in a worker process (top level, so that it pickles): job is (method, env,
+    seed); one torch thread, as main.py's default, so each row is main.py's row."""
+    from experiments.methods import train_and_evaluate  # torch: only the workers need it
+    from provided.seeds import seed_everything
+    from provided.settings import Run, settings_for
+
+    method, env, seed = job
+    seed_everything(seed, 1)
+    return job, train_and_evaluate(Run(method, settings_for(method, {}, env), env, seed=seed))
 
 
-def demonstrations(gaps=(UPPER_GAP, LOWER_GAP), starts: int = DEMO_STARTS, seed: int = 0,
-                   pipe_speed: float = DEFAULT_PIPE_SPEED, action_chunk: int = ACTION_CHUNK):
-    """Hard mode's expert demonstrations, every start flown once with each coin of `gaps`.
+def lesson_runs(workers: int = 2) -> dict:
+    """Every run of `RUNS`, in a pool of `workers` processes ("spawn", safe with torch).
 
     Returns:
-        (states float32 (N, 4), chunks float32 (N, action_chunk), lengths int64 (E,)): the
-        windowed pairs as `collect_expert_data` makes them, and every episode's length.
+        {(method, env): {seed: rows}}, rows as `train_and_evaluate` returns them (one per
+        DAgger round), each with its episodes' "lengths" and "ends".
     """
-    states, chunks, lengths = [], [], []
-    for coin in gaps:
-        for start in range(seed, seed + starts):
-            expert = Expert()
-            expert.rng = coin
-            s, a = collect_expert_data("hard", 1, start, action_chunk, pipe_speed, expert)
-            states.append(s)
-            chunks.append(a)
-            lengths.append(len(s) + action_chunk - 1)  # T - action_chunk + 1 windows
-    return np.concatenate(states), np.concatenate(chunks), np.array(lengths)
+    jobs = [(method, env, seed) for method, env, seeds in RUNS for seed in seeds]
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        done = dict(pool.imap_unordered(_train, jobs))
+    return {(method, env): {seed: done[(method, env, seed)] for seed in seeds}
+            for method, env, seeds in RUNS}
 
 
-class Averager(ChunkPolicy):
-    """The mean of the demonstrations' chunks at each state: what MSE regression learns.
-
-    At a query state it averages the chunks of the demonstrations at the same pipe phase
-    (the pipes move at one speed, so the distance obs[3] names the step of the pipe's
-    approach), weighted by exp(-d^2 / (2 h^2)), d the distance between the states'
-    (bird_y, gap1_y, gap2_y) and h = `bandwidth`.
-
-    Args:
-        states: float32 (N, 4) demonstration states.
-        chunks: float32 (N, T) their action chunks.
-        pipe_speed: the demonstrations' pipe speed (it turns a distance into steps).
-        bandwidth: h, in screen heights.
-    """
-
-    def __init__(self, states: np.ndarray, chunks: np.ndarray, pipe_speed: float,
-                 bandwidth: float = HEIGHT_BANDWIDTH):
-        super().__init__()
-        self.pipe_speed, self.bandwidth = pipe_speed, bandwidth
-        phases = self._phase(states)
-        order = np.argsort(phases, kind="stable")
-        self.phases, first = np.unique(phases[order], return_index=True)
-        groups = np.split(order, first[1:])
-        self.groups = [(states[g, :3].astype(np.float64), chunks[g].astype(np.float64))
-                       for g in groups]
-
-    def _phase(self, states: np.ndarray) -> np.ndarray:
-        """The step of the pipe's approach each state is at, int64 (N,)."""
-        return np.rint(states[:, 3].astype(np.float64) * PIPE_SPACING / self.pipe_speed
-                       ).astype(np.int64)
-
-    def predict(self, states: torch.Tensor) -> torch.Tensor:
-        query = states.detach().cpu().numpy().astype(np.float64)  # (B, 4)
-        # The nearest phase the demonstrations have (an exact one but for rounding).
-        phase = self._phase(query)
-        at = np.clip(np.searchsorted(self.phases, phase), 1, len(self.phases) - 1)
-        at -= np.abs(self.phases[at - 1] - phase) <= np.abs(self.phases[at] - phase)
-        means = []  # one small group per query: a loop over the batch stays cheap
-        for s, group in zip(query, at):
-            demo_states, demo_chunks = self.groups[group]
-            d2 = ((demo_states - s[:3]) ** 2).sum(axis=1)
-            weights = np.exp(-0.5 * (d2 - d2.min()) / self.bandwidth ** 2)
-            means.append(weights @ demo_chunks / weights.sum())
-        return torch.as_tensor(np.array(means), dtype=torch.float32, device=states.device)
+def ending(row: dict, env: str = "hard") -> str:
+    """How one evaluation's episodes ended, in words: "mean 340: 97 of 100 at a double-gap
+    pipe (41 at the first), 3 survived"."""
+    ends, lengths = np.array(row["ends"]), np.array(row["lengths"])
+    n, at_double = len(ends), ends == DOUBLE_GAP_PIPE
+    first = double_gap_arrivals(env)[:1]
+    at_first = int((at_double & (np.abs(lengths - first[0]) <= WALL_STEPS)).sum()) if first else 0
+    others = {ENDS[e]: int((ends == e).sum()) for e in np.unique(ends)
+              if e not in (DOUBLE_GAP_PIPE, SURVIVED)}
+    return (f"mean {row['mean']:.0f}: {int(at_double.sum())} of {n} at a double-gap pipe "
+            f"({at_first} at the first), {int((ends == SURVIVED).sum())} survived"
+            + "".join(f", {count} at {where}" for where, count in others.items()))
 
 
-def first_pipe_deaths(policy: ChunkPolicy, seeds, pipe_speed: float = DEFAULT_PIPE_SPEED) -> int:
-    """How many of the episodes on `seeds` `policy` flies into the first double-gap pipe,
-    played by the evaluator (provided/evaluation.py) at today's re-plan interval."""
-    lengths, ends = evaluation.rollout_batch(policy, "hard", seeds, pipe_speed, record_ends=True)
-    arrival = double_gap_arrivals("hard", pipe_speed)[0]
-    return int(((np.abs(lengths - arrival) <= WALL_STEPS) & (ends == DOUBLE_GAP_PIPE)).sum())
+def share(row: dict, end: int) -> float:
+    """The share of one evaluation's episodes that ended as `end` (env.flappy.ENDS)."""
+    return float(np.mean(np.array(row["ends"]) == end))
+
+
+def bc_dies_at_double_gaps(runs: dict) -> list[str]:
+    """What breaks the first leg: the bc_reg hard seeds where fewer than MOST of the
+    episodes end at a double-gap pipe ([] if the leg holds)."""
+    return [f"bc_reg hard seed {seed}: {ending(rows[-1])}"
+            for seed, rows in runs[("bc_reg", "hard")].items()
+            if share(rows[-1], DOUBLE_GAP_PIPE) < MOST]
+
+
+def survives(runs: dict, method: str, env: str) -> list[str]:
+    """What breaks a survival leg: the seeds of `method` on `env` whose (last) evaluation
+    has fewer than MOST of its episodes surviving."""
+    return [f"{method} {env} seed {seed}: {ending(rows[-1], env)}"
+            for seed, rows in runs[(method, env)].items() if share(rows[-1], SURVIVED) < MOST]
+
+
+def dagger_climbs(runs: dict) -> list[str]:
+    """What breaks DAgger's leg: the seeds whose round 1 (BC on its demonstrations) does
+    not mostly die at double-gap pipes, or whose last round does not mostly survive."""
+    broken = []
+    for seed, rows in runs[("dagger", "hard")].items():
+        means = " -> ".join(f"{row['mean']:.0f}" for row in rows)
+        if share(rows[0], DOUBLE_GAP_PIPE) < MOST:
+            broken.append(f"dagger hard seed {seed} ({means}): round 1, BC on its "
+                          f"demonstrations, did not start at BC's level: {ending(rows[0])}")
+        if share(rows[-1], SURVIVED) < MOST:
+            broken.append(f"dagger hard seed {seed} ({means}): round {len(rows)} did not "
+                          f"reach the expert's level: {ending(rows[-1])}")
+    return broken
+
+
+def explanation() -> str:
+    """Why a leg may have broken, for its message: the knobs that differ from those the bands
+    were measured under, and the first double-gap pipe's timing then and now."""
+    from benchmarks.bench_bands import conditions  # the record's own reading of the knobs
+    from benchmarks.measured_bands import MEASURED_WITH
+
+    changed = changed_knobs(MEASURED_WITH, conditions())
+    then = timing(MEASURED_WITH["env.flappy.DEFAULT_PIPE_SPEED"],
+                  MEASURED_WITH["provided.chunks.EXECUTE_STEPS"],
+                  MEASURED_WITH["GapTrackingExpert"]["commit_dist"])
+    now = timing()
+    knobs = ("the knobs that differ from those the bands were measured under "
+             "(benchmarks/measured_bands.py): " + "; ".join(changed)) if changed else \
+        "no knob differs from those the bands were measured under"
+    if (then.commit, then.replans) == (now.commit, now.replans):
+        moved = (f"The commitment and the re-plans are those of the recorded pipe speed, "
+                 f"EXECUTE_STEPS and commit_dist ({now.words()}): the cause is another of the "
+                 f"knobs above")
+    else:
+        moved = (f"The timing moved: under the recorded pipe speed, EXECUTE_STEPS and "
+                 f"commit_dist {then.words()}; now {now.words()}. A policy that averages the "
+                 f"gaps needs two re-plans in that window (the first tilts the bird off the "
+                 f"midpoint, the second steers into the nearer gap); it had "
+                 f"{len(then.replans)} and has {len(now.replans)}")
+    return f"{knobs}. {moved}. Change the knob back, or retune the knobs together"
 
 
 @dataclass(frozen=True)
@@ -168,17 +187,22 @@ class Timing:
                 f"commitment to that moment are at steps {replans}")
 
 
-def timing(pipe_speed: float = DEFAULT_PIPE_SPEED, execute_steps: int | None = None) -> Timing:
-    """Today's `Timing` of hard mode's first double-gap pipe (execute_steps: the
-    evaluator's re-plan interval, EXECUTE_STEPS unless `replanning` changed it)."""
-    arrival, commit = _first_double_pipe(pipe_speed)
+def timing(pipe_speed: float = DEFAULT_PIPE_SPEED, execute_steps: int | None = None,
+           commit_dist: float | None = None) -> Timing:
+    """The `Timing` of hard mode's first double-gap pipe at this pipe speed, re-plan
+    interval (the evaluator's, EXECUTE_STEPS unless `replanning` changed it) and commit
+    distance (the experts' default), with today's gaps and physics."""
+    from provided import evaluation  # the evaluator's interval, as `replanning` sets it
+
+    arrival, commit = _first_double_pipe(pipe_speed, commit_dist)
     return Timing(arrival, commit, _steps_to_reach_a_gap(),
                   evaluation.EXECUTE_STEPS if execute_steps is None else execute_steps)
 
 
-def _first_double_pipe(pipe_speed: float) -> tuple[int, int]:
+def _first_double_pipe(pipe_speed: float, commit_dist: float | None) -> tuple[int, int]:
     """(arrival, commit) of hard mode's first double-gap pipe, flying the midpoint."""
-    env, commit_dist = FlappyBirdEnv("hard", pipe_speed), GapTrackingExpert().commit_dist
+    env = FlappyBirdEnv("hard", pipe_speed)
+    commit_dist = GapTrackingExpert().commit_dist if commit_dist is None else commit_dist
     obs, _ = env.reset(seed=0)
     midpoint, commit, step, done = 0.5 * sum(DOUBLE_GAP_CENTRES), None, 0, False
     while not done:

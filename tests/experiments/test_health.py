@@ -87,6 +87,26 @@ def test_other_settings_get_no_verdict_from_the_expected_figures(tmp_path):
     assert "not apply" in lines[0]
 
 
+def test_a_knob_changed_since_the_bands_were_measured_gets_no_verdict_from_them(tmp_path,
+                                                                              monkeypatch):
+    import env.flappy
+    from experiments.knobs import home
+    from provided.bands import band_of
+
+    # Under other constants a reference run may leave a band (the experts committing 1.5x
+    # earlier put DAgger's round 1 at 714 on seed 1): the band cannot judge it.
+    monkeypatch.setattr(env.flappy, "GUST_STD", env.flappy.GUST_STD * 2)
+    high = band_of("dagger", "hard").first[1]
+    for method, difficulty, means in (("bc_reg", "easy", [310]),
+                                      ("dagger", "hard", [[high + 50, 240, 240, 240, 240]])):
+        lines = health(tmp_path, method, difficulty, means)
+        assert lines[0].startswith(f"health: the bands were measured under other constants "
+                                   f"(GUST_STD ({home('GUST_STD')}): ") and (
+            f"re-measure with python -m benchmarks.bench_bands --record --bands "
+            f"{method}_{difficulty}") in lines[0], lines
+        assert not [line for line in lines if "likely bug" in line], lines
+
+
 def run_tiny_dagger(tree, results) -> list[str]:
     out = run_cli("--method", "dagger", "--rounds", "2", "--results-dir", str(results),
                   *TINY_DAGGER, cwd=tree)

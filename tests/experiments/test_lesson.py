@@ -1,107 +1,87 @@
-"""The lesson itself (experiments/lesson.py), in seconds: `python -m pytest -m lesson`.
+"""The lesson itself (experiments/lesson.py), from real runs: `python -m pytest -m lesson`
+(the default `python -m pytest` runs only the explanation's test).
 
-Its three legs, each on the knobs as they are now (experiments/knobs.py): what BC learns
-from the random expert (the mean of its chunks) dies at hard mode's first double-gap pipe,
-while the expert flies through; what keeps one gap gets through; and DAgger with the
-deterministic labels climbs past it. None of them reads a measured figure, so a knob's
-change that keeps the lesson passes here, and one that breaks it fails, saying why.
+Its four legs, each on the knobs as they are now (experiments/knobs.py): BC regression dies
+at hard mode's double-gap pipes and survives easy mode, DAgger climbs from BC's level to
+the expert's, and flow matching survives hard mode. The runs are main.py's at the default
+settings, trained once for the module (about 40 s on 2 cores). None of the legs reads a
+measured mean, so a knob's change that keeps the lesson passes here, and one that breaks
+it fails, saying what the runs did and which knob moved what.
 """
 
-import dataclasses
+import warnings
 
-import numpy as np
 import pytest
-import torch
 
-import dagger
-from experiments.knobs import home
-from experiments.lesson import (HEIGHT_BANDWIDTH, UPPER_GAP, WALL_SHARE, Averager,
-                                demonstrations, first_pipe_deaths, timing)
-from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS
-from provided.seeds import eval_seeds, seed_everything
-from provided.settings import DAGGER, EVAL_EPISODES
-from env.flappy import DEFAULT_PIPE_SPEED, MAX_EPISODE_STEPS, PIPE_SPACING, double_gap_arrivals
+from experiments import lesson
 
-pytestmark = pytest.mark.lesson
-
-SEEDS = eval_seeds(0, EVAL_EPISODES)
-KNOBS = (f"EXECUTE_STEPS = {EXECUTE_STEPS} ({home('EXECUTE_STEPS')}), the pipe speed "
-         f"{DEFAULT_PIPE_SPEED:g} ({home('DEFAULT_PIPE_SPEED')}) or the expert's commit_dist "
-         f"({home('commit_dist')})")
+# The four legs train eight runs: they are the `lesson` mark's, which the default run
+# leaves out (pyproject.toml) to keep the suite under 8 minutes on 2 cores.
+LESSON = pytest.mark.lesson
 
 
-def test_the_expert_flies_through_every_pipe_whichever_gap_it_takes():
-    _, _, lengths = demonstrations()
-    crashed = int((lengths < MAX_EPISODE_STEPS).sum())
-    assert not crashed, (
-        f"the expert crashed in {crashed} of {len(lengths)} hard episodes (taking either gap "
-        f"of every double-gap pipe): there is nothing to imitate. {timing().words()}. Change "
-        f"{KNOBS} back")
+@pytest.fixture(scope="module")
+def runs():
+    # A lesson that holds under other knobs is not the end of the change: the bands, the
+    # README's figures and the prose want measuring again. Said as a warning, which
+    # pytest's summary shows.
+    why = lesson.explanation()
+    if not why.startswith("no knob differs"):
+        warnings.warn(f"{why.split('. Change')[0]}; re-measure the bands with python -m "
+                      f"benchmarks.bench_bands --record", stacklevel=1)
+    return lesson.lesson_runs()
 
 
-def test_the_mean_of_the_experts_chunks_dies_at_the_first_double_gap_pipe():
-    states, chunks, _ = demonstrations()
-    died = first_pipe_deaths(Averager(states, chunks, DEFAULT_PIPE_SPEED), SEEDS)
-    now = timing()
-    assert died >= WALL_SHARE * len(SEEDS), (
-        f"the lesson broke: the mean of the expert's chunks (what BC regression learns), "
-        f"re-planned every EXECUTE_STEPS = {EXECUTE_STEPS} steps, got through hard mode's "
-        f"first double-gap pipe (step {now.arrival}) in {len(SEEDS) - died} of {len(SEEDS)} "
-        f"episodes; it must die there in {WALL_SHARE:.0%} or more. Why: {now.words()}. A "
-        f"policy that averages the gaps needs two re-plans in that window to pick a gap (the "
-        f"first finds the bird between the gaps' demonstrations and tilts it, the second "
-        f"steers into the nearer gap): with {len(now.replans)} there, BC survives double-gap "
-        f"pipes. Change {KNOBS} so that at most one re-plan falls between the commitment and "
-        f"the last moment")
+def broke(leg: str, found: list[str]) -> str:
+    return (f"the lesson broke: {leg}, but {'; '.join(found)}. Why: {lesson.explanation()}")
 
 
-def test_the_mean_of_one_gaps_chunks_gets_through_it():
-    states, chunks, _ = demonstrations(gaps=(UPPER_GAP,))
-    died = first_pipe_deaths(Averager(states, chunks, DEFAULT_PIPE_SPEED), SEEDS)
-    assert died <= (1 - WALL_SHARE) * len(SEEDS), (
-        f"the mean of the chunks of an expert that always takes the upper gap (what BC "
-        f"learns from the DeterministicExpert's labels), re-planned every EXECUTE_STEPS = "
-        f"{EXECUTE_STEPS} steps, died at the first double-gap pipe in {died} of {len(SEEDS)} "
-        f"episodes: a policy that keeps one gap must get through it, or neither flow matching "
-        f"nor DAgger can fix BC. {timing().words()}. Change {KNOBS} back")
+@LESSON
+def test_bc_regression_mostly_dies_at_hard_modes_double_gap_pipes(runs):
+    found = lesson.bc_dies_at_double_gaps(runs)
+    assert not found, broke(f"BC regression must average the random expert's two gaps into "
+                            f"the wall between them: {lesson.MOST:.0%} or more of its hard "
+                            f"episodes end at a double-gap pipe on every seed", found)
 
 
-def test_dagger_with_the_deterministic_labels_climbs_past_it():
-    seed_everything(0)
-    settings = dataclasses.replace(DAGGER, eval_episodes=50)
-    rows = dagger.run_dagger("hard", settings)
-    arrival = double_gap_arrivals("hard")[0]
-    means = " -> ".join(f"{row['mean']:.0f}" for row in rows)
-    last = rows[-1]
-    past = sum(length > arrival for length in last["lengths"])
-    assert past >= WALL_SHARE * len(last["lengths"]) and last["mean"] > rows[0]["mean"], (
-        f"DAgger with the DeterministicExpert's labels (provided/settings.py's DAGGER, "
-        f"{settings.rounds} rounds, {home('rounds')}) went {means} on hard seed 0 and its last "
-        f"round got past the first double-gap pipe (step {arrival}) in {past} of "
-        f"{len(last['lengths'])} episodes; it must climb, and get past in "
-        f"{WALL_SHARE:.0%} or more")
+@LESSON
+def test_bc_regression_survives_easy_mode(runs):
+    found = lesson.survives(runs, "bc_reg", "easy")
+    assert not found, broke(f"with single gaps there is nothing to average, and BC "
+                            f"regression must survive {lesson.MOST:.0%} or more of easy "
+                            f"mode's episodes", found)
 
 
-def test_the_averager_weighs_the_demonstrations_at_the_same_phase_by_height():
-    # Two demonstrations at one pipe phase, one bandwidth apart in height, and one at
-    # another phase: at the first one's state the mean is 1 : exp(-1/2) between their
-    # chunks, and the other phase counts for nothing.
-    h = HEIGHT_BANDWIDTH
-    step = DEFAULT_PIPE_SPEED / PIPE_SPACING  # one step of the pipe's approach in obs[3]
-    states = np.array([[0.5, 0.72, 0.28, 100 * step], [0.5 + h, 0.72, 0.28, 100 * step],
-                       [0.5, 0.72, 0.28, 101 * step]], np.float32)
-    chunks = np.stack([np.zeros(ACTION_CHUNK), np.ones(ACTION_CHUNK), np.full(ACTION_CHUNK, 7.0)])
-    policy = Averager(states, chunks.astype(np.float32), DEFAULT_PIPE_SPEED)
-    got = policy.predict(torch.as_tensor(states[:1])).numpy()
-    want = np.exp(-0.5) / (1 + np.exp(-0.5))
-    assert got.shape == (1, ACTION_CHUNK) and got == pytest.approx(np.full((1, ACTION_CHUNK), want),
-                                                                   abs=1e-5)
-    assert policy.predict(torch.as_tensor(states[2:])).numpy() == pytest.approx(7.0)
+@LESSON
+def test_dagger_climbs_from_bcs_level_to_the_experts(runs):
+    found = lesson.dagger_climbs(runs)
+    assert not found, broke(f"DAgger's round 1 (BC on its demonstrations) must end "
+                            f"{lesson.MOST:.0%} or more of its episodes at a double-gap pipe, "
+                            f"and its last round survive {lesson.MOST:.0%} or more", found)
 
 
-def test_the_timing_counts_the_replans_from_the_commitment_to_the_last_moment():
-    now = timing()
-    for interval in (1, 5, EXECUTE_STEPS, ACTION_CHUNK):
-        replans = timing(execute_steps=interval).replans
-        assert replans == [r for r in range(0, now.arrival, interval)
-                           if now.commit <= r <= now.last_moment], interval
+@LESSON
+def test_flow_matching_survives_hard_mode(runs):
+    found = lesson.survives(runs, "bc_flow", "hard")
+    assert not found, broke(f"flow matching keeps both gaps apart and must survive "
+                            f"{lesson.MOST:.0%} or more of hard mode's episodes", found)
+
+
+def test_the_explanation_names_the_knobs_that_moved_and_what_they_did_to_the_timing(monkeypatch):
+    import env.flappy
+    import provided.chunks
+    from benchmarks.measured_bands import MEASURED_WITH
+    from experiments.knobs import home
+    from provided import evaluation
+
+    assert lesson.explanation().startswith("no knob differs"), "today's knobs are the record's"
+    recorded = MEASURED_WITH["provided.chunks.EXECUTE_STEPS"]
+    fewer = recorded // 2
+    for module in (provided.chunks, evaluation):  # the home, and the evaluator's copy
+        monkeypatch.setattr(module, "EXECUTE_STEPS", fewer)
+    upper, lower = env.flappy.DOUBLE_GAP_CENTRES
+    monkeypatch.setattr(env.flappy, "DOUBLE_GAP_CENTRES", (upper - 0.01, lower + 0.01))
+    said = lesson.explanation()
+    assert f"EXECUTE_STEPS ({home('EXECUTE_STEPS')}): {recorded} then, {fewer} now" in said, said
+    assert f"DOUBLE_GAP_CENTRES ({home('DOUBLE_GAP_CENTRES')})" in said, said
+    assert "The timing moved" in said and f"re-planning every {fewer} steps" in said, said

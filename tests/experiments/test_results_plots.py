@@ -63,11 +63,12 @@ def test_the_axes_stop_at_1000_and_the_labels_say_what_is_clipped_and_what_bc_is
     write(tmp_path, "dagger", "hard", [250, 600, 990])
     rows = [with_episode_ci({"round": 1, "mean": 250.0, "std": 30.0, "n_episodes": 100,
                              "n_samples": 100}, 0)]
+    bc = settings_for("bc_reg", {"steps": 700}, "hard")
     write_results(tmp_path / "bc_reg_hard.txt",
-                  {"method": "bc_reg", "env": "hard", "seed": "0",
-                   "settings": to_json(settings_for("bc_reg", {"steps": 700}, "hard"))}, rows)
+                  {"method": "bc_reg", "env": "hard", "seed": "0", "settings": to_json(bc)}, rows)
     assert make_plots(tmp_path) == 0
     assert figures["comparison_hard.png"].axes[0].get_ylim()[1] == 1000
     labels = [t.get_text() for t in figures["dagger_curve_hard.png"].axes[0].get_legend().get_texts()]
     assert any("clipped at 1000" in t for t in labels), labels
-    assert any("bc_reg run (50 demonstrations, 700 steps)" in t for t in labels), labels
+    assert any(f"bc_reg run ({bc.demo_episodes} demonstrations, {bc.steps} steps)" in t
+               for t in labels), labels

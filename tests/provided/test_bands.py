@@ -62,7 +62,7 @@ def test_a_band_is_stale_exactly_when_a_constant_or_its_settings_changed(monkeyp
     assert changed_since_recorded(other, {**today, "settings": other_settings}) != []
     monkeypatch.setattr(provided.chunks, "EXECUTE_STEPS", provided.chunks.EXECUTE_STEPS + 1)
     assert [line.split(" ")[0] for line in changed_since_recorded(band, today)] == [
-        "provided.chunks.EXECUTE_STEPS"]
+        "EXECUTE_STEPS"], "named as experiments/knobs.py names it, with its home"
 
 
 def test_nothing_is_recorded_without_a_band():

@@ -1,6 +1,7 @@
 """Every default in one home (provided/settings.py)."""
 
 import dataclasses
+import json
 import subprocess
 import sys
 
@@ -88,8 +89,8 @@ def test_settings_become_json_only_at_the_files_and_read_back_equal():
     for method in METHODS:
         settings = settings_for(method, {"steps": 7}, "drift")
         assert from_json(method, to_json(settings)) == settings
-    assert to_json(BC) == ('{"batch_size": 256, "demo_episodes": 50, "eval_episodes": 100, '
-                           '"lr": 0.003, "steps": 1500}'), "the results files' format"
+    recorded = json.loads(to_json(BC))  # the results files' format: a JSON object, keys sorted
+    assert recorded == dataclasses.asdict(BC) and list(recorded) == sorted(recorded), to_json(BC)
     with pytest.raises(ValueError, match="not DaggerSettings"):
         from_json("dagger", to_json(BC))
     with pytest.raises(ValueError):

@@ -9,7 +9,8 @@ import re
 from pathlib import Path
 
 from env.flappy import double_gap_arrivals
-from experiments.knobs import home
+from expert import GapTrackingExpert
+from experiments.knobs import KNOBS, home
 from experiments.lesson import timing
 from provided import ROOT
 from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS
@@ -28,18 +29,19 @@ def prose_numbers() -> list[tuple[str, str, tuple, str]]:
         ("README.md", r"predict (\d+) actions, execute (\d+) \(`dagger.EXECUTE_STEPS`\)",
          (ACTION_CHUNK, EXECUTE_STEPS), chunks),
         ("README.md", r"sampled with (\d+) Euler steps", (flow.EULER_STEPS,), "flow.EULER_STEPS"),
-        ("README.md", r"aggregate, retrain, (\d+) rounds", (DAGGER.rounds,), home("rounds")),
-        ("README.md", r"# (\d+) rounds, ~", (DAGGER.rounds,), home("rounds")),
+        ("README.md", r"aggregate, retrain, (\d+) rounds", (DAGGER.rounds,), home("DaggerSettings.rounds")),
+        ("README.md", r"# (\d+) rounds, ~", (DAGGER.rounds,), home("DaggerSettings.rounds")),
         ("README.md", r"BC's cliff at step (\d+)", arrivals[:1],
          f"double_gap_arrivals, from the pipe speed ({home('DEFAULT_PIPE_SPEED')})"),
         ("env/flappy.py", r"At the default speed: (\d+), (\d+) and (\d+)\.", arrivals[:3],
          f"double_gap_arrivals, from the pipe speed ({home('DEFAULT_PIPE_SPEED')})"),
-        ("expert.py", r"double-gap pipe reaches the bird at step (\d+); 0\.218 commits at step "
-                      r"(\d+); from a hover at the midpoint the bird needs (\d+) steps to reach "
-                      r"either gap, so step (\d+) is the last moment to turn, and the one re-plan "
-                      r"from step \d+ to step \d+ is at step (\d+)\.",
-         (now.arrival, now.commit, now.needed, now.last_moment, *now.replans[:1]),
-         "experiments/lesson.py's timing()"),
+        ("expert.py", r"double-gap pipe reaches the bird at step (\d+); (\d\.\d+) commits at "
+                      r"step (\d+); from a hover at the midpoint the bird needs (\d+) steps to "
+                      r"reach either gap, so step (\d+) is the last moment to turn, and the one "
+                      r"re-plan from step \d+ to step \d+ is at step (\d+)\.",
+         (now.arrival, GapTrackingExpert().commit_dist, now.commit, now.needed,
+          now.last_moment, *now.replans[:1]),
+         f"experiments/lesson.py's timing() and commit_dist ({home('commit_dist')})"),
     ]
 
 
@@ -51,12 +53,22 @@ def test_every_number_the_prose_states_is_todays():
         if said is None:
             stale.append(f"{path} no longer says {pattern!r} (numbers from {source}): say it "
                          f"with today's numbers {want}, or update tests/staff/test_prose.py")
-        elif tuple(int(n) for n in said.groups()) != tuple(want):
+        elif tuple(float(n) for n in said.groups()) != tuple(want):
             line = text.count("\n", 0, said.start()) + 1
             stale.append(f"{path} line {line} says {', '.join(said.groups())} where {source} "
                          f"gives {', '.join(str(w) for w in want)} "
                          f"(\"{' '.join(said[0].split())[:80]}\")")
     assert not stale, "prose that states an old number: " + "; ".join(stale)
+
+
+def test_the_cookbook_has_a_row_for_every_knob():
+    text = (ROOT / "tools/README.md").read_text(encoding="utf-8")
+    table = text[text.index("## Typical changes"):].split("\n## ")[0]
+    rows = [line for line in table.splitlines() if line.startswith("| ")]
+    missing = [name for name in KNOBS if not any(f"`{name}`" in row for row in rows)]
+    assert not missing, (f"tools/README.md's \"Typical changes\" table has no row naming "
+                         f"{', '.join(missing)} (experiments/knobs.py's KNOBS): add one with "
+                         f"its home, the figures measured for it and what the tests say")
 
 
 def test_no_file_points_outside_the_repository():
