@@ -40,11 +40,12 @@ from experiments.knobs import changed_knobs
 RUNS = (("bc_flow", "hard", (0,)), ("dagger", "hard", (0, 1, 2)), ("bc_reg", "hard", (0, 1, 2)),
         ("bc_reg", "easy", (0,)))
 # "Mostly" and "survives", in shares of one evaluation's episodes: at least this share ends
-# at a double-gap pipe, or survives all MAX_EPISODE_STEPS. Measured on seeds 0-2 (100
-# episodes; tools/README.md, "Typical changes"): today bc_reg hard puts 97-100% at
-# double-gap pipes, DAgger's round 1 98-100%, and its last round, bc_reg easy and bc_flow
-# survive in 99-100%; where the lesson broke, BC put 83% (EXECUTE_STEPS 5, seed 1) and 87%
-# (commit_dist x 1.5, seed 2) at double-gap pipes, DAgger's round 1 79% and 60%.
+# at a double-gap pipe, or survives all MAX_EPISODE_STEPS. Measured on seeds 0-2, 100
+# episodes (benchmarks/README.md, "The lesson's test, against real runs"): today bc_reg hard
+# puts 97-100% at double-gap pipes, DAgger's round 1 98-100%, and its last round, bc_reg
+# easy and bc_flow survive in 99-100%; where the lesson broke, BC put 83% (EXECUTE_STEPS 5,
+# seed 1) and 87% (commit_dist x 1.5, seed 2) at double-gap pipes, DAgger's round 1 79%
+# and 60%.
 MOST = 0.9
 
 
@@ -146,7 +147,9 @@ def explanation() -> str:
                  f"commit_dist {then.words()}; now {now.words()}. A policy that averages the "
                  f"gaps needs two re-plans in that window (the first tilts the bird off the "
                  f"midpoint, the second steers into the nearer gap); it had "
-                 f"{len(then.replans)} and has {len(now.replans)}")
+                 f"{len(then.replans)} and has {len(now.replans)}"
+                 + (" (as many: the wall stands, and what broke is another leg's)"
+                    if len(then.replans) == len(now.replans) else ""))
     return f"{knobs}. {moved}. Change the knob back, or retune the knobs together"
 
 

@@ -151,8 +151,8 @@ def test_collect_expert_data_refuses_a_height_expert_in_drift_mode():
 # ---- the timing rule the lesson rests on (experiments/lesson.py's Timing explains it) ----
 
 def test_an_averaging_policy_gets_at_most_one_replan_between_the_commitment_and_the_last_moment():
-    # The explanation of the lesson, not the lesson itself: python -m pytest -m lesson flies
-    # what BC learns and says whether the lesson holds.
+    # The explanation of the lesson, not the lesson itself: python -m pytest -m lesson trains
+    # BC, DAgger and the flow and says whether the lesson holds.
     now = timing()
     knobs = (f"EXECUTE_STEPS ({home('EXECUTE_STEPS')}), the pipe speed "
              f"({home('DEFAULT_PIPE_SPEED')}) or commit_dist ({home('commit_dist')})")
