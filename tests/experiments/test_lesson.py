@@ -2,7 +2,7 @@
 (the default `python -m pytest` runs only the explanation's test).
 
 Its four legs, each on the knobs as they are now (experiments/knobs.py): BC regression dies
-at hard mode's double-gap pipes and survives easy mode, DAgger climbs from BC's level to
+at hard mode's double-gap pipes and survives easy mode, DAgger climbs from the wall to
 the expert's, and flow matching survives hard mode. The runs are main.py's at the default
 settings, trained once for the module (about 40 s on 2 cores). None of the legs reads a
 measured mean, so a knob's change that keeps the lesson passes here, and one that breaks
@@ -53,11 +53,11 @@ def test_bc_regression_survives_easy_mode(runs):
 
 
 @LESSON
-def test_dagger_climbs_from_bcs_level_to_the_experts(runs):
+def test_dagger_climbs_from_the_wall_to_the_experts_level(runs):
     found = lesson.dagger_climbs(runs)
-    assert not found, broke(f"DAgger's round 1 (BC on its demonstrations) must end "
-                            f"{lesson.MOST:.0%} or more of its episodes at a double-gap pipe, "
-                            f"and its last round survive {lesson.MOST:.0%} or more", found)
+    assert not found, broke(f"DAgger's round 1 (BC on its demonstrations) must end more "
+                            f"than {lesson.AT_THE_WALL:.0%} of its episodes at a double-gap "
+                            f"pipe, and its last round survive {lesson.MOST:.0%} or more", found)
 
 
 @LESSON
