@@ -2,7 +2,7 @@
 hold, what do the real runs say, what do health and the grader say of the reference, and
 which tests ask for an update.
 
-    python -m benchmarks.bench_changes                  # every change (~80 minutes on 2 cores)
+    python -m benchmarks.bench_changes                  # every change (minutes each)
     python -m benchmarks.bench_changes A F              # some changes ("none": the tree as it is)
     python -m benchmarks.bench_changes --no-tests       # skip the grader and the tests of
                                                         # provided/env/experiments

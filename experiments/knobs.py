@@ -4,8 +4,9 @@ A knob is a number a TA may turn: a constant of the env, the chunks or the exper
 default of a method's settings. A test that fails after one is changed says, by this table,
 which line to change back or which figure to measure again; so do the lesson's checks
 (experiments/lesson.py), which also name the knobs that differ from those the bands were
-measured under (`changed_knobs`). The staff cookbook (tools/README.md, "Typical changes")
-has a row for every knob here (tests/experiments/test_knobs.py checks both ways). Torch-free.
+measured under (`changed_knobs`). Everything the bands' record rests on has a row here
+(tests/experiments/test_knobs.py), and the staff cookbook (tools/README.md, "Typical
+changes") names every knob here in its table (tests/staff/test_prose.py). Torch-free.
 """
 
 from __future__ import annotations

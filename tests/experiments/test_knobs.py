@@ -14,7 +14,8 @@ def test_every_knob_has_a_home_line_that_sets_it():
         path = knobs.KNOBS[name].path
         number = knobs.line_number(name)
         line = (ROOT / path).read_text().splitlines()[number - 1]
-        assert knobs.home(name) == f"{path} line {number}" and line.startswith(knobs.KNOBS[name].start)
+        assert knobs.home(name) == f"{path} line {number}"
+        assert line.startswith(knobs.KNOBS[name].start), name
         assert name.rsplit(".", 1)[-1] in line, f"{name}'s home line does not name it: {line!r}"
 
 
@@ -54,7 +55,8 @@ def test_a_changed_knob_is_named_with_its_home_and_both_values():
 
 
 def test_a_knob_whose_line_moved_away_is_named_with_what_to_update(monkeypatch):
-    monkeypatch.setitem(knobs.KNOBS, "EXECUTE_STEPS", knobs.Knob("provided/chunks.py", "NO SUCH", ""))
+    moved = knobs.Knob("provided/chunks.py", "NO SUCH LINE", "")
+    monkeypatch.setitem(knobs.KNOBS, "EXECUTE_STEPS", moved)
     with pytest.raises(KeyError, match="update experiments/knobs.py"):
         knobs.home("EXECUTE_STEPS")
 

@@ -2,11 +2,11 @@
 (the default `python -m pytest` runs only the explanation's test).
 
 Its four legs, each on the knobs as they are now (experiments/knobs.py): BC regression dies
-at hard mode's double-gap pipes and survives easy mode, DAgger climbs from the wall to
-the expert's, and flow matching survives hard mode. The runs are main.py's at the default
-settings, trained once for the module (about 40 s on 2 cores). None of the legs reads a
-measured mean, so a knob's change that keeps the lesson passes here, and one that breaks
-it fails, saying what the runs did and which knob moved what.
+at hard mode's double-gap pipes and survives easy mode, DAgger climbs from the wall to the
+expert's level, and flow matching survives hard mode. The runs are main.py's at the default
+settings, trained once for the module (about a minute of CPU, on both cores). None of the
+legs reads a measured mean, so a knob's change that keeps the lesson passes here, and one
+that breaks it fails, saying what the runs did and which knob moved what.
 """
 
 import warnings
@@ -70,12 +70,15 @@ def test_flow_matching_survives_hard_mode(runs):
 def test_the_explanation_names_the_knobs_that_moved_and_what_they_did_to_the_timing(monkeypatch):
     import env.flappy
     import provided.chunks
-    from benchmarks.measured_bands import MEASURED_WITH
+    from benchmarks import measured_bands
+    from benchmarks.bench_bands import conditions
     from experiments.knobs import home
     from provided import evaluation
 
-    assert lesson.explanation().startswith("no knob differs"), "today's knobs are the record's"
-    recorded = MEASURED_WITH["provided.chunks.EXECUTE_STEPS"]
+    # A record made under today's knobs (the real one may be stale after a knob's change).
+    monkeypatch.setattr(measured_bands, "MEASURED_WITH", conditions())
+    assert lesson.explanation().startswith("no knob differs"), lesson.explanation()
+    recorded = provided.chunks.EXECUTE_STEPS
     fewer = recorded // 2
     for module in (provided.chunks, evaluation):  # the home, and the evaluator's copy
         monkeypatch.setattr(module, "EXECUTE_STEPS", fewer)
