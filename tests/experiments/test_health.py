@@ -16,6 +16,19 @@ from provided.settings import settings_for, to_json
 from grader.trusted.assignment import copy_project
 
 
+@pytest.fixture(autouse=True)
+def bands_measured_under_todays_knobs(monkeypatch):
+    # The checks against the bands are under test here, not the record: health reads a
+    # record made under today's knobs (after a knob's change the real one is stale, and
+    # health rightly gives no verdict from it).
+    import experiments.health
+    from benchmarks.bench_bands import conditions
+
+    today = conditions()
+    monkeypatch.setattr(experiments.health, "stale_band",
+                        lambda band: [] if band is None else changed_since_recorded(band, today))
+
+
 def results_file(tmp_path, method, difficulty, means_by_seed, sizes=None, settings=None):
     """A results file as a run with these per-seed means (rounds) would write it."""
     rows = []
