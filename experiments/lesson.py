@@ -35,8 +35,8 @@ from experiments.knobs import changed_knobs
 
 # The runs the legs read: (method, env, training seeds). Seeds 0-2 of BC and DAgger on hard,
 # where seeds differ most (bc_reg 241 / 340 / 264 today); one seed where every seed
-# survives (bc_reg easy and bc_flow hard: 1000 and 992-1000 on seeds 0-2). 53 s of CPU
-# on the 2-core development machine, 77 s wall at load 2-4 (benchmarks/README.md).
+# survives (bc_reg easy and bc_flow hard: 1000 and 992-1000 on seeds 0-2). 53-85 s of CPU
+# on the 2-core development machine, 77-105 s wall at load 2-5 (benchmarks/README.md).
 RUNS = (("bc_flow", "hard", (0,)), ("dagger", "hard", (0, 1, 2)), ("bc_reg", "hard", (0, 1, 2)),
         ("bc_reg", "easy", (0,)))
 # "Mostly" and "survives", in shares of one evaluation's episodes: at least this share ends
