@@ -54,8 +54,8 @@ class GapTrackingExpert:
 
     Args:
         commit_dist: commit to a gap once the observed pipe distance (obs[3]) is below this.
-            The lesson's timing rests on it (experiments/lesson.py's `Timing`; `python -m
-            pytest -m lesson` checks the lesson itself): a policy that averaged the gaps
+            The lesson's timing rests on it (the staff's lesson test checks the lesson
+            itself): a policy that averaged the gaps
             needs two re-plans between the expert's commitment and the last moment to turn
             from the midpoint to pick a gap, and gets at most one. Today the first
             double-gap pipe reaches the bird at step 238; 0.218 commits at step 211; from a

@@ -20,7 +20,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from staff.benchmarks.bench_bands import conditions
+from experiments.knobs import conditions
 from provided import ROOT
 from provided.files import write_atomically
 

@@ -17,7 +17,7 @@ Every number is a mean episode length over 100 held-out evaluation episodes.
 
 The bands, their methods, seeds and instruction sets are provided/bands.py's.
 Prints the matrix and each band's verdict; asserts nothing. With --record it also writes
-each band's figures into staff/benchmarks/measured_bands.py, with the constants and default
+each band's figures into provided/measured_bands.py, with the constants and default
 settings they rest on (`conditions`), which staff/tests/experiments/test_health.py and staff/tests/provided/test_bands.py
 read: a change of those fails test_bands until the figures are measured again.
 """
@@ -37,8 +37,9 @@ from staff.benchmarks import command_line
 from provided import ROOT
 from provided.bands import BANDS, ISAS
 from provided.files import write_atomically
+from experiments.knobs import conditions
 
-RECORD = ROOT / "staff" / "benchmarks" / "measured_bands.py"
+RECORD = ROOT / "provided" / "measured_bands.py"  # shipped: health reads its conditions
 
 
 def verdict(name: str, means: list[list[float]]) -> str:
@@ -49,6 +50,7 @@ def verdict(name: str, means: list[list[float]]) -> str:
 
 def child(isa: str, names: list[str]) -> None:
     """Run the chosen bands' seeds here (MKL already started with this process's code path)."""
+    from env.flappy import DEFAULT_PIPE_SPEED
     from experiments.methods import train_and_evaluate
     from provided.seeds import seed_everything
     from provided.settings import Run, settings_for
@@ -60,7 +62,7 @@ def child(isa: str, names: list[str]) -> None:
         for seed in band.seeds:
             seed_everything(seed, 1)
             rows = train_and_evaluate(Run(band.method, settings_for(band.method, {}, band.env),
-                                          band.env, 0.005, seed))
+                                          band.env, DEFAULT_PIPE_SPEED, seed))
             means.append([round(r["mean"], 2) for r in rows])
         print(json.dumps({"isa": isa, "band": band.name, "means": means,
                           "seconds": round(time.perf_counter() - start, 1)}), flush=True)
@@ -74,56 +76,17 @@ def show(isa: str, name: str, means: list[list[float]], seconds: float | None = 
             f"{rows}{took}")
 
 
-def conditions() -> dict:
-    """What the figures rest on that a TA may change: the constants of the env, the experts
-    and the chunks (not drift's own, which no band uses), the experts' commitment and
-    smoothing, and each band's default settings. Figures recorded under other conditions
-    are stale (staff/tests/provided/test_bands.py says so)."""
-    import env.flappy
-    import expert
-    import provided.chunks
-    from provided.settings import defaults, to_json
-
-    # How an episode ended (env.flappy.ENDS) names what the records say; no figure rests on it.
-    labels = {"ENDS", "SURVIVED", "DOUBLE_GAP_PIPE", "SINGLE_GAP_PIPE", "OFF_SCREEN"}
-    found, seen = {}, {}
-    for module in (provided.chunks, env.flappy, expert):
-        for name, value in vars(module).items():
-            if name.isupper() and not name.startswith(("DRIFT_", "SPEED_COMMAND_")) \
-                    and name not in labels \
-                    and seen.get(name) is not value:  # once, where it is defined
-                found[f"{module.__name__}.{name}"] = seen[name] = value
-    gap_tracking = expert.GapTrackingExpert()
-    found["GapTrackingExpert"] = {"commit_dist": gap_tracking.commit_dist,
-                                  "smoothing": gap_tracking.smoothing}
-    found["settings"] = {band.name: to_json(defaults(band.method, band.env)) for band in BANDS}
-    return found
-
-
-def changed_since_recorded(band, recorded: dict | None = None) -> list[str]:
-    """What the `recorded` figures of `band` (default: staff/benchmarks/measured_bands.py's) rest
-    on that is not what it is today: the constants of the env, the experts and the chunks,
-    and the band's settings; [] if nothing changed."""
-    if recorded is None:
-        recorded = runpy.run_path(str(RECORD))["MEASURED_WITH"]
-    now, then = conditions(), dict(recorded)
-    now["settings"] = now["settings"].get(band.name)
-    then["settings"] = then.get("settings", {}).get(band.name)
-    return [f"{key} {then.get(key)!r} then, {now.get(key)!r} now"
-            for key in sorted(set(now) | set(then)) if then.get(key) != now.get(key)]
-
-
 def record(isa: str, name: str, means: list[list[float]]) -> None:
-    """Put one band's figures into staff/benchmarks/measured_bands.py, with today's conditions,
+    """Put one band's figures into provided/measured_bands.py, with today's conditions,
     keeping every other band's figures. The file is read again just before it is written,
     so that bands recorded by two benchmarks at once (say, one per instruction set) all land."""
     measured = runpy.run_path(str(RECORD))["MEASURED"]
     measured[(isa, name)] = means
     text = ('"""Mean episode lengths with the default settings, per (instruction set, band):\n'
             'one list per training seed, one mean per round, and the conditions they were\n'
-            'measured under. Written by `python -m staff.benchmarks.bench_bands --record`; do not edit\n'
-            'by hand. The bands they are checked against: provided/bands.py; when they were\n'
-            'measured: staff/benchmarks/README.md.\n"""\n\n'
+            'measured under. Written by the staff\'s bench_bands --record; do not edit by hand.\n'
+            'The bands they are checked against: provided/bands.py; health reads the\n'
+            'conditions (experiments/knobs.py\'s changed_since_recorded).\n"""\n\n'
             f"MEASURED = {pprint.pformat(measured, width=100, compact=True, sort_dicts=False)}\n\n"
             f"MEASURED_WITH = {pprint.pformat(conditions(), width=100, compact=True)}\n")
     write_atomically(RECORD, lambda f: f.write(text))
@@ -135,7 +98,7 @@ def main() -> None:
     parser.add_argument("--bands", nargs="+", default=[b.name for b in BANDS], metavar="BAND",
                         help="some of " + ", ".join(b.name for b in BANDS) + " (or a prefix: dagger)")
     parser.add_argument("--record", action="store_true",
-                        help="write each band's figures into staff/benchmarks/measured_bands.py")
+                        help="write each band's figures into provided/measured_bands.py")
     parser.add_argument("--show", action="store_true", help="print the recorded figures only")
     parser.add_argument("--child", choices=ISAS, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -143,7 +106,7 @@ def main() -> None:
     if args.child:
         child(args.child, names)
         return
-    from staff.benchmarks.measured_bands import MEASURED
+    from provided.measured_bands import MEASURED
 
     if args.show:
         for (isa, name), means in MEASURED.items():

@@ -29,4 +29,4 @@ _seeded = _autograder._seeded  # every test starts from the same torch state, on
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "lesson: the homework's lesson itself, in seconds "
-                            "(python -m pytest -m lesson; staff/tests/experiments/test_lesson.py)")
+                            "(python -m pytest -m lesson; staff/tests/test_lesson.py)")

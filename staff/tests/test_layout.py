@@ -136,12 +136,17 @@ TEST_FOLDERS = {"provided": "staff/tests/provided", "experiments": "staff/tests/
                 "grader/sandboxed": "staff/tests/grader", "grader": "staff/tests/grader"}
 
 
+# A module tested in another's test file: the bands' record, with the bands.
+TESTED_WITH = {"measured_bands": "bands"}
+
+
 def test_every_provided_module_has_a_test_file():
     missing = []
     for folder, tests in TEST_FOLDERS.items():
         for path in (ROOT / folder).glob("*.py"):
+            stem = TESTED_WITH.get(path.stem, path.stem)
             if path.name not in ("__init__.py", "__main__.py") and not (
-                    ROOT / tests / f"test_{path.stem}.py").exists():
+                    ROOT / tests / f"test_{stem}.py").exists():
                 missing.append(f"{path.relative_to(ROOT).as_posix()} (no {tests}/test_{path.stem}.py)")
     assert not missing, f"modules without a test file: {missing}"
 

@@ -13,8 +13,8 @@ from commands import run
 from provided import ROOT
 
 COMMAND_FOLDERS = ("staff", "staff/benchmarks")
-# The modules of those folders that are no command: what bench_bands records.
-NOT_COMMANDS = {"staff.benchmarks.measured_bands"}
+# The modules of those folders that are no command: the lesson's runs and legs (its test's).
+NOT_COMMANDS = {"staff.lesson"}
 HELP_TIMEOUT_S = 60  # imports, torch among them, on a loaded machine: under 10 s here
 
 

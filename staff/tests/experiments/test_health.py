@@ -6,14 +6,27 @@ import numpy as np
 import pytest
 
 from support import TINY_DAGGER, run_cli
-from staff.benchmarks.bench_bands import changed_since_recorded
-from staff.benchmarks.measured_bands import MEASURED
+from experiments.knobs import changed_since_recorded
+from provided.measured_bands import MEASURED
 from provided.bands import BANDS
 from experiments.health import check_results
 from experiments.results import with_episode_ci, write_results
 from provided.chunks import ACTION_CHUNK
 from provided.settings import settings_for, to_json
 from grader.trusted.assignment import copy_project
+
+
+@pytest.fixture(autouse=True)
+def bands_measured_under_todays_knobs(monkeypatch):
+    # The checks against the bands are under test here, not the record: health reads a
+    # record made under today's knobs (after a knob's change the real one is stale, and
+    # health rightly gives no verdict from it).
+    import experiments.health
+    from experiments.knobs import conditions
+
+    today = conditions()
+    monkeypatch.setattr(experiments.health, "stale_band",
+                        lambda band: [] if band is None else changed_since_recorded(band, today))
 
 
 def results_file(tmp_path, method, difficulty, means_by_seed, sizes=None, settings=None):
@@ -40,7 +53,7 @@ def health(tmp_path, *args, **kwargs) -> list[str]:
 def test_no_measured_healthy_run_is_called_a_bug(tmp_path, band):
     # The figures bench_bands recorded with the default settings, on every instruction set.
     if changed_since_recorded(band):
-        pytest.skip(f"{band.name}: staff/benchmarks/measured_bands.py was not measured under today's "
+        pytest.skip(f"{band.name}: provided/measured_bands.py was not measured under today's "
                     f"constants (staff/tests/provided/test_bands.py says which)")
     for isa in band.isas:
         lines = health(tmp_path, band.method, band.env, MEASURED[(isa, band.name)])
@@ -85,6 +98,26 @@ def test_other_settings_get_no_verdict_from_the_expected_figures(tmp_path):
     lines = health(tmp_path, "bc_reg", "easy", [310], settings=settings)
     assert lines and not any("likely bug" in line for line in lines)
     assert "not apply" in lines[0]
+
+
+def test_a_knob_changed_since_the_bands_were_measured_gets_no_verdict_from_them(tmp_path,
+                                                                              monkeypatch):
+    import env.flappy
+    from experiments.knobs import home
+    from provided.bands import band_of
+
+    # Under other constants a reference run may leave a band (the experts committing 1.5x
+    # earlier put DAgger's round 1 at 714 on seed 1): the band cannot judge it.
+    monkeypatch.setattr(env.flappy, "GUST_STD", env.flappy.GUST_STD * 2)
+    high = band_of("dagger", "hard").first[1]
+    for method, difficulty, means in (("bc_reg", "easy", [310]),
+                                      ("dagger", "hard", [[high + 50, 240, 240, 240, 240]])):
+        lines = health(tmp_path, method, difficulty, means)
+        assert lines[0].startswith(f"health: the bands were measured under other constants "
+                                   f"(GUST_STD ({home('GUST_STD')}): ") and (
+            f"re-measure them with the staff's bench_bands --record --bands "
+            f"{method}_{difficulty}") in lines[0], lines
+        assert not [line for line in lines if "likely bug" in line], lines
 
 
 def run_tiny_dagger(tree, results) -> list[str]:

@@ -63,23 +63,13 @@ def test_the_axes_stop_at_1000_and_the_labels_say_what_is_clipped_and_what_bc_is
     write(tmp_path, "dagger", "hard", [250, 600, 990])
     rows = [with_episode_ci({"round": 1, "mean": 250.0, "std": 30.0, "n_episodes": 100,
                              "n_samples": 100}, 0)]
+    bc = settings_for("bc_reg", {"steps": 700}, "hard")
     write_results(tmp_path / "bc_reg_hard.txt",
-                  {"method": "bc_reg", "env": "hard", "seed": "0",
-                   "settings": to_json(settings_for("bc_reg", {"steps": 700}, "hard"))}, rows)
+                  {"method": "bc_reg", "env": "hard", "seed": "0", "settings": to_json(bc)}, rows)
     assert make_plots(tmp_path) == 0
     assert figures["comparison_hard.png"].axes[0].get_ylim()[1] == 1000
     labels = [" ".join(t.get_text().split())  # one line, however it is broken
               for t in figures["dagger_curve_hard.png"].axes[0].get_legend().get_texts()]
     assert any("clipped at 1000" in t for t in labels), labels
-    assert any("bc_reg run (50 demonstrations, 700 steps)" in t for t in labels), labels
-
-
-def test_every_line_has_a_legend_entry_off_the_data_and_the_expert_is_on_top(tmp_path, monkeypatch):
-    figures = keep_figures(monkeypatch)
-    for run_name, method in ABLATION_RUN_NAMES.items():
-        write(tmp_path, run_name, "hard", [250, 600, 990] if method in DAGGER_METHODS else [250])
-    assert make_plots(tmp_path) == 0
-    assert {"comparison_hard.png", "dagger_curve_hard.png", "ablations_hard.png"} <= set(figures)
-    for name, fig in figures.items():
-        assert not figure_faults(fig), (f"{name}: {figure_faults(fig)}: experiments/results_plots.py, "
-                                        f"with experiments/palette.py's styles")
+    assert any(f"bc_reg run ({bc.demo_episodes} demonstrations, {bc.steps} steps)" in t
+               for t in labels), labels

@@ -1,12 +1,12 @@
 """The expected bands, their one home (provided/bands.py): the README's table gives them,
-and every figure the benchmark recorded (staff/benchmarks/measured_bands.py) lies in them."""
+and every figure the benchmark recorded (provided/measured_bands.py) lies in them."""
 
 import re
 
 import pytest
 
-from staff.benchmarks.bench_bands import changed_since_recorded, conditions
-from staff.benchmarks.measured_bands import MEASURED
+from experiments.knobs import changed_since_recorded, conditions
+from provided.measured_bands import MEASURED
 from experiments.knobs import line_of
 from provided import ROOT
 from provided.bands import BANDS, ISAS, band_of
@@ -34,14 +34,14 @@ def test_the_readme_table_gives_every_band_as_the_table_has_it():
 def test_every_band_holds_where_it_was_measured_under_todays_constants(band):
     changed = changed_since_recorded(band)
     if changed:
-        pytest.skip(f"{band.name}: staff/benchmarks/measured_bands.py was not measured under these "
+        pytest.skip(f"{band.name}: provided/measured_bands.py was not measured under these "
                     f"constants ({'; '.join(changed)}): python -m pytest -m lesson guards the "
                     f"lesson now, and python -m staff.benchmarks.bench_bands --record (about 20 "
                     f"minutes on 2 cores) measures the band again")
     for isa in band.isas:
         means = MEASURED.get((isa, band.name))
         assert means is not None and len(means) == len(band.seeds), (
-            f"{band.name} on {isa}: staff/benchmarks/measured_bands.py has no figures for seeds "
+            f"{band.name} on {isa}: provided/measured_bands.py has no figures for seeds "
             f"{band.seeds[0]}-{band.seeds[-1]}; run python -m staff.benchmarks.bench_bands --bands "
             f"{band.name} --isa {isa} --record")
         outside = [seed for seed, m in zip(band.seeds, means) if not band.holds(m)]
@@ -62,7 +62,7 @@ def test_a_band_is_stale_exactly_when_a_constant_or_its_settings_changed(monkeyp
     assert changed_since_recorded(other, {**today, "settings": other_settings}) != []
     monkeypatch.setattr(provided.chunks, "EXECUTE_STEPS", provided.chunks.EXECUTE_STEPS + 1)
     assert [line.split(" ")[0] for line in changed_since_recorded(band, today)] == [
-        "provided.chunks.EXECUTE_STEPS"]
+        "EXECUTE_STEPS"], "named as experiments/knobs.py names it, with its home"
 
 
 def test_nothing_is_recorded_without_a_band():

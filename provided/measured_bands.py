@@ -1,8 +1,8 @@
 """Mean episode lengths with the default settings, per (instruction set, band):
 one list per training seed, one mean per round, and the conditions they were
-measured under. Written by `python -m staff.benchmarks.bench_bands --record`; do not edit
-by hand. The bands they are checked against: provided/bands.py; when they were
-measured: staff/benchmarks/README.md.
+measured under. Written by the staff's bench_bands --record; do not edit by hand.
+The bands they are checked against: provided/bands.py; health reads the
+conditions (experiments/knobs.py's changed_since_recorded).
 """
 
 MEASURED = {('native', 'bc_reg_hard'): [[239], [338], [261], [238], [257], [240], [238], [245], [245], [238]],
