@@ -10,11 +10,14 @@ reference must pass its autograder file, and every mutant must fail it, and fail
 *well*: the first failure message the student reads must name the blank the mistake is in
 (the function whose solution region holds the mutated reference text, found with
 tools.make_handout.solution_regions), so that a student is sent to the right function first.
-Each mutant's first message is printed under it. Every variant is a *correct* solution
+Each mutant's first message is printed under it. Every failure of every test, not only the
+first, must be a verdict (a check's words): a test that fails by an exception of the
+grader's own code (an AttributeError on the trusted side, say) fails the mutant as
+CRASHED, with the test and the exception. Every variant is a *correct* solution
 written differently from the reference; it must pass, so that the autograder grades what
-the code does, not how it is spelled. Prints `killed K/N`, `named N2/N` and
-`variants passed P/Q`, and exits 1 unless all mutants fail with a message that names their
-blank and all variants pass.
+the code does, not how it is spelled. Prints `killed K/N`, `named N2/N`, `verdicts V/N`
+and `variants passed P/Q`, and exits 1 unless all mutants fail with verdicts alone and a
+first message that names their blank, and all variants pass.
 """
 
 from __future__ import annotations
@@ -314,18 +317,22 @@ class Graded:
         message: the first failure's message as grader.trusted.pytest_outcomes logs it (the
             one message the test gives); "" if it passed.
         test: the first failing test's name; "" if it passed (or none was logged).
+        crashes: "<test>: <what it raised>" for every test that failed by an exception of
+            the grader's own code rather than by a verdict (pytest_outcomes' "crashed").
     """
 
     passed: bool
     message: str = ""
     test: str = ""
+    crashes: tuple[str, ...] = ()
 
 
 def grade(tree: Path, test_file: str) -> Graded:
-    """Run one autograder file in `tree`, stopping at its first failure."""
+    """Run every test of one autograder file in `tree`: a crash of the grader's own may
+    come after the first failure."""
     with tempfile.TemporaryDirectory() as tmp:
         log = Path(tmp) / "outcomes.jsonl"
-        result = subprocess.run(pytest_outcomes.command(log, "-q", "-x", test_file), cwd=tree,
+        result = subprocess.run(pytest_outcomes.command(log, "-q", test_file), cwd=tree,
                                 capture_output=True, text=True, timeout=600,
                                 env={**os.environ, **pytest_outcomes.ENVIRONMENT})
         records = pytest_outcomes.read(log)
@@ -335,7 +342,9 @@ def grade(tree: Path, test_file: str) -> Graded:
     if not failed:
         return Graded(False, "(no failure was logged; pytest said: "
                       + result.stdout[-TEXT_LIMITS["mutant"]:] + ")")
-    return Graded(False, failed[0]["text"], failed[0]["nodeid"].split("::")[-1])
+    crashes = tuple(f"{r['nodeid'].split('::')[-1]}: {r['text']}" for r in failed
+                    if r.get("crashed"))
+    return Graded(False, failed[0]["text"], failed[0]["nodeid"].split("::")[-1], crashes)
 
 
 def blank_of(text: str, file_name: str, old: str) -> str:
@@ -400,7 +409,8 @@ def parser() -> argparse.ArgumentParser:
         prog="python -m tools.mutation_check",
         description="Check that the autograder rejects every known-wrong solution with a first "
                     "failure that names its blank, and passes every correct variant. Prints "
-                    "killed K/N, named N2/N and variants passed P/Q; exits 1 unless all hold.")
+                    "killed K/N, named N2/N, verdicts V/N and variants passed P/Q; exits 1 unless all "
+                    "hold.")
     parser.add_argument("files", nargs="*", metavar="FILE",
                         help=f"only the mutants and variants of these student files "
                              f"({', '.join(stems)}); default: all")
@@ -457,7 +467,7 @@ def main(argv=None) -> int:
                 print(f"the reference {name} fails {AUTOGRADER[name]}; fix that first")
                 return 1
         try:
-            killed = named = filed = 0
+            killed = named = filed = verdicts = 0
             clauses = clause_table()
             for (file_name, *_), (label, blank, graded) in zip(mutants,
                                                               apply_each(tree, mutants)):
@@ -467,7 +477,9 @@ def main(argv=None) -> int:
                 killed += not graded.passed
                 named += well_named
                 filed += well_named and well_filed
-                verdict = ("SURVIVED" if graded.passed else "MISNAMED" if not well_named
+                verdicts += not graded.crashes
+                verdict = ("SURVIVED" if graded.passed else "CRASHED " if graded.crashes
+                           else "MISNAMED" if not well_named
                            else "MISFILED" if not well_filed else "killed  ")
                 print(f"{verdict} {file_name}: {label} (in {blank}) by {graded.test or '-'}",
                       flush=True)
@@ -476,6 +488,9 @@ def main(argv=None) -> int:
                           f"proves it", flush=True)
                 if not graded.passed:
                     print(indented_failure(graded.message), flush=True)
+                for crash in graded.crashes:
+                    print("           and the grader itself raised, in", flush=True)
+                    print(indented_failure(crash), flush=True)
             passed = 0
             for (file_name, *_), (label, _, graded) in zip(variants, apply_each(tree, variants)):
                 passed += graded.passed
@@ -489,8 +504,11 @@ def main(argv=None) -> int:
     print(f"killed {killed}/{len(mutants)}")
     print(f"named {named}/{len(mutants)}")
     print(f"filed {filed}/{len(mutants)} (killed first by the test tools/CLAUSES.md names)")
+    print(f"verdicts {verdicts}/{len(mutants)} (no test failed by an exception of the "
+          f"grader's own)")
     print(f"variants passed {passed}/{len(variants)}")
-    return 0 if killed == named == filed == len(mutants) and passed == len(variants) else 1
+    return 0 if (killed == named == filed == verdicts == len(mutants)
+                 and passed == len(variants)) else 1
 
 
 if __name__ == "__main__":

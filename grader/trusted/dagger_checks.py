@@ -221,7 +221,7 @@ def _act_on(states: bytes):
 def blame_act(states, what="rollout_episode's labels"):
     """Fail, saying so, if the student's DeterministicExpert.act, freshly made, is wrong on
     these states: `what` comes from it. Each episode's states are asked about once."""
-    def blame(message):
+    def attributed(message):  # not `blame`: that is the module's Blame, used below
         failure = pytest.fail.Exception(cut(message), pytrace=False)
         failure.attributed = True  # needs() says it as it is
         raise failure from None
@@ -229,14 +229,14 @@ def blame_act(states, what="rollout_episode's labels"):
     try:
         labels = _act_on(np.ascontiguousarray(states, np.float64).tobytes())
     except pytest.fail.Exception as err:
-        blame(f"{what} come from {ACT}, which fails on this episode's states ({err.msg})")
+        attributed(f"{what} come from {ACT}, which fails on this episode's states ({err.msg})")
     want = reference_labels(states)
     wrong = np.flatnonzero(~(np.abs(labels - want) <= 1e-7))
     if wrong.size:
         t = int(wrong[0])
         see = next((name for name in blame.group(ACT) if blame.verdict(name) is not None),
                    None)
-        blame(f"{what} come from {ACT}, which is wrong: at step {t} of this episode a freshly "
+        attributed(f"{what} come from {ACT}, which is wrong: at step {t} of this episode a freshly "
               f"made DeterministicExpert says {number_words(labels[t], want[t])} where it must say "
               f"{number_words(want[t], labels[t])}, as expert.Expert choosing gap 1 does; fix {ACT} "
               f"first" + (f": see {see}" if see else ""))

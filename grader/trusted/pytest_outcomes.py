@@ -5,10 +5,15 @@
 `command` and `ENVIRONMENT` give the way the grader runs an autograder file with it, and
 `read` the records it logged.
 
-Appends one JSON object per line to LOG, {"nodeid", "when", "outcome", "text"}: one per
-setup/call/teardown report of a test, and one with "when": "collect" for a file that
-fails to collect (a syntax error, a missing function). "text" is what a failure says: the
-test's own message, or a collection error's traceback. Each line is flushed at once, so
+Appends one JSON object per line to LOG, {"nodeid", "when", "outcome", "text", "crashed"}:
+one per setup/call/teardown report of a test, and one with "when": "collect" for a file
+that fails to collect (a syntax error, a missing function). "text" is what a failure says:
+the test's own message, or a collection error's traceback. "crashed" tells a verdict from
+a bug of the grader's: a failure is a verdict when the test raised it deliberately
+(pytest.fail, which every check of grader/trusted/checks.py raises, or an assert), and a
+crash when anything else escaped the test (an AttributeError of the trusted side, a file
+that cannot be collected). The student's code cannot crash a test: it runs in the student
+process, whose errors come back as words that the checks turn into verdicts. Each line is flushed at once, so
 a run killed for taking too long still leaves the outcomes of the tests that finished.
 
 The log decides the grade, so only the grader may write it: it is made 0600 (whatever the
@@ -151,6 +156,17 @@ def pytest_unconfigure(config):
     os._exit(getattr(config, "_outcomes_status", 0))
 
 
+VERDICTS = (pytest.fail.Exception, pytest.skip.Exception, AssertionError)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Mark the report of a phase that raised anything but a verdict (VERDICTS) `crashed`."""
+    report = yield
+    report.crashed = call.excinfo is not None and not call.excinfo.errisinstance(VERDICTS)
+    return report
+
+
 def _message(report) -> str:
     """What a failed report says: the test's own message (the one line of an assert, or of
     pytest.fail), not pytest's traceback around it; a collection error's whole text."""
@@ -161,9 +177,11 @@ def _message(report) -> str:
 
 
 def record(report, when: str) -> dict:
-    """A report as one outcome record: {"nodeid", "when", "outcome", "text"}."""
+    """A report as one outcome record: {"nodeid", "when", "outcome", "text", "crashed"}."""
     text = "" if report.outcome == "passed" else cut(_message(report), "record")
-    return {"nodeid": report.nodeid, "when": when, "outcome": report.outcome, "text": text}
+    crashed = report.failed and (when == "collect" or getattr(report, "crashed", False))
+    return {"nodeid": report.nodeid, "when": when, "outcome": report.outcome, "text": text,
+            "crashed": bool(crashed)}
 
 
 def _write(report, when: str) -> None:
