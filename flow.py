@@ -277,7 +277,8 @@ def flow_matching_loss(model: FlowMatchingPolicy, states: torch.Tensor,
     target, averaged over all B * T entries.
 
     Args:
-        model: velocity field, called as model(x_t (B, T), t (B,), states (B, 4)) -> (B, T).
+        model: velocity field, called as model(x_t (B, T), t (B,), states (B, 4)) -> (B, T),
+            all float32.
         states: float32 (B, 4).
         action_chunks: float32 (B, T), expert actions in [0, 1].
 
@@ -310,7 +311,8 @@ def euler_sample(model: FlowMatchingPolicy, states: torch.Tensor,
     states). Finally map x back with from_flow_space and clamp to [0, 1].
 
     Args:
-        model: velocity field, called as model(x_t (B, T), t (B,), states (B, 4)) -> (B, T).
+        model: velocity field, called as model(x_t (B, T), t (B,), states (B, 4)) -> (B, T),
+            all float32.
         states: float32 (B, 4).
         num_steps: number of Euler steps (exactly this many model calls).
 

@@ -39,9 +39,12 @@ def pytest_configure(config):
     """If an autograder file is to run, start the student process now: its imports (torch,
     a second or more) then overlap this process's, which come with the test files, instead
     of following them. That is why this file imports torch only inside its fixtures."""
-    from grader.trusted.assignment import PROBLEMS
+    from grader.trusted.assignment import PROBLEMS, WHOLE_RUN_MARK, WHOLE_RUN_SHARE
     from grader.trusted.session import student_process
 
+    config.addinivalue_line("markers", f"{WHOLE_RUN_MARK}: runs a problem's blanks through "
+                            f"main.py's own code; these tests carry {WHOLE_RUN_SHARE} of its "
+                            f"points (grader/trusted/assignment.py)")
     files = [ROOT / p.test_file for p in PROBLEMS]
     for arg in config.args:
         path = Path(config.invocation_params.dir, arg.split("::")[0]).resolve()

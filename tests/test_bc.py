@@ -2,14 +2,15 @@
 
 The student's bc_loss runs in a process of its own (grader/trusted/sandbox.py, grader/sandboxed/)
 on a linear policy whose weights this file chooses, so this file can compute the loss and
-its gradients itself and compare. It never imports bc.py.
+its gradients itself and compare; the last test trains the real BCPolicy with it, as
+main.py does. It never imports bc.py.
 """
 
 import numpy as np
 import pytest
 import torch
 
-from grader.trusted.checks import check, check_close, number_words, student_answer
+from grader.trusted.checks import check, check_close, fail, number_words, student_answer
 from grader.trusted.session import prepare
 from provided.chunks import ACTION_CHUNK
 
@@ -108,3 +109,27 @@ def test_bc_loss_calls_the_policy_on_the_given_states_and_has_gradients():
     check_close(answer["bias_grads"][0], bias_grad, "bc_loss: the gradient of the loss with respect "
          "to the policy's bias is not that of the mean squared error of policy(states) against "
          "action_chunks", rtol=1e-4, atol=1e-7, at="bias entry")
+
+
+TRAIN_STEPS = 3  # of the real training below: enough for a backward and two updates
+
+
+@pytest.mark.whole_run
+def test_bc_loss_trains_the_real_bc_policy():
+    # train_bc as main.py runs it, with the real BCPolicy: its sigmoid's backward needs the
+    # policy's output, which the linear policy of the tests above does not, so an in-place
+    # operation on policy(states) fails here only.
+    answer = student_answer("bc_train", "bc", "bc_loss", {"losses": (None,)}, steps=TRAIN_STEPS)
+    error = str(answer["train_error"])
+    if error:
+        hint = ("an in-place operation (-=, .sub_(), .pow_(), ...) changed policy(states), "
+                "which the policy's sigmoid needs for backward: compute new tensors, as "
+                "(policy(states) - action_chunks) ** 2 does" if "inplace" in error else
+                "return a scalar tensor with its graph, computed from policy(states)")
+        fail(f"bc_loss: train_bc with the real BCPolicy (as main.py trains it) failed: "
+             f"{hint} ({error})")
+    losses = answer["losses"]
+    check(len(losses) == TRAIN_STEPS and np.isfinite(losses).all(),
+          f"bc_loss: {TRAIN_STEPS} steps of train_bc with the real BCPolicy gave the losses "
+          f"{', '.join(number_words(x) for x in losses[:TRAIN_STEPS])}: every step's loss must "
+          f"be a finite number")

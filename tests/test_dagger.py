@@ -10,7 +10,8 @@ and windows itself.
 
 The tests come in the order the pieces build on each other: DeterministicExpert.act, then
 rollout_episode (whose labels come from act), then rollout_and_relabel (whose episodes come
-from rollout_episode), then run_dagger (which aggregates what rollout_and_relabel returns).
+from rollout_episode), then run_dagger (which aggregates what rollout_and_relabel returns),
+and last run_dagger as main.py runs it, with the real BCPolicy, in hard and drift mode.
 Every failure message starts with the function it blames. When a test of a later piece
 fails while a piece it builds on is wrong, the message says so and names that piece's
 failing test, instead of blaming the later function (`needs`). That changes only what a
@@ -21,7 +22,7 @@ import numpy as np
 import pytest
 
 from conftest import OTHER_INTERVAL
-from env.flappy import DOUBLE_GAP_CENTRES, FlappyBirdEnv
+from env.flappy import ACTION_MEANING, DOUBLE_GAP_CENTRES, FlappyBirdEnv
 from expert import Expert, collect_expert_data
 from grader.sandboxed.spies import ScriptedPolicy
 from grader.sandboxed.tasks import LEARNER_GAP
@@ -105,6 +106,32 @@ def test_deterministic_expert_is_expert_always_choosing_gap_one():
           f"{ACT}: the committed target must still be smoothed (EMA) like Expert's: after the "
           f"midpoint, then gap 1, it must say {number_words(want, smoothed)}, got "
           f"{number_words(smoothed, want)}; return self._smooth_target(raw_target)")
+
+
+def drift_states():
+    """One drift episode's states, from the provided evaluator with the scripted policy
+    commanding speeds: 151 steps, 53 of them committed to a pipe's gap."""
+    policy = ScriptedPolicy(2, command=ACTION_MEANING["drift"])
+    return rollout_batch(policy, "drift", [0], record_states=True)[1][0]
+
+
+def check_drift_labels():
+    """DeterministicExpert.act, made as drift mode's runs make it, against the reference
+    over a whole drift episode."""
+    states = drift_states()
+    answer = student("deterministic_expert", {"labels": (len(states),)}, states=states.tolist(),
+                     difficulty="drift")
+    check_close(answer["labels"], reference_labels(states, "drift"), f"{ACT}: in drift mode "
+         f"(DeterministicExpert(command=\"speed\"), which turns the smoothed target into a speed "
+         f"command) it must act exactly like expert.Expert with a coin that always says gap 1: "
+         f"set raw_target and let the given return line smooth it, once (smoothing the speed "
+         f"command again, as if it were a height, steers the bird wrong)", atol=1e-9,
+         at="step", of="labels")
+
+
+@needs(ACT)
+def test_deterministic_expert_commands_speeds_in_drift_mode():
+    check_drift_labels()
 
 
 # ---- rollout_episode ------------------------------------------------------------------
@@ -419,3 +446,42 @@ def test_run_dagger_aggregates_every_round():
     check(list(answer["n_samples"]) == want,
           f"{RUN_DAGGER}: each round must add the new windows to the data and keep the old: "
           f"expected {want} samples per round, got {[int(x) for x in answer['n_samples']]}")
+
+
+# ---- run_dagger as main.py runs it, with the real BCPolicy -----------------------------
+
+REAL_ROUNDS = 2  # round 1's BC, then one rollout_and_relabel of the real learner
+REAL_ENVS = ("hard", "drift")
+RAISED_IN = {"act": ACT, "DeterministicExpert.act": ACT, "rollout_episode": "rollout_episode"}
+
+
+@pytest.mark.whole_run
+@needs(None, *DAGGER_NEEDS)
+def test_dagger_runs_as_main_py_runs_it_with_the_real_policy():
+    # run_dagger at tiny settings with the real BCPolicy (trained with the stand-in loss),
+    # which main.py's dagger runs: every pair rollout_and_relabel returned must be the
+    # replayed episode's window with the expert's label, in the env of the run.
+    for difficulty in REAL_ENVS:
+        answer = student("run_dagger_real", {**LOG, "means": (None,), "rounds": (None,),
+                                             "states": (None, 4),
+                                             "actions": (None, ACTION_CHUNK)},
+                         difficulty=difficulty, rounds=REAL_ROUNDS)
+        mode = f"run_dagger (provided), as main.py runs it with the real BCPolicy in {difficulty} mode"
+        error = str(answer["run_error"])
+        if error:
+            fail(f"{RAISED_IN.get(str(answer['run_raised_in']), 'rollout_and_relabel')}: {mode}, "
+                 f"failed: {error}")
+        check(list(answer["rounds"]) == list(range(1, REAL_ROUNDS + 1))
+              and np.isfinite(answer["means"]).all(),
+              f"{RUN_DAGGER}: {mode}, evaluated rounds {[int(r) for r in answer['rounds']]} with "
+              f"means {[float(m) for m in answer['means']]}")
+        replayed = episodes(answer, difficulty, blank="rollout_and_relabel")
+        states, actions = expected_windows(replayed, difficulty=difficulty)
+        check_close(answer["states"], states, f"rollout_and_relabel: {mode}, returned windows "
+             f"that are not those of the episodes it played", rows="windows", at="window")
+        check_close(answer["actions"], actions, f"rollout_and_relabel: {mode}, returned chunks "
+             f"that are not the DeterministicExpert's labels of the episodes it played",
+             atol=1e-6, rows="windows", at="window")
+    # The tiny run's learner dies before drift's first pipe: the labels DAgger trains on
+    # there, committed to a gap, are checked over a whole episode that reaches it.
+    check_drift_labels()

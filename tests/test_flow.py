@@ -5,7 +5,8 @@ with a spy velocity field that logs every call. This file recomputes the loss an
 Euler integration from those logs and the seeded inputs, so a number counts only if it is
 the right function of what the spy saw; the noise and the times the student drew are
 recovered from the logs and tested against the distributions the docstrings specify
-(grader/trusted/checks.py). It never imports flow.py.
+(grader/trusted/checks.py). The last test trains and samples the real FlowMatchingPolicy
+with them, as main.py does. It never imports flow.py.
 """
 
 from fractions import Fraction
@@ -14,16 +15,17 @@ import numpy as np
 import pytest
 import torch
 
-from grader.trusted.checks import (check, check_close, check_fits, fail, noise_words, normal_cdf,
-                                   number_words, student_answer, time_words, uniform_cdf,
-                                   values_words)
+from grader.trusted.checks import (check, check_close, check_fits, check_independent_positions,
+                                   fail, noise_words, normal_cdf, number_words, student_answer,
+                                   time_words, uniform_cdf, values_words)
 from grader.trusted.answers import StudentError, shaped
 from grader.trusted.session import call, prepare
 from provided.chunks import ACTION_CHUNK
 
 prepare("flow")  # start the student process before any test's clock runs
 
-FUNCTION = {"flow_loss": "flow_matching_loss", "euler": "euler_sample"}  # task -> its blank
+FUNCTION = {"flow_loss": "flow_matching_loss", "euler": "euler_sample",  # task -> its blank
+            "flow_real": "flow_matching_loss"}
 
 
 def student(task, **args):
@@ -222,6 +224,20 @@ def check_sample(answer, x0, velocity, call_index=0):
          f"from_flow_space(x0 + v) clamped to [0, 1]; {hint}", atol=1e-5, rtol=1e-7)
 
 
+def float32_hint(blank: str, x_dtype: str, t_dtype: str) -> str:
+    """What to change when the model was given x_t (x_dtype) or t (t_dtype) not as
+    float32, the dtype of the U-Net's weights: in words, "" if both were float32."""
+    if t_dtype != "float32":
+        made = ("draw it with torch.rand(B, device=...)" if blank == "flow_matching_loss"
+                else "build it with torch.full(..., device=states.device)")
+        return f"t is {t_dtype}; {made}, as float32 (numpy makes float64)"
+    if x_dtype != "float32":
+        made = ("torch.randn_like(x1)" if blank == "flow_matching_loss"
+                else "torch.randn(B, model.action_chunk, device=states.device)")
+        return f"the noise is {x_dtype}; draw it with torch ({made}), as float32 (numpy makes float64)"
+    return ""
+
+
 def on_the_gpu(task, blank, hint, **args):
     """The task with its states on the stand-in GPU (grader/sandboxed/fake_gpu.py); an error
     there is said with what to check."""
@@ -238,6 +254,20 @@ def test_flow_loss_interpolates_noise_to_data_and_regresses_x1_minus_x0():
     check(int(answer["dim"]) == 0, f"flow_matching_loss: must return a scalar tensor (the mean "
           f"over all entries), got one of {int(answer['dim'])} dimension(s)")
     check_flow_loss(answer, 0, 512, 0.3)
+
+
+def test_flow_gives_the_model_float32_x_t_and_t():
+    # The U-Net's weights are float32: a float64 x_t or t (noise or times drawn with numpy)
+    # fails its first layer, which the spy of these tests would not notice.
+    for task, args in (("flow_loss", dict(seed=13, rows=16)),
+                       ("euler", dict(seed=13, rows=4, num_steps=2, velocity=0.1))):
+        answer = student(task, **args)
+        blank = FUNCTION[task]
+        check("dtypes" in answer, f"{blank}: must call the model, with x_t and t tensors")
+        for x_dtype, t_dtype in answer["dtypes"]:
+            hint = float32_hint(blank, str(x_dtype), str(t_dtype))
+            check(not hint, f"{blank}: the model must be given float32 x_t and t, the dtype of "
+                  f"its weights; it was given x_t as {x_dtype} and t as {t_dtype}: {hint}")
 
 
 def test_flow_loss_draws_t_uniformly_on_zero_one():
@@ -279,6 +309,9 @@ def test_flow_loss_draws_x0_from_a_standard_normal():
     answer = student("flow_loss", seed=11, rows=NOISE_ROWS)
     x0, t, _ = check_flow_loss(answer, 11, NOISE_ROWS, 0.3)
     kept = x0[np.abs(1 - t) >= 0.01]  # recovered to within RECOVERY_SLACK
+    check_independent_positions(kept, "flow_matching_loss: the noise x0 must be drawn "
+                                "independently for every entry of the chunk, N(0, I) with x1's "
+                                "shape (torch.randn_like(x1)), not once per row and broadcast")
     check_fits(kept, normal_cdf, f"flow_matching_loss: the noise x0 (recovered from x_t, t and "
                f"x1) should be drawn from N(0, I), but it {noise_words(kept)}: draw it with "
                f"torch.randn_like(x1), neither scaled nor shifted", slack=RECOVERY_SLACK)
@@ -304,6 +337,9 @@ def test_euler_sample_draws_fresh_noise_for_every_row():
 def test_euler_sample_starts_from_standard_normal_noise():
     answer = student("euler", seed=12, rows=NOISE_ROWS, num_steps=1, velocity=0.0)
     x0 = check_euler(answer, 12, 1, 0.0, NOISE_ROWS)
+    check_independent_positions(x0, "euler_sample: the noise must be drawn independently for "
+                                "every entry of the chunk, (B, model.action_chunk) draws of "
+                                "N(0, 1), not once per row and broadcast")
     check_fits(x0, normal_cdf, f"euler_sample: the noise it starts from (the x of the model's "
                f"first call) should be drawn from N(0, I), but it {noise_words(x0)}: start from "
                f"torch.randn(B, model.action_chunk, device=states.device), neither scaled nor "
@@ -404,3 +440,35 @@ def test_flow_does_not_reseed_the_global_generator():
     second = check_euler(answer, 10, 1, 0.0, 16, call_index=1)
     check(not np.array_equal(first, second), "euler_sample: two calls started from the same "
           "noise: do not call torch.manual_seed inside it")
+
+
+REAL_STEPS, REAL_SAMPLES = 2, 2  # of the real training and sampling below
+
+
+@pytest.mark.whole_run
+def test_flow_trains_and_samples_with_the_real_unet():
+    # main.py's bc_flow at tiny settings: train_flow with the real FlowMatchingPolicy, then
+    # chunks through its own predict (euler_sample, on the U-Net the evaluator runs).
+    answer = student("flow_real", steps=REAL_STEPS, samples=REAL_SAMPLES)
+    inputs = [str(i).split() for i in answer["inputs"] if str(i)]
+    calls = int(answer["train_calls"])
+    for phase, blank, given, what in (
+            ("train", "flow_matching_loss", inputs[:calls], "training step (train_flow)"),
+            ("sample", "euler_sample", inputs[calls:], "sample (FlowMatchingPolicy.predict, as "
+                                                       "main.py's evaluation calls it)")):
+        error = str(answer[f"{phase}_error"])
+        if error:
+            hint = next((float32_hint(blank, *dtypes) for dtypes in given
+                         if float32_hint(blank, *dtypes)), "")
+            fail(f"{blank}: the real U-Net's {what} failed: " + (f"{hint} ({error})" if hint
+                                                                 else error))
+    losses = answer["losses"]
+    check(len(losses) == REAL_STEPS and np.isfinite(losses).all(),
+          f"flow_matching_loss: {REAL_STEPS} steps of train_flow with the real U-Net gave the "
+          f"losses {values_words(losses)}: every step's loss must be a finite number")
+    out = answer["out"]
+    check(out.shape == (REAL_SAMPLES, ACTION_CHUNK) and np.isfinite(out).all()
+          and out.min() >= 0 and out.max() <= 1,
+          f"euler_sample: FlowMatchingPolicy.predict with the real U-Net must return "
+          f"({REAL_SAMPLES}, {ACTION_CHUNK}) chunks in [0, 1], got shape {out.shape} with values "
+          f"{values_words(out)}")

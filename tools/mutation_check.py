@@ -160,6 +160,18 @@ MUTANTS = [
  ('dagger.py', '            raw_target = float(gap1_y)', '            raw_target = float(gap1_y) if gap1_y != gap2_y else 0.5', 'det expert ignores single-gap pipes'),
  ('flow.py', '    x_t = (1.0 - t[:, None]) * x0 + t[:, None] * x1          # (B, T)', '    x_t = (1.0 - t) * x0 + t * x1', 'flow t not broadcast'),
  ('flow.py', '    predicted = model(x_t, t, states)                        # (B, T)', '    predicted = model(x_t, t, torch.zeros_like(states))', 'flow gives the model zeros for the states'),
+ # A hunt for wrong solutions that score full marks against the stand-in models yet break
+ # or corrupt main.py's run (issue 39): float64 draws the real U-Net refuses, an in-place
+ # operation that BCPolicy's sigmoid cannot backpropagate through, noise shared across a
+ # chunk, and a target smoothed twice (identical on hard, wrong in drift mode's speeds).
+ ('flow.py', '    x0 = torch.randn_like(x1)                                # (B, T)', '    x0 = torch.from_numpy(np.random.randn(*x1.shape)).to(x1.device)', 'flow x0 drawn with numpy (float64)'),
+ ('flow.py', '    t = torch.rand(x1.shape[0], device=x1.device)            # (B,)', '    t = torch.from_numpy(np.random.rand(x1.shape[0])).to(x1.device)', 'flow t drawn with numpy (float64)'),
+ ('flow.py', '    x = torch.randn(states.shape[0], model.action_chunk, device=states.device)  # (B, T)', '    x = torch.from_numpy(np.random.randn(states.shape[0], model.action_chunk)).to(states.device)', 'euler noise drawn with numpy (float64)'),
+ ('flow.py', '        t = torch.full((states.shape[0],), i * dt, device=states.device)    # (B,)', '        t = torch.from_numpy(np.full(states.shape[0], i * dt)).to(states.device)', 'euler t made with numpy (float64)'),
+ ('bc.py', '    return ((predicted - action_chunks) ** 2).mean()', '    predicted -= action_chunks\n    return (predicted ** 2).mean()', 'bc in-place subtraction on the policy output'),
+ ('flow.py', '    x0 = torch.randn_like(x1)                                # (B, T)', '    x0 = torch.randn(x1.shape[0], 1, device=x1.device).expand_as(x1)', 'flow x0 one draw per row, broadcast over the chunk'),
+ ('flow.py', '    x = torch.randn(states.shape[0], model.action_chunk, device=states.device)  # (B, T)', '    x = torch.randn(states.shape[0], 1, device=states.device).expand(-1, model.action_chunk)', 'euler noise one draw per row, broadcast over the chunk'),
+ ('dagger.py', '            raw_target = float(gap1_y)', '            raw_target = self._smooth_target(float(gap1_y))', 'det expert smooths its target twice'),
 ]
 
 # (file, exact reference text, a correct alternative, name)
@@ -218,6 +230,14 @@ VARIANTS = [
  ('dagger.py', '            state_t = torch.as_tensor(obs, dtype=torch.float32, device=device).unsqueeze(0)', '            state_t = torch.tensor(obs, dtype=torch.float32).to(device).unsqueeze(0)', 'state tensor made on the CPU, then moved'),
  ('dagger.py', '            state_t = torch.as_tensor(obs, dtype=torch.float32, device=device).unsqueeze(0)', '            state_t = torch.as_tensor(obs[None], device=torch.device(device))', 'state tensor via torch.device(device)'),
  ('dagger.py', '        ep_states, ep_expert_actions = rollout_episode(env, policy, seed + ep, action_chunk,\n                                                       device)', '        ep_states, ep_expert_actions = rollout_episode(\n            FlappyBirdEnv(difficulty, pipe_speed), policy, seed + ep, action_chunk, device)', 'new env per episode, positional arguments'),
+ # The unusual correct solutions of the hunt of issue 39, each of which scored full marks.
+ ('flow.py', '    x_t = (1.0 - t[:, None]) * x0 + t[:, None] * x1          # (B, T)', '    x_t = torch.lerp(x0, x1, t[:, None])', 'flow x_t by torch.lerp'),
+ ('flow.py', '    x0 = torch.randn_like(x1)                                # (B, T)', '    x0 = torch.distributions.Normal(torch.zeros_like(x1), torch.ones_like(x1)).sample()', 'flow x0 from torch.distributions.Normal'),
+ ('flow.py', '    t = torch.rand(x1.shape[0], device=x1.device)            # (B,)', '    t = torch.distributions.Uniform(torch.zeros(len(x1), device=x1.device), torch.ones(len(x1), device=x1.device)).sample()', 'flow t from torch.distributions.Uniform'),
+ ('flow.py', '    x = torch.randn(states.shape[0], model.action_chunk, device=states.device)  # (B, T)', '    x = torch.randn(states.shape[0], model.action_chunk, dtype=states.dtype, device=states.device)', 'euler noise with the states dtype'),
+ ('bc.py', '    return ((predicted - action_chunks) ** 2).mean()', '    diff = predicted.clone()\n    diff -= action_chunks\n    return (diff * diff).mean()', 'bc in-place on a clone of the output'),
+ ('dagger.py', '    while not done:\n        if t % EXECUTE_STEPS == 0:\n            state_t = torch.as_tensor(obs, dtype=torch.float32, device=device).unsqueeze(0)\n            chunk = policy.get_action_chunk(state_t)  # (action_chunk,)\n        ep_states.append(obs.copy())\n        ep_expert_actions.append(expert.act(obs))\n        action = chunk[t % EXECUTE_STEPS]\n', '    from collections import deque\n    plan = deque()\n    while not done:\n        if not plan:\n            state_t = torch.as_tensor(obs, dtype=torch.float32, device=device).unsqueeze(0)\n            plan.extend(policy.get_action_chunk(state_t)[:EXECUTE_STEPS])\n        ep_states.append(obs.copy())\n        ep_expert_actions.append(expert.act(obs))\n        action = plan.popleft()\n', 'deque re-plan queue'),
+ ('dagger.py', '        ep_pairs = window_chunks(ep_states, ep_expert_actions, action_chunk)\n        new_states += ep_pairs[0]\n        new_actions += ep_pairs[1]', '        if len(ep_states) >= action_chunk:\n            labels = np.asarray(ep_expert_actions, dtype=np.float32)\n            windows = np.lib.stride_tricks.sliding_window_view(labels, action_chunk)\n            new_states += list(ep_states[:len(windows)])\n            new_actions += list(windows)', 'numpy sliding_window_view, short episodes skipped'),
 ]
 
 
@@ -282,6 +302,13 @@ ALLOWED_BY = {
     "state tensor made on the CPU, then moved": "tensor on `device`",
     "state tensor via torch.device(device)": "device: where the policy lives; put the state tensor there",
     "new env per episode, positional arguments": "(or in a fresh one made the same way for each episode)",
+    "flow x_t by torch.lerp": "x_t = (1 - t) * x0 + t * x1",
+    "flow x0 from torch.distributions.Normal": "x0 ~ N(0, I) with x1's shape",
+    "flow t from torch.distributions.Uniform": "t ~ U[0, 1] (one per row, shape (B,))",
+    "euler noise with the states dtype": "Start from x ~ N(0, I) of shape (B, model.action_chunk)",
+    "bc in-place on a clone of the output": "the mean over all B * T entries of the squared error",
+    "deque re-plan queue": "at steps 0, EXECUTE_STEPS, 2 * EXECUTE_STEPS, ... query the policy",
+    "numpy sliding_window_view, short episodes skipped": "pair i is (ep_states[i], ep_expert_actions[i:i + action_chunk])",
 }
 
 CLAUSES = ROOT / "tools" / "CLAUSES.md"

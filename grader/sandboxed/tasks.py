@@ -18,6 +18,9 @@ import env  # noqa: F401  (preloaded for every task; registers the env)
 import expert  # noqa: F401
 import provided.evaluation  # noqa: F401  (preloaded for every task, with what they import)
 import provided.training  # noqa: F401
+# Making an optimiser (the real runs' training) first imports torch._dynamo: 2.6 s here, which
+# every task's fork would pay again; preloaded, the server pays it once, before any clock.
+import torch._dynamo  # noqa: F401,E402
 from env.flappy import ACTION_MEANING, DEFAULT_PIPE_SPEED, FlappyBirdEnv
 from grader import protocol
 from grader.sandboxed import fake_gpu
@@ -25,8 +28,9 @@ from grader.sandboxed.spies import (LinearPolicy, ScriptedPolicy, SpyEnv, SpyVel
                                     log_arrays, new_log, spy_env_factory, stand_in_loss,
                                     tensor)
 from provided import tracebacks
-from provided.chunks import ACTION_CHUNK
+from provided.chunks import ACTION_CHUNK, stack_pairs
 from provided.patching import patched
+from provided.policy import predict_chunks
 
 TASKS = {}
 LEARNER_GAP = 2  # run_dagger's learner, in its rollouts, aims at this observation entry
@@ -53,6 +57,31 @@ def _device(device: str, given_as: str = "torch.device"):
     anything in the process runs a backward pass (fake_gpu.device says why)."""
     where = fake_gpu.device() if device == "gpu" else torch.device(device)
     return where if given_as == "torch.device" else str(where)
+
+
+def error_words(err: BaseException) -> str:
+    """What an exception says, "TypeError: ...", cut to what may cross to the trusted side."""
+    lines = fake_gpu.plain("".join(traceback.format_exception_only(type(err), err)))
+    return lines.strip()[-protocol.STUDENT_TEXT_CHARS:]
+
+
+def attempt(phase: str, run) -> tuple:
+    """A phase of a real run (main.py's code with the student's blanks): (what `run()`
+    returned, or None, and the answer's words for the phase: "<phase>_error", the error
+    that stopped it ("" if none), and "<phase>_raised_in", the student function it was
+    raised in). Only an Exception is caught: exit() and the like end the task as ever."""
+    try:
+        return run(), {f"{phase}_error": np.array(""), f"{phase}_raised_in": np.array("")}
+    except Exception as err:
+        return None, {f"{phase}_error": np.array(error_words(err)),
+                      f"{phase}_raised_in": np.array(raised_in(err)[:protocol.STUDENT_NAME_CHARS])}
+
+
+def random_pairs(rows: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded float32 states (rows, 4) and action chunks (rows, ACTION_CHUNK) in [0, 1)."""
+    generator = torch.Generator().manual_seed(seed)
+    return (torch.rand(rows, 4, generator=generator).numpy(),
+            torch.rand(rows, ACTION_CHUNK, generator=generator).numpy())
 
 
 @task
@@ -149,11 +178,15 @@ def rollout_and_relabel(difficulty: str, num_episodes: int, seed: int,
 
 
 @task
-def deterministic_expert(states: list, smoothing: float | None = None):
+def deterministic_expert(states: list, smoothing: float | None = None, difficulty: str = "hard"):
+    """The labels of one DeterministicExpert, made as in `difficulty`'s runs (in drift mode
+    it commands speeds), on the states in order."""
     import dagger
 
-    labeller = (dagger.DeterministicExpert() if smoothing is None
-                else dagger.DeterministicExpert(smoothing=smoothing))
+    options = {} if smoothing is None else {"smoothing": smoothing}
+    if ACTION_MEANING[difficulty] != "height":
+        options["command"] = ACTION_MEANING[difficulty]
+    labeller = dagger.DeterministicExpert(**options)
     labels = [labeller.act(np.asarray(s, np.float32)) for s in states]
     return {"labels": as_float_array(labels, "act's return values"),
             "all_floats": np.array(all(type(x) is float for x in labels))}
@@ -190,6 +223,41 @@ def run_dagger(rounds: int = 3):
             **log_arrays(log)}
 
 
+@task
+def run_dagger_real(difficulty: str, rounds: int = 2, steps: int = 10):
+    """run_dagger as main.py runs it, at tiny settings: the real BCPolicy, trained with
+    the stand-in loss (Problem 3 is graded on its own), playing the student's
+    rollout_and_relabel in spied envs, with the labeller main.py's runs use. Returns the rounds' rows, every pair
+    rollout_and_relabel returned (stacked as run_dagger stacks them) and what the spy envs
+    saw, or the error that stopped the run."""
+    import bc
+    import dagger
+    from provided.settings import DaggerSettings
+
+    log = new_log()
+    returned = []
+    real_relabel = dagger.rollout_and_relabel
+
+    def spy_relabel(*args, **kwargs):
+        # In drift mode main.py's runs make dagger.DeterministicExpert() command speeds
+        # (experiments/ablations.py's labeller_class); _labeller_class does the same.
+        with patched(dagger, DeterministicExpert=_labeller_class(dagger, "student", difficulty)):
+            returned.append(real_relabel(*args, **kwargs))
+        return returned[-1]
+
+    settings = DaggerSettings(rounds=rounds, demo_episodes=1, episodes_per_round=1,
+                              eval_episodes=1, steps=steps, steps_per_round=steps, batch_size=64)
+    with patched(bc, bc_loss=stand_in_loss), \
+            patched(dagger, FlappyBirdEnv=spy_env_factory(log), rollout_and_relabel=spy_relabel):
+        rows, words = attempt("run", lambda: dagger.run_dagger(difficulty, settings))
+    pairs = [stack_pairs(*r) for r in returned] if rows is not None else []
+    return {"means": np.array([r["mean"] for r in rows or []], np.float64),
+            "rounds": np.array([r["round"] for r in rows or []], np.int64),
+            "states": np.concatenate([p[0] for p in pairs] or [np.zeros((0, 4))]),
+            "actions": np.concatenate([p[1] for p in pairs] or [np.zeros((0, ACTION_CHUNK))]),
+            **words, **log_arrays(log)}
+
+
 # ---------------------------------------------------------------------------------------
 # Problem 1 (bc.py)
 # ---------------------------------------------------------------------------------------
@@ -218,12 +286,26 @@ def bc_loss(cases: list):
             "bias_grads": np.array(bias_grads, np.float64)}
 
 
+@task
+def bc_train(rows: int = 64, steps: int = 3):
+    """A few steps of the real train_bc with the real BCPolicy on seeded random pairs, as
+    main.py's runs train: each step's loss, or the error that stopped the training."""
+    import bc
+
+    bc.bc_loss  # noqa: B018  (a missing blank fails here as in every task, AttributeError)
+    states, actions = random_pairs(rows)
+    curve, words = attempt("train", lambda: bc.train_bc(bc.BCPolicy(), states, actions,
+                                                        steps=steps, batch_size=16))
+    return {"losses": np.zeros(0) if curve is None else curve.loss, **words}
+
+
 # ---------------------------------------------------------------------------------------
 # Problem 2 (flow.py)
 # ---------------------------------------------------------------------------------------
 def _calls(spy) -> dict:
-    """The spy's log as arrays: x_t (K, B, T), t (K, B), states (K, B, 4), and where each
-    call's x_t, t and states were ("cpu", "gpu": grader/sandboxed/fake_gpu.py)."""
+    """The spy's log as arrays: x_t (K, B, T), t (K, B), states (K, B, 4), the dtypes of
+    each call's x_t and t (K, 2), "float32", and where each call's x_t, t and states were
+    ("cpu", "gpu": grader/sandboxed/fake_gpu.py)."""
     devices = np.array([fake_gpu.where(x) for call in spy.calls for x in call] or [""])
     if not spy.calls:
         return {"calls": np.array(0), "devices": devices}
@@ -233,7 +315,9 @@ def _calls(spy) -> dict:
                 "t": np.stack([c[1].detach().cpu().double().reshape(-1).numpy()
                                for c in spy.calls]),
                 "states": np.stack([c[2].detach().cpu().double().numpy() for c in spy.calls]),
-                "t_shapes": np.array([list(c[1].shape) == [len(c[2])] for c in spy.calls])}
+                "t_shapes": np.array([list(c[1].shape) == [len(c[2])] for c in spy.calls]),
+                "dtypes": np.array([[str(x.dtype).removeprefix("torch.") for x in c[:2]]
+                                    for c in spy.calls])}
     except (RuntimeError, ValueError) as err:
         raise TypeError(f"the model was called with tensors of unexpected shapes ({err})")
 
@@ -296,6 +380,34 @@ def euler(seed: int, rows: int, num_steps: int, velocity: float, action_chunk: i
     return result
 
 
+@task
+def flow_real(rows: int = 32, steps: int = 2, samples: int = 2):
+    """main.py's bc_flow at tiny settings: a few steps of the real train_flow with the
+    real FlowMatchingPolicy (its U-Net), then a sample of `samples` chunks through the
+    evaluator's path (predict_chunks, which calls the policy's own predict). Returns the
+    losses and the chunks, or the error that stopped each phase, and the dtypes of x_t and
+    t at every call of the policy ("float32 float32"), the first `train_calls` of them
+    training's."""
+    import flow
+
+    flow.flow_matching_loss, flow.euler_sample  # noqa: B018  (as in bc_train)
+    states, actions = random_pairs(rows)
+    policy = flow.FlowMatchingPolicy()
+    inputs = []
+    policy.register_forward_pre_hook(lambda module, args: inputs.append(" ".join(
+        str(getattr(x, "dtype", type(x).__name__)).removeprefix("torch.") for x in args[:2])))
+    curve, trained = attempt("train", lambda: flow.train_flow(policy, states, actions,
+                                                              steps=steps, batch_size=16))
+    train_calls = len(inputs)
+    policy.eval()
+    out, sampled = attempt("sample", lambda: predict_chunks(policy, states[:samples],
+                                                            torch.device("cpu")))
+    return {"losses": np.zeros(0) if curve is None else curve.loss,
+            "out": np.zeros((0, ACTION_CHUNK)) if out is None else as_float_array(out, "chunks"),
+            "inputs": np.array(inputs or [""]), "train_calls": np.array(train_calls),
+            **trained, **sampled}
+
+
 def raised_in(err: BaseException) -> str:
     """The student function an error was raised in, "DeterministicExpert.act", from the
     innermost frame in its traceback of a student file that imported (provided.tracebacks'
@@ -311,8 +423,7 @@ def answer(request: dict) -> bytes:
         torch.manual_seed(request.get("torch_seed", 0))
         data = TASKS[request["task"]](**request["args"])
     except BaseException as err:  # everything the student's code raises goes home as words
-        lines = fake_gpu.plain("".join(traceback.format_exception_only(type(err), err)))
-        data = {"error": np.array(lines.strip()[-protocol.STUDENT_TEXT_CHARS:]),
+        data = {"error": np.array(error_words(err)),
                 "raised_in": np.array(raised_in(err)[:protocol.STUDENT_NAME_CHARS])}
     buffer = io.BytesIO()
     np.savez(buffer, **data)

@@ -24,7 +24,7 @@ class Problem:
         name: what students and Gradescope call it ("P1").
         student_file: the file students edit and submit, relative to the project root.
         test_file: its autograder file, relative to the project root.
-        points: the problem's points, split evenly across its graded tests (CS224R's scheme).
+        points: the problem's points, split across its graded tests (`WHOLE_RUN_SHARE`).
     """
 
     name: str
@@ -37,6 +37,15 @@ class Problem:
         """The student file's module name ("bc"), how the command lines select a problem."""
         return Path(self.student_file).stem
 
+
+# The tests marked @pytest.mark.whole_run (WHOLE_RUN_MARK) run a problem's blanks through
+# main.py's own code, the real models and training at tiny settings: together they carry
+# WHOLE_RUN_SHARE of the problem's points, split evenly among them, and the problem's other
+# tests split the rest evenly (a problem without such a test splits all of it evenly). A
+# blank that crashes or corrupts a whole run so loses at least that share, however few of
+# the other tests it fails (grader/trusted/grades.py's `shares`).
+WHOLE_RUN_MARK = "whole_run"
+WHOLE_RUN_SHARE = Fraction(1, 4)
 
 # One problem per student file of provided.STUDENT_MODULES, in order: P1 bc.py, graded by
 # tests/test_bc.py, and so on.

@@ -53,6 +53,25 @@ def student_answer(task: str, module: str, blank: str, shapes: dict | None = Non
         fail(f"{blank}: {err.reason}")
 
 
+def check_independent_positions(noise, message: str) -> None:
+    """Fail with `message` and the pair of chunk positions that shows it unless the
+    columns of `noise` (N rows, T positions) look independent: every correlation between
+    two positions within 7 / sqrt(N) of 0. For independent entries sqrt(N) * r is about
+    N(0, 1), so a correct draw fails with probability under 2 * 3e-12 per pair (5e-10 for
+    the 190 pairs of a 20-chunk), whatever its seed; one draw per row broadcast over the
+    chunk has r = 1, half of it shared r = 0.5."""
+    noise = np.asarray(noise, dtype=np.float64)
+    limit = 7 / math.sqrt(len(noise))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.corrcoef(noise, rowvar=False)
+    r = np.where(np.isnan(r), 1.0, r)  # a constant position is no independent draw
+    np.fill_diagonal(r, 0.0)
+    i, j = np.unravel_index(np.argmax(np.abs(r)), r.shape)
+    check(abs(r[i, j]) <= limit, f"{message} (positions {min(i, j)} and {max(i, j)} of the "
+          f"chunk have a correlation of {number_words(r[i, j])} over {len(noise)} rows; "
+          f"independent draws stay within {number_words(limit)})")
+
+
 def check(condition, message: str) -> None:
     """Fail with `message` unless `condition` holds."""
     if not condition:

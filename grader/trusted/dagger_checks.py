@@ -30,7 +30,8 @@ from provided.chunks import ACTION_CHUNK, EXECUTE_STEPS, window_chunks
 ACT = "DeterministicExpert.act"
 RUN_DAGGER = "run_dagger (provided)"
 BLANK = {"deterministic_expert": ACT, "rollout_episode": "rollout_episode",
-         "rollout_and_relabel": "rollout_and_relabel", "run_dagger": RUN_DAGGER}  # task -> blank
+         "rollout_and_relabel": "rollout_and_relabel", "run_dagger": RUN_DAGGER,
+         "run_dagger_real": RUN_DAGGER}  # task -> blank
 # What a failure blames: the first earlier piece that is wrong. tests/test_dagger.py's tests
 # register with it (`blame.needs`), in the file's order.
 blame = Blame()

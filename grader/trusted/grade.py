@@ -8,8 +8,8 @@
 Each problem's autograder file runs in a pytest process of its own, with a per-test time
 limit (pytest-timeout) and a limit on the whole process, so a file that does not import or
 a blank that never returns costs that problem's tests and no others. A problem's points
-(grader.trusted.assignment) are split evenly across its tests; a test scores its share when it
-passes and 0 otherwise. Tests of provided code live outside the autograder files
+(grader.trusted.assignment) are split across its tests (grader/trusted/grades.py's `shares`);
+a test scores its share when it passes and 0 otherwise. Tests of provided code live outside the autograder files
 (tests/provided/test_networks.py), so a blank handout scores 0.
 
 The pytest process is the trusted side: it never imports a student file. The student's
@@ -43,8 +43,8 @@ from grader.trusted.assignment import (PROBLEM_TIMEOUT_S, PROBLEMS, ROOT, TEST_T
 from grader.trusted.cleanup import Budget, clean_up, remove_tree
 from grader.trusted.places import (namespaces_allowed, stale_folders, work_base, work_folder,
                                    writable_places)
-from grader.trusted.grades import (GradedTest, Unwritable, grade_tests, list_tests, results_writer,
-                                   shares, table)
+from grader.trusted.grades import (GradedTest, Unwritable, grade_tests, results_writer, shares,
+                                   table)
 from grader.trusted.quoting import quoted
 from grader.trusted.launch import POSIX, pwd, student_python
 from grader.trusted.submission import find_submitted, student_tree
@@ -85,8 +85,8 @@ def grade_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEO
     finally:
         notes_of_removal = remove_tree(work)  # what is left of it (locally: all of it)
     notes += [n for n in notes_of_removal if n not in notes]
-    return grade_tests(problem, list_tests(tree, problem.test_file), records, pytest_output,
-                        stopped, test_timeout, problem_timeout, refused), notes
+    return grade_tests(problem, shares(problem, tree), records, pytest_output, stopped,
+                       test_timeout, problem_timeout, refused), notes
 
 
 def _run_pytest(problem: Problem, tree: Path, log: Path, test_timeout: float,
@@ -183,7 +183,7 @@ def grade_submission(submission: Path, problems: list[Problem], root: Path = ROO
         if isinstance(found, str):
             note = f"{found}. {problem.name} scores 0."
             notes.append(note)
-            points = shares(problem, list_tests(root, problem.test_file))
+            points = shares(problem, root)
             results += [GradedTest(problem, name, share, Fraction(0), note)
                         for name, share in points.items()]
             continue

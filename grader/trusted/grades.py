@@ -1,7 +1,8 @@
 """The grades: each test's from its outcome records, and how they are shown.
 
-A problem's points (grader.trusted.assignment) are split evenly across its tests; a test
-scores its share when it passes and 0 otherwise (a parametrised test: its passed fraction).
+A problem's points (grader.trusted.assignment) are split across its tests: its whole-run
+tests share WHOLE_RUN_SHARE of them, the others the rest, evenly; a test scores its share
+when it passes and 0 otherwise (a parametrised test: its passed fraction).
 `python -m grader` writes them as Gradescope's results.json and prints them as a table;
 tests/conftest.py prints the table at the end of a pytest run (grader/trusted/score.py).
 """
@@ -16,7 +17,8 @@ from fractions import Fraction
 from pathlib import Path
 
 from grader.protocol import TEXT_LIMITS
-from grader.trusted.assignment import PROBLEM_TIMEOUT_S, PROBLEMS, ROOT, TEST_TIMEOUT_S, Problem
+from grader.trusted.assignment import (PROBLEM_TIMEOUT_S, PROBLEMS, ROOT, TEST_TIMEOUT_S,
+                                       WHOLE_RUN_MARK, WHOLE_RUN_SHARE, Problem)
 from grader.trusted.quoting import cut, shown
 from provided.files import write_atomically
 
@@ -70,24 +72,44 @@ class Unwritable(Exception):
     """results.json cannot be written; the message says why."""
 
 
+def _test_functions(tree: Path, test_file: str) -> list[tuple[str, ast.AST]]:
+    """(name, function node) of each test of an autograder file, in file order, read
+    without importing it."""
+    module = ast.parse((tree / test_file).read_text(encoding="utf-8"), test_file)
+    functions = (ast.FunctionDef, ast.AsyncFunctionDef)
+    found = []
+    for node in module.body:
+        if isinstance(node, functions) and node.name.startswith("test"):
+            found.append((node.name, node))
+        elif isinstance(node, ast.ClassDef) and node.name.startswith("Test"):
+            found += [(f"{node.name}::{f.name}", f) for f in node.body
+                      if isinstance(f, functions) and f.name.startswith("test")]
+    return found
+
+
 def list_tests(tree: Path, test_file: str) -> list[str]:
     """The test functions of an autograder file, in file order, read without importing it."""
-    module = ast.parse((tree / test_file).read_text(encoding="utf-8"), test_file)
-    names = []
-    for node in module.body:
-        is_function = isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
-        if is_function and node.name.startswith("test"):
-            names.append(node.name)
-        elif isinstance(node, ast.ClassDef) and node.name.startswith("Test"):
-            names += [f"{node.name}::{f.name}" for f in node.body
-                      if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
-                      and f.name.startswith("test")]
-    return names
+    return [name for name, _ in _test_functions(tree, test_file)]
 
 
-def shares(problem: Problem, names: list[str]) -> dict[str, Fraction]:
-    """Each test's points: the problem's points split evenly across its tests."""
-    return {n: problem.points / len(names) for n in names}
+def whole_run_tests(problem: Problem, tree: Path = ROOT) -> list[str]:
+    """The tests of the problem's autograder file marked @pytest.mark.whole_run
+    (WHOLE_RUN_MARK), in file order."""
+    mark = f"pytest.mark.{WHOLE_RUN_MARK}"
+    return [name for name, function in _test_functions(tree, problem.test_file)
+            if any(ast.unparse(d) == mark for d in function.decorator_list)]
+
+
+def shares(problem: Problem, tree: Path = ROOT) -> dict[str, Fraction]:
+    """Each test's points, in file order: the whole-run tests share WHOLE_RUN_SHARE of the
+    problem's points, the other tests the rest, evenly (all of it, if none is whole-run)."""
+    tests = list_tests(tree, problem.test_file)
+    whole = whole_run_tests(problem, tree)
+    others = [name for name in tests if name not in whole]
+    whole_points = problem.points * WHOLE_RUN_SHARE if whole and others else (
+        problem.points if whole else Fraction(0))
+    return {name: (whole_points / len(whole) if name in whole
+                   else (problem.points - whole_points) / len(others)) for name in tests}
 
 
 def _tail(text: str, lines: int = OUTPUT_LINES) -> str:
@@ -95,12 +117,12 @@ def _tail(text: str, lines: int = OUTPUT_LINES) -> str:
     return "\n".join((["..."] if len(kept) > lines else []) + kept[-lines:])
 
 
-def grade_tests(problem: Problem, names: list[str], records: list[dict], pytest_output: str,
-                 stopped: bool, test_timeout: float, problem_timeout: float,
-                 refused: str | None = None) -> list[GradedTest]:
-    """Each test's grade from its outcome records; all 0 with `refused` as the output if
-    the records cannot be trusted."""
-    points = shares(problem, names)
+def grade_tests(problem: Problem, points: dict[str, Fraction], records: list[dict],
+                pytest_output: str, stopped: bool, test_timeout: float, problem_timeout: float,
+                refused: str | None = None) -> list[GradedTest]:
+    """Each test's grade from its outcome records, for the tests and shares of `points`
+    (`shares`); all 0 with `refused` as the output if the records cannot be trusted."""
+    names = list(points)
     if refused:
         return [GradedTest(problem, name, points[name], Fraction(0), refused) for name in names]
     collect_errors = [r["text"] for r in records if r["when"] == "collect"]
@@ -161,11 +183,11 @@ def session_score(records: list[dict], root: Path = ROOT) -> list[GradedTest]:
     for problem in PROBLEMS:
         mine = [r for r in records if r["nodeid"] == problem.test_file
                 or r["nodeid"].startswith(problem.test_file + "::")]
-        names = list_tests(root, problem.test_file)
+        points = shares(problem, root)
         ran = {re.sub(r"\[.*\]$", "", r["nodeid"].split("::", 1)[-1]) for r in mine}
-        if mine and (set(names) <= ran or any(r["when"] == "collect" for r in mine)):
-            results += grade_tests(problem, names, mine, "", False, TEST_TIMEOUT_S,
-                                    PROBLEM_TIMEOUT_S)
+        if mine and (set(points) <= ran or any(r["when"] == "collect" for r in mine)):
+            results += grade_tests(problem, points, mine, "", False, TEST_TIMEOUT_S,
+                                   PROBLEM_TIMEOUT_S)
     return results
 
 
@@ -196,7 +218,7 @@ def gradescope_json(results: list[GradedTest], notes: list[str]) -> dict:
 def not_graded(problems: list[Problem], root: Path = ROOT) -> list[GradedTest]:
     """The tests of problems not graded yet, at 0 with NOT_GRADED as their output."""
     return [GradedTest(problem, name, share, Fraction(0), NOT_GRADED) for problem in problems
-            for name, share in shares(problem, list_tests(root, problem.test_file)).items()]
+            for name, share in shares(problem, root).items()]
 
 
 def results_writer(path: Path | None):

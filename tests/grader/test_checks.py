@@ -111,3 +111,18 @@ def test_the_words_say_what_was_drawn():
         "it piles up around 0.5")
     assert time_words(rng.uniform(size=8000) ** 2).startswith("it piles up near 0:")
     assert time_words(0.5 * rng.uniform(size=8000)).startswith("it stays in [0.000, 0.500]")
+
+
+def test_noise_shared_across_a_chunk_is_rejected_whatever_the_seed():
+    # check_independent_positions' verdict rests on the correlation between two positions,
+    # 1 for one draw per row broadcast over the chunk, whatever the draw's seed.
+    from grader.trusted.checks import check_independent_positions
+
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        check_independent_positions(rng.standard_normal((NOISE_ROWS, 20)), "independent")
+        shared = rng.standard_normal((NOISE_ROWS, 1))
+        for wrong in (np.repeat(shared, 20, axis=1),
+                      (shared + rng.standard_normal((NOISE_ROWS, 20))) / math.sqrt(2)):
+            with pytest.raises(pytest.fail.Exception, match="positions 0 and 1|correlation"):
+                check_independent_positions(wrong, "shared")

@@ -110,3 +110,20 @@ def test_a_graded_run_ends_with_pytest_s_status_and_its_student_process_stopped(
     pid = int(pids.read_text())
     with pytest.raises(ProcessLookupError):  # stopped and reaped, not left running
         os.kill(pid, 0)
+
+
+def test_a_failure_is_a_verdict_and_any_other_exception_a_crash(tmp_path):
+    # mutation_check fails a mutant for which a test crashed: an exception of the grader's
+    # own code, not a check's verdict (pytest.fail, an assert).
+    (tmp_path / "test_x.py").write_text(
+        "import pytest\n\n\ndef test_verdict():\n    pytest.fail('no', pytrace=False)\n\n\n"
+        "def test_assert():\n    assert 1 == 2\n\n\ndef test_crash():\n    {}['key']\n\n\n"
+        "def test_passes():\n    pass\n")
+    log = create(tmp_path / "outcomes.jsonl")
+    subprocess.run(pytest_outcomes.command(log, "-q", str(tmp_path / "test_x.py")),
+                   cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                   env={**os.environ, **pytest_outcomes.ENVIRONMENT,
+                        "PYTHONPATH": os.pathsep.join(sys.path)})
+    calls = {r["nodeid"].split("::")[-1]: r["crashed"] for r in read(log) if r["when"] == "call"}
+    assert calls == {"test_verdict": False, "test_assert": False, "test_crash": True,
+                     "test_passes": False}

@@ -16,7 +16,8 @@ def unpack(data: bytes) -> dict:
 
 def test_every_problem_has_its_tasks():
     assert {"preflight", "bc_loss", "flow_loss", "euler", "rollout_episode",
-            "rollout_and_relabel", "deterministic_expert", "run_dagger"} <= set(TASKS)
+            "rollout_and_relabel", "deterministic_expert", "run_dagger", "bc_train",
+            "flow_real", "run_dagger_real"} <= set(TASKS)
 
 
 def test_an_answer_is_arrays_and_an_error_is_words():
@@ -88,3 +89,33 @@ def test_flow_tasks_run_on_the_stand_in_gpu():
     got = call("euler", "flow", seed=0, rows=4, num_steps=2, velocity=0.1, device="gpu")
     assert set(got["devices"]) == {"gpu"} and str(got["kinds"][0]) == f"Tensor (4, {ACTION_CHUNK}) gpu"
     assert got["out"].shape == (1, 4, ACTION_CHUNK)
+
+
+def test_the_real_runs_train_and_sample_with_the_reference():
+    # The whole-run tasks: main.py's own code, the real models at tiny settings.
+    got = unpack(answer({"task": "bc_train", "args": {"steps": 3}}))
+    assert str(got["train_error"]) == "" and len(got["losses"]) == 3
+    got = unpack(answer({"task": "flow_real", "args": {"steps": 2, "samples": 2}}))
+    assert str(got["train_error"]) == str(got["sample_error"]) == ""
+    assert np.isfinite(got["losses"]).all() and got["out"].shape == (2, ACTION_CHUNK)
+    assert set(got["inputs"]) == {"float32 float32"} and int(got["train_calls"]) == 2
+    got = unpack(answer({"task": "run_dagger_real", "args": {"difficulty": "drift"}}))
+    assert str(got["run_error"]) == "" and list(got["rounds"]) == [1, 2]
+    assert list(got["envs"]) == ["drift"] and len(got["states"]) == len(got["actions"])
+
+
+def test_a_real_run_that_fails_says_so_in_words():
+    # A bc_loss with an in-place operation on BCPolicy's output: its backward fails, and the
+    # task says how instead of raising.
+    import bc
+    from provided.patching import patched
+
+    def in_place(policy, states, action_chunks):
+        predicted = policy(states)
+        predicted -= action_chunks
+        return (predicted ** 2).mean()
+
+    with patched(bc, bc_loss=in_place):
+        got = unpack(answer({"task": "bc_train", "args": {"steps": 3}}))
+    assert "error" not in got and "inplace operation" in str(got["train_error"])
+    assert str(got["train_raised_in"]) == "train_bc" and len(got["losses"]) == 0

@@ -39,7 +39,23 @@ EULER_TESTS = {"test_euler_sample_integrates_forward_in_num_steps",
                "test_get_action_chunk_returns_one_numpy_chunk",
                "test_flow_draws_noise_and_time_on_the_states_device",
                "test_euler_sample_uses_the_models_chunk_length",
-               "test_flow_does_not_reseed_the_global_generator"}
+               "test_flow_does_not_reseed_the_global_generator",
+               "test_flow_gives_the_model_float32_x_t_and_t",
+               "test_flow_trains_and_samples_with_the_real_unet"}
+
+
+def test_a_whole_run_test_carries_a_quarter_of_its_problem_and_the_rest_split_evenly():
+    from grader.trusted import grades
+    from grader.trusted.assignment import PROBLEMS, WHOLE_RUN_SHARE
+
+    for problem in PROBLEMS:
+        points = grades.shares(problem, ROOT)
+        whole = grades.whole_run_tests(problem, ROOT)
+        assert whole == list(points)[-1:], f"{problem.test_file}: one whole-run test, its last"
+        assert points[whole[0]] == problem.points * WHOLE_RUN_SHARE
+        others = {share for name, share in points.items() if name not in whole}
+        assert others == {problem.points * (1 - WHOLE_RUN_SHARE) / (len(points) - 1)}
+        assert sum(points.values()) == problem.points
 
 
 def test_grade_scores_broken_files_per_test_and_still_grades_the_rest(tmp_path):
@@ -63,7 +79,11 @@ def test_grade_scores_broken_files_per_test_and_still_grades_the_rest(tmp_path):
         else:
             assert test["score"] == test["max_score"], test["output"]
     # P2 keeps its tests that do not call euler_sample; P1 and P3 score nothing.
-    kept = 2 * (len(tests["P2"]) - len(EULER_TESTS)) / len(tests["P2"])
+    from grader.trusted.assignment import PROBLEMS
+    from grader.trusted.grades import shares
+
+    kept = float(sum(share for name, share in shares(PROBLEMS[1], ROOT).items()
+                     if name not in EULER_TESTS))
     assert json.loads((tmp_path / "results.json").read_text())["score"] == pytest.approx(kept)
 
 
@@ -100,9 +120,8 @@ def test_grade_writes_the_results_after_every_problem_so_finished_ones_keep_thei
     def grade_problem(problem, *args):
         if problem.name != "P1":
             raise KeyboardInterrupt  # stopped here
-        names = grades.list_tests(ROOT, problem.test_file)
         return [grades.GradedTest(problem, n, share, share, "passed")
-                for n, share in grades.shares(problem, names).items()], []
+                for n, share in grades.shares(problem, ROOT).items()], []
 
     monkeypatch.setattr(grade, "grade_problem", grade_problem)
     submission = write_submission(tmp_path / "submission", {n: reference(n) for n in STUDENT_FILES})
