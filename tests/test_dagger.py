@@ -466,7 +466,8 @@ def test_dagger_runs_as_main_py_runs_it_with_the_real_policy():
                                              "states": (None, 4),
                                              "actions": (None, ACTION_CHUNK)},
                          difficulty=difficulty, rounds=REAL_ROUNDS)
-        mode = f"run_dagger (provided), as main.py runs it with the real BCPolicy in {difficulty} mode"
+        mode = (f"run_dagger (provided), as main.py runs it with the real BCPolicy in "
+                f"{difficulty} mode")
         error = str(answer["run_error"])
         if error:
             fail(f"{RAISED_IN.get(str(answer['run_raised_in']), 'rollout_and_relabel')}: {mode}, "

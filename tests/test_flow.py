@@ -234,7 +234,8 @@ def float32_hint(blank: str, x_dtype: str, t_dtype: str) -> str:
     if x_dtype != "float32":
         made = ("torch.randn_like(x1)" if blank == "flow_matching_loss"
                 else "torch.randn(B, model.action_chunk, device=states.device)")
-        return f"the noise is {x_dtype}; draw it with torch ({made}), as float32 (numpy makes float64)"
+        return (f"the noise is {x_dtype}; draw it with torch ({made}), as float32 (numpy "
+                f"makes float64)")
     return ""
 
 

@@ -429,6 +429,29 @@ def indented_failure(message: str) -> str:
                            "           ")
 
 
+def judged(file_name: str, label: str, blank: str, graded: Graded,
+           clauses: list[Clause]) -> tuple[bool, bool, bool, bool]:
+    """Print one mutant's verdict, its first failure and any crash of the grader's;
+    (killed, named: killed by a message that names its blank, filed: and by the test
+    tools/CLAUSES.md names, no test crashed)."""
+    well_named = not graded.passed and names(graded.message, blank)
+    wanted = {row.test for row in clauses if row.mutant == label}
+    well_filed = not wanted or graded.test in wanted
+    verdict = ("SURVIVED" if graded.passed else "CRASHED " if graded.crashes
+               else "MISNAMED" if not well_named
+               else "MISFILED" if not well_filed else "killed  ")
+    print(f"{verdict} {file_name}: {label} (in {blank}) by {graded.test or '-'}", flush=True)
+    if not well_filed:
+        print(f"           tools/CLAUSES.md says {' or '.join(sorted(wanted))} proves it",
+              flush=True)
+    if not graded.passed:
+        print(indented_failure(graded.message), flush=True)
+    for crash in graded.crashes:
+        print("           and the grader itself raised, in", flush=True)
+        print(indented_failure(crash), flush=True)
+    return (not graded.passed, well_named, well_named and well_filed, not graded.crashes)
+
+
 def parser() -> argparse.ArgumentParser:
     """The command line: which student files' mutants and variants to apply."""
     stems = [p.stem for p in PROBLEMS]
@@ -436,8 +459,8 @@ def parser() -> argparse.ArgumentParser:
         prog="python -m tools.mutation_check",
         description="Check that the autograder rejects every known-wrong solution with a first "
                     "failure that names its blank, and passes every correct variant. Prints "
-                    "killed K/N, named N2/N, verdicts V/N and variants passed P/Q; exits 1 unless all "
-                    "hold.")
+                    "killed K/N, named N2/N, verdicts V/N and variants passed P/Q; exits 1 "
+                    "unless all hold.")
     parser.add_argument("files", nargs="*", metavar="FILE",
                         help=f"only the mutants and variants of these student files "
                              f"({', '.join(stems)}); default: all")
@@ -494,30 +517,11 @@ def main(argv=None) -> int:
                 print(f"the reference {name} fails {AUTOGRADER[name]}; fix that first")
                 return 1
         try:
-            killed = named = filed = verdicts = 0
             clauses = clause_table()
-            for (file_name, *_), (label, blank, graded) in zip(mutants,
-                                                              apply_each(tree, mutants)):
-                well_named = not graded.passed and names(graded.message, blank)
-                wanted = {row.test for row in clauses if row.mutant == label}
-                well_filed = not wanted or graded.test in wanted
-                killed += not graded.passed
-                named += well_named
-                filed += well_named and well_filed
-                verdicts += not graded.crashes
-                verdict = ("SURVIVED" if graded.passed else "CRASHED " if graded.crashes
-                           else "MISNAMED" if not well_named
-                           else "MISFILED" if not well_filed else "killed  ")
-                print(f"{verdict} {file_name}: {label} (in {blank}) by {graded.test or '-'}",
-                      flush=True)
-                if not well_filed:
-                    print(f"           tools/CLAUSES.md says {' or '.join(sorted(wanted))} "
-                          f"proves it", flush=True)
-                if not graded.passed:
-                    print(indented_failure(graded.message), flush=True)
-                for crash in graded.crashes:
-                    print("           and the grader itself raised, in", flush=True)
-                    print(indented_failure(crash), flush=True)
+            judgements = [judged(file_name, label, blank, graded, clauses)
+                          for (file_name, *_), (label, blank, graded)
+                          in zip(mutants, apply_each(tree, mutants))]
+            killed, named, filed, verdicts = (sum(j[i] for j in judgements) for i in range(4))
             passed = 0
             for (file_name, *_), (label, _, graded) in zip(variants, apply_each(tree, variants)):
                 passed += graded.passed

@@ -227,9 +227,9 @@ def run_dagger(rounds: int = 3):
 def run_dagger_real(difficulty: str, rounds: int = 2, steps: int = 10):
     """run_dagger as main.py runs it, at tiny settings: the real BCPolicy, trained with
     the stand-in loss (Problem 3 is graded on its own), playing the student's
-    rollout_and_relabel in spied envs, with the labeller main.py's runs use. Returns the rounds' rows, every pair
-    rollout_and_relabel returned (stacked as run_dagger stacks them) and what the spy envs
-    saw, or the error that stopped the run."""
+    rollout_and_relabel in spied envs, with the labeller main.py's runs use. Returns the
+    rounds' rows, every pair rollout_and_relabel returned (stacked as run_dagger stacks
+    them) and what the spy envs saw, or the error that stopped the run."""
     import bc
     import dagger
     from provided.settings import DaggerSettings

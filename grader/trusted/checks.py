@@ -57,9 +57,10 @@ def check_independent_positions(noise, message: str) -> None:
     """Fail with `message` and the pair of chunk positions that shows it unless the
     columns of `noise` (N rows, T positions) look independent: every correlation between
     two positions within 7 / sqrt(N) of 0. For independent entries sqrt(N) * r is about
-    N(0, 1), so a correct draw fails with probability under 2 * 3e-12 per pair (5e-10 for
-    the 190 pairs of a 20-chunk), whatever its seed; one draw per row broadcast over the
-    chunk has r = 1, half of it shared r = 0.5."""
+    N(0, 1) (Student's t with N - 2 degrees of freedom, exactly), so a correct draw fails
+    with probability about 3e-12 per pair (5e-10 for the 190 pairs of a 20-chunk),
+    whatever its seed; one draw per row broadcast over the chunk has r = 1, half of it
+    shared r = 0.5."""
     noise = np.asarray(noise, dtype=np.float64)
     limit = 7 / math.sqrt(len(noise))
     with np.errstate(divide="ignore", invalid="ignore"):

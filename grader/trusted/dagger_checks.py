@@ -237,10 +237,10 @@ def blame_act(states, what="rollout_episode's labels"):
         t = int(wrong[0])
         see = next((name for name in blame.group(ACT) if blame.verdict(name) is not None),
                    None)
-        attributed(f"{what} come from {ACT}, which is wrong: at step {t} of this episode a freshly "
-              f"made DeterministicExpert says {number_words(labels[t], want[t])} where it must say "
-              f"{number_words(want[t], labels[t])}, as expert.Expert choosing gap 1 does; fix {ACT} "
-              f"first" + (f": see {see}" if see else ""))
+        attributed(f"{what} come from {ACT}, which is wrong: at step {t} of this episode a "
+                   f"freshly made DeterministicExpert says {number_words(labels[t], want[t])} "
+                   f"where it must say {number_words(want[t], labels[t])}, as expert.Expert "
+                   f"choosing gap 1 does; fix {ACT} first" + (f": see {see}" if see else ""))
 
 
 def check_labels(labels, executed, replayed, expected, after_reset=""):

@@ -8,9 +8,10 @@
 Each problem's autograder file runs in a pytest process of its own, with a per-test time
 limit (pytest-timeout) and a limit on the whole process, so a file that does not import or
 a blank that never returns costs that problem's tests and no others. A problem's points
-(grader.trusted.assignment) are split across its tests (grader/trusted/grades.py's `shares`);
-a test scores its share when it passes and 0 otherwise. Tests of provided code live outside the autograder files
-(tests/provided/test_networks.py), so a blank handout scores 0.
+(grader.trusted.assignment) are split across its tests (grader/trusted/grades.py's
+`shares`); a test scores its share when it passes and 0 otherwise. Tests of provided code
+live outside the autograder files (tests/provided/test_networks.py), so a blank handout
+scores 0.
 
 The pytest process is the trusted side: it never imports a student file. The student's
 code runs in a student process (grader/trusted/sandbox.py) that returns plain data, and the tests

@@ -13,8 +13,9 @@ a bug of the grader's: a failure is a verdict when the test raised it deliberate
 (pytest.fail, which every check of grader/trusted/checks.py raises, or an assert), and a
 crash when anything else escaped the test (an AttributeError of the trusted side, a file
 that cannot be collected). The student's code cannot crash a test: it runs in the student
-process, whose errors come back as words that the checks turn into verdicts. Each line is flushed at once, so
-a run killed for taking too long still leaves the outcomes of the tests that finished.
+process, whose errors come back as words that the checks turn into verdicts. Each line is
+flushed at once, so a run killed for taking too long still leaves the outcomes of the
+tests that finished.
 
 The log decides the grade, so only the grader may write it: it is made 0600 (whatever the
 umask), and `read` refuses a log that is not the reader's, that others may write, or
