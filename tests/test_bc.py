@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import torch
 
-from grader.trusted.checks import check, check_close, fail, number_words, student_answer
+from grader.trusted.checks import (check, check_close, fail, number_words, raised_words,
+                                   student_answer)
 from grader.trusted.session import prepare
 from provided.chunks import ACTION_CHUNK
 
@@ -124,10 +125,9 @@ def test_bc_loss_trains_the_real_bc_policy():
     if error:
         hint = ("an in-place operation (-=, .sub_(), .pow_(), ...) changed policy(states), "
                 "which the policy's sigmoid needs for backward: compute new tensors, as "
-                "(policy(states) - action_chunks) ** 2 does" if "inplace" in error else
-                "return a scalar tensor with its graph, computed from policy(states)")
+                "(policy(states) - action_chunks) ** 2 does" if "inplace" in error else "")
         fail(f"bc_loss: train_bc with the real BCPolicy (as main.py trains it) failed: "
-             f"{hint} ({error})")
+             f"{raised_words(error, hint)}")
     losses = answer["losses"]
     check(len(losses) == TRAIN_STEPS and np.isfinite(losses).all(),
           f"bc_loss: {TRAIN_STEPS} steps of train_bc with the real BCPolicy gave the losses "

@@ -26,7 +26,7 @@ from env.flappy import ACTION_MEANING, DOUBLE_GAP_CENTRES, FlappyBirdEnv
 from expert import Expert, collect_expert_data
 from grader.sandboxed.spies import ScriptedPolicy
 from grader.sandboxed.tasks import LEARNER_GAP
-from grader.trusted.checks import check, check_close, fail, number_words
+from grader.trusted.checks import check, check_close, fail, number_words, raised_words
 from grader.trusted.dagger_checks import (ACT, GIVEN, LOG, MAKE_THE_STATE, ON_THE_DEVICE,
                                           OTHER_CHUNK, PLAY_THE_POLICY, RUN_DAGGER,
                                           WRONG_SCHEDULES, as_windows, blame, check_executed,
@@ -471,7 +471,7 @@ def test_dagger_runs_as_main_py_runs_it_with_the_real_policy():
         error = str(answer["run_error"])
         if error:
             fail(f"{RAISED_IN.get(str(answer['run_raised_in']), 'rollout_and_relabel')}: {mode}, "
-                 f"failed: {error}")
+                 f"failed: {raised_words(error)}")
         check(list(answer["rounds"]) == list(range(1, REAL_ROUNDS + 1))
               and np.isfinite(answer["means"]).all(),
               f"{RUN_DAGGER}: {mode}, evaluated rounds {[int(r) for r in answer['rounds']]} with "

@@ -16,8 +16,8 @@ import pytest
 import torch
 
 from grader.trusted.checks import (check, check_close, check_fits, check_independent_positions,
-                                   fail, noise_words, normal_cdf, number_words, student_answer,
-                                   time_words, uniform_cdf, values_words)
+                                   fail, noise_words, normal_cdf, number_words, raised_words,
+                                   student_answer, time_words, uniform_cdf, values_words)
 from grader.trusted.answers import StudentError, shaped
 from grader.trusted.session import call, prepare
 from provided.chunks import ACTION_CHUNK
@@ -461,8 +461,7 @@ def test_flow_trains_and_samples_with_the_real_unet():
         if error:
             hint = next((float32_hint(blank, *dtypes) for dtypes in given
                          if float32_hint(blank, *dtypes)), "")
-            fail(f"{blank}: the real U-Net's {what} failed: " + (f"{hint} ({error})" if hint
-                                                                 else error))
+            fail(f"{blank}: the real U-Net's {what} failed: {raised_words(error, hint)}")
     losses = answer["losses"]
     check(len(losses) == REAL_STEPS and np.isfinite(losses).all(),
           f"flow_matching_loss: {REAL_STEPS} steps of train_flow with the real U-Net gave the "

@@ -73,6 +73,14 @@ def check_independent_positions(noise, message: str) -> None:
           f"independent draws stay within {number_words(limit)})")
 
 
+def raised_words(error: str, hint: str = "") -> str:
+    """What a failed phase of a real run (a whole-run task's "<phase>_error", quoted as the
+    answer's strings are) says: "the student code raised <error>", as a task's own error
+    says it, after what to change, if a hint knows."""
+    raised = f"the student code raised {error}"
+    return f"{hint} ({raised})" if hint else raised
+
+
 def check(condition, message: str) -> None:
     """Fail with `message` unless `condition` holds."""
     if not condition:
