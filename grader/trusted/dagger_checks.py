@@ -70,8 +70,12 @@ def replay(difficulty, seed, executed, max_steps=None, blank="rollout_episode",
            pipe_speed=DEFAULT_PIPE_SPEED) -> np.ndarray:
     """Play `executed` in a fresh env from `seed`; the (T, 4) observations before each action.
 
-    Fails unless the episode ends exactly after the last action, as a rollout must.
+    Fails unless the episode was reset with a seed and ends exactly after the last action,
+    as a rollout must.
     """
+    if seed < 0:  # how the spy env logs env.reset() without a seed, which replays nothing
+        fail(f"{blank}: an episode was played from env.reset() without a seed, which no replay "
+             f"can follow: reset every episode with env.reset(seed=...), the seed it is given")
     env = FlappyBirdEnv(difficulty, pipe_speed)
     obs, _ = env.reset(seed=int(seed))
     seen, done = [], False
