@@ -257,20 +257,6 @@ def test_flow_loss_interpolates_noise_to_data_and_regresses_x1_minus_x0():
     check_flow_loss(answer, 0, 512, 0.3)
 
 
-def test_flow_gives_the_model_float32_x_t_and_t():
-    # The U-Net's weights are float32: a float64 x_t or t (noise or times drawn with numpy)
-    # fails its first layer, which the spy of these tests would not notice.
-    for task, args in (("flow_loss", dict(seed=13, rows=16)),
-                       ("euler", dict(seed=13, rows=4, num_steps=2, velocity=0.1))):
-        answer = student(task, **args)
-        blank = FUNCTION[task]
-        check("dtypes" in answer, f"{blank}: must call the model, with x_t and t tensors")
-        for x_dtype, t_dtype in answer["dtypes"]:
-            hint = float32_hint(blank, str(x_dtype), str(t_dtype))
-            check(not hint, f"{blank}: the model must be given float32 x_t and t, the dtype of "
-                  f"its weights; it was given x_t as {x_dtype} and t as {t_dtype}: {hint}")
-
-
 def test_flow_loss_draws_t_uniformly_on_zero_one():
     answer = student("flow_loss", seed=1, rows=TIME_ROWS)
     _, t, _ = check_flow_loss(answer, 1, TIME_ROWS, 0.3)
@@ -442,6 +428,20 @@ def test_flow_does_not_reseed_the_global_generator():
     check(not np.array_equal(first, second), "euler_sample: two calls started from the same "
           "noise: do not call torch.manual_seed inside it")
 
+
+
+def test_flow_gives_the_model_float32_x_t_and_t():
+    # The U-Net's weights are float32: a float64 x_t or t (noise or times drawn with numpy)
+    # fails its first layer, which the spy of these tests would not notice.
+    for task, args in (("flow_loss", dict(seed=13, rows=16)),
+                       ("euler", dict(seed=13, rows=4, num_steps=2, velocity=0.1))):
+        answer = student(task, **args)
+        blank = FUNCTION[task]
+        check("dtypes" in answer, f"{blank}: must call the model, with x_t and t tensors")
+        for x_dtype, t_dtype in answer["dtypes"]:
+            hint = float32_hint(blank, str(x_dtype), str(t_dtype))
+            check(not hint, f"{blank}: the model must be given float32 x_t and t, the dtype of "
+                  f"its weights; it was given x_t as {x_dtype} and t as {t_dtype}: {hint}")
 
 REAL_STEPS, REAL_SAMPLES = 2, 2  # of the real training and sampling below
 
