@@ -10,11 +10,14 @@ reference must pass its autograder file, and every mutant must fail it, and fail
 *well*: the first failure message the student reads must name the blank the mistake is in
 (the function whose solution region holds the mutated reference text, found with
 staff.make_handout.solution_regions), so that a student is sent to the right function first.
-Each mutant's first message is printed under it. Every variant is a *correct* solution
+Each mutant's first message is printed under it. Every failure of every test, not only the
+first, must be a verdict (a check's words): a test that fails by an exception of the
+grader's own code (an AttributeError on the trusted side, say) fails the mutant as
+CRASHED, with the test and the exception. Every variant is a *correct* solution
 written differently from the reference; it must pass, so that the autograder grades what
-the code does, not how it is spelled. Prints `killed K/N`, `named N2/N` and
-`variants passed P/Q`, and exits 1 unless all mutants fail with a message that names their
-blank and all variants pass.
+the code does, not how it is spelled. Prints `killed K/N`, `named N2/N`, `verdicts V/N`
+and `variants passed P/Q`, and exits 1 unless all mutants fail with verdicts alone and a
+first message that names their blank, and all variants pass.
 """
 
 from __future__ import annotations
@@ -157,6 +160,18 @@ MUTANTS = [
  ('dagger.py', '            raw_target = float(gap1_y)', '            raw_target = float(gap1_y) if gap1_y != gap2_y else 0.5', 'det expert ignores single-gap pipes'),
  ('flow.py', '    x_t = (1.0 - t[:, None]) * x0 + t[:, None] * x1          # (B, T)', '    x_t = (1.0 - t) * x0 + t * x1', 'flow t not broadcast'),
  ('flow.py', '    predicted = model(x_t, t, states)                        # (B, T)', '    predicted = model(x_t, t, torch.zeros_like(states))', 'flow gives the model zeros for the states'),
+ # A hunt for wrong solutions that score full marks against the stand-in models yet break
+ # or corrupt main.py's run (issue 39): float64 draws the real U-Net refuses, an in-place
+ # operation that BCPolicy's sigmoid cannot backpropagate through, noise shared across a
+ # chunk, and a target smoothed twice (identical on hard, wrong in drift mode's speeds).
+ ('flow.py', '    x0 = torch.randn_like(x1)                                # (B, T)', '    x0 = torch.from_numpy(np.random.randn(*x1.shape)).to(x1.device)', 'flow x0 drawn with numpy (float64)'),
+ ('flow.py', '    t = torch.rand(x1.shape[0], device=x1.device)            # (B,)', '    t = torch.from_numpy(np.random.rand(x1.shape[0])).to(x1.device)', 'flow t drawn with numpy (float64)'),
+ ('flow.py', '    x = torch.randn(states.shape[0], model.action_chunk, device=states.device)  # (B, T)', '    x = torch.from_numpy(np.random.randn(states.shape[0], model.action_chunk)).to(states.device)', 'euler noise drawn with numpy (float64)'),
+ ('flow.py', '        t = torch.full((states.shape[0],), i * dt, device=states.device)    # (B,)', '        t = torch.from_numpy(np.full(states.shape[0], i * dt)).to(states.device)', 'euler t made with numpy (float64)'),
+ ('bc.py', '    return ((predicted - action_chunks) ** 2).mean()', '    predicted -= action_chunks\n    return (predicted ** 2).mean()', 'bc in-place subtraction on the policy output'),
+ ('flow.py', '    x0 = torch.randn_like(x1)                                # (B, T)', '    x0 = torch.randn(x1.shape[0], 1, device=x1.device).expand_as(x1)', 'flow x0 one draw per row, broadcast over the chunk'),
+ ('flow.py', '    x = torch.randn(states.shape[0], model.action_chunk, device=states.device)  # (B, T)', '    x = torch.randn(states.shape[0], 1, device=states.device).expand(-1, model.action_chunk)', 'euler noise one draw per row, broadcast over the chunk'),
+ ('dagger.py', '            raw_target = float(gap1_y)', '            raw_target = self._smooth_target(float(gap1_y))', 'det expert smooths its target twice'),
 ]
 
 # (file, exact reference text, a correct alternative, name)
@@ -215,6 +230,14 @@ VARIANTS = [
  ('dagger.py', '            state_t = torch.as_tensor(obs, dtype=torch.float32, device=device).unsqueeze(0)', '            state_t = torch.tensor(obs, dtype=torch.float32).to(device).unsqueeze(0)', 'state tensor made on the CPU, then moved'),
  ('dagger.py', '            state_t = torch.as_tensor(obs, dtype=torch.float32, device=device).unsqueeze(0)', '            state_t = torch.as_tensor(obs[None], device=torch.device(device))', 'state tensor via torch.device(device)'),
  ('dagger.py', '        ep_states, ep_expert_actions = rollout_episode(env, policy, seed + ep, action_chunk,\n                                                       device)', '        ep_states, ep_expert_actions = rollout_episode(\n            FlappyBirdEnv(difficulty, pipe_speed), policy, seed + ep, action_chunk, device)', 'new env per episode, positional arguments'),
+ # The unusual correct solutions of the hunt of issue 39, each of which scored full marks.
+ ('flow.py', '    x_t = (1.0 - t[:, None]) * x0 + t[:, None] * x1          # (B, T)', '    x_t = torch.lerp(x0, x1, t[:, None])', 'flow x_t by torch.lerp'),
+ ('flow.py', '    x0 = torch.randn_like(x1)                                # (B, T)', '    x0 = torch.distributions.Normal(torch.zeros_like(x1), torch.ones_like(x1)).sample()', 'flow x0 from torch.distributions.Normal'),
+ ('flow.py', '    t = torch.rand(x1.shape[0], device=x1.device)            # (B,)', '    t = torch.distributions.Uniform(torch.zeros(len(x1), device=x1.device), torch.ones(len(x1), device=x1.device)).sample()', 'flow t from torch.distributions.Uniform'),
+ ('flow.py', '    x = torch.randn(states.shape[0], model.action_chunk, device=states.device)  # (B, T)', '    x = torch.randn(states.shape[0], model.action_chunk, dtype=states.dtype, device=states.device)', 'euler noise with the states dtype'),
+ ('bc.py', '    return ((predicted - action_chunks) ** 2).mean()', '    diff = predicted.clone()\n    diff -= action_chunks\n    return (diff * diff).mean()', 'bc in-place on a clone of the output'),
+ ('dagger.py', '    while not done:\n        if t % EXECUTE_STEPS == 0:\n            state_t = torch.as_tensor(obs, dtype=torch.float32, device=device).unsqueeze(0)\n            chunk = policy.get_action_chunk(state_t)  # (action_chunk,)\n        ep_states.append(obs.copy())\n        ep_expert_actions.append(expert.act(obs))\n        action = chunk[t % EXECUTE_STEPS]\n', '    from collections import deque\n    plan = deque()\n    while not done:\n        if not plan:\n            state_t = torch.as_tensor(obs, dtype=torch.float32, device=device).unsqueeze(0)\n            plan.extend(policy.get_action_chunk(state_t)[:EXECUTE_STEPS])\n        ep_states.append(obs.copy())\n        ep_expert_actions.append(expert.act(obs))\n        action = plan.popleft()\n', 'deque re-plan queue'),
+ ('dagger.py', '        ep_pairs = window_chunks(ep_states, ep_expert_actions, action_chunk)\n        new_states += ep_pairs[0]\n        new_actions += ep_pairs[1]', '        if len(ep_states) >= action_chunk:\n            labels = np.asarray(ep_expert_actions, dtype=np.float32)\n            windows = np.lib.stride_tricks.sliding_window_view(labels, action_chunk)\n            new_states += list(ep_states[:len(windows)])\n            new_actions += list(windows)', 'numpy sliding_window_view, short episodes skipped'),
 ]
 
 
@@ -279,6 +302,13 @@ ALLOWED_BY = {
     "state tensor made on the CPU, then moved": "tensor on `device`",
     "state tensor via torch.device(device)": "device: where the policy lives; put the state tensor there",
     "new env per episode, positional arguments": "(or in a fresh one made the same way for each episode)",
+    "flow x_t by torch.lerp": "x_t = (1 - t) * x0 + t * x1",
+    "flow x0 from torch.distributions.Normal": "x0 ~ N(0, I) with x1's shape",
+    "flow t from torch.distributions.Uniform": "t ~ U[0, 1] (one per row, shape (B,))",
+    "euler noise with the states dtype": "Start from x ~ N(0, I) of shape (B, model.action_chunk)",
+    "bc in-place on a clone of the output": "the mean over all B * T entries of the squared error",
+    "deque re-plan queue": "at steps 0, EXECUTE_STEPS, 2 * EXECUTE_STEPS, ... query the policy",
+    "numpy sliding_window_view, short episodes skipped": "pair i is (ep_states[i], ep_expert_actions[i:i + action_chunk])",
 }
 
 CLAUSES = ROOT / "staff" / "CLAUSES.md"
@@ -314,18 +344,22 @@ class Graded:
         message: the first failure's message as grader.trusted.pytest_outcomes logs it (the
             one message the test gives); "" if it passed.
         test: the first failing test's name; "" if it passed (or none was logged).
+        crashes: "<test>: <what it raised>" for every test that failed by an exception of
+            the grader's own code rather than by a verdict (pytest_outcomes' "crashed").
     """
 
     passed: bool
     message: str = ""
     test: str = ""
+    crashes: tuple[str, ...] = ()
 
 
 def grade(tree: Path, test_file: str) -> Graded:
-    """Run one autograder file in `tree`, stopping at its first failure."""
+    """Run every test of one autograder file in `tree`: a crash of the grader's own may
+    come after the first failure."""
     with tempfile.TemporaryDirectory() as tmp:
         log = Path(tmp) / "outcomes.jsonl"
-        result = subprocess.run(pytest_outcomes.command(log, "-q", "-x", test_file), cwd=tree,
+        result = subprocess.run(pytest_outcomes.command(log, "-q", test_file), cwd=tree,
                                 capture_output=True, text=True, timeout=600,
                                 env={**os.environ, **pytest_outcomes.ENVIRONMENT})
         records = pytest_outcomes.read(log)
@@ -335,7 +369,9 @@ def grade(tree: Path, test_file: str) -> Graded:
     if not failed:
         return Graded(False, "(no failure was logged; pytest said: "
                       + result.stdout[-TEXT_LIMITS["mutant"]:] + ")")
-    return Graded(False, failed[0]["text"], failed[0]["nodeid"].split("::")[-1])
+    crashes = tuple(f"{r['nodeid'].split('::')[-1]}: {r['text']}" for r in failed
+                    if r.get("crashed"))
+    return Graded(False, failed[0]["text"], failed[0]["nodeid"].split("::")[-1], crashes)
 
 
 def blank_of(text: str, file_name: str, old: str) -> str:
@@ -393,6 +429,29 @@ def indented_failure(message: str) -> str:
                            "           ")
 
 
+def judged(file_name: str, label: str, blank: str, graded: Graded,
+           clauses: list[Clause]) -> tuple[bool, bool, bool, bool]:
+    """Print one mutant's verdict, its first failure and any crash of the grader's;
+    (killed, named: killed by a message that names its blank, filed: and by the test
+    staff/CLAUSES.md names, no test crashed)."""
+    well_named = not graded.passed and names(graded.message, blank)
+    wanted = {row.test for row in clauses if row.mutant == label}
+    well_filed = not wanted or graded.test in wanted
+    verdict = ("SURVIVED" if graded.passed else "CRASHED " if graded.crashes
+               else "MISNAMED" if not well_named
+               else "MISFILED" if not well_filed else "killed  ")
+    print(f"{verdict} {file_name}: {label} (in {blank}) by {graded.test or '-'}", flush=True)
+    if not well_filed:
+        print(f"           staff/CLAUSES.md says {' or '.join(sorted(wanted))} proves it",
+              flush=True)
+    if not graded.passed:
+        print(indented_failure(graded.message), flush=True)
+    for crash in graded.crashes:
+        print("           and the grader itself raised, in", flush=True)
+        print(indented_failure(crash), flush=True)
+    return (not graded.passed, well_named, well_named and well_filed, not graded.crashes)
+
+
 def parser() -> argparse.ArgumentParser:
     """The command line: which student files' mutants and variants to apply."""
     stems = [p.stem for p in PROBLEMS]
@@ -400,7 +459,8 @@ def parser() -> argparse.ArgumentParser:
         prog="python -m staff.mutation_check",
         description="Check that the autograder rejects every known-wrong solution with a first "
                     "failure that names its blank, and passes every correct variant. Prints "
-                    "killed K/N, named N2/N and variants passed P/Q; exits 1 unless all hold.")
+                    "killed K/N, named N2/N, verdicts V/N and variants passed P/Q; exits 1 "
+                    "unless all hold.")
     parser.add_argument("files", nargs="*", metavar="FILE",
                         help=f"only the mutants and variants of these student files "
                              f"({', '.join(stems)}); default: all")
@@ -457,25 +517,11 @@ def main(argv=None) -> int:
                 print(f"the reference {name} fails {AUTOGRADER[name]}; fix that first")
                 return 1
         try:
-            killed = named = filed = 0
             clauses = clause_table()
-            for (file_name, *_), (label, blank, graded) in zip(mutants,
-                                                              apply_each(tree, mutants)):
-                well_named = not graded.passed and names(graded.message, blank)
-                wanted = {row.test for row in clauses if row.mutant == label}
-                well_filed = not wanted or graded.test in wanted
-                killed += not graded.passed
-                named += well_named
-                filed += well_named and well_filed
-                verdict = ("SURVIVED" if graded.passed else "MISNAMED" if not well_named
-                           else "MISFILED" if not well_filed else "killed  ")
-                print(f"{verdict} {file_name}: {label} (in {blank}) by {graded.test or '-'}",
-                      flush=True)
-                if not well_filed:
-                    print(f"           staff/CLAUSES.md says {' or '.join(sorted(wanted))} "
-                          f"proves it", flush=True)
-                if not graded.passed:
-                    print(indented_failure(graded.message), flush=True)
+            judgements = [judged(file_name, label, blank, graded, clauses)
+                          for (file_name, *_), (label, blank, graded)
+                          in zip(mutants, apply_each(tree, mutants))]
+            killed, named, filed, verdicts = (sum(j[i] for j in judgements) for i in range(4))
             passed = 0
             for (file_name, *_), (label, _, graded) in zip(variants, apply_each(tree, variants)):
                 passed += graded.passed
@@ -489,8 +535,11 @@ def main(argv=None) -> int:
     print(f"killed {killed}/{len(mutants)}")
     print(f"named {named}/{len(mutants)}")
     print(f"filed {filed}/{len(mutants)} (killed first by the test staff/CLAUSES.md names)")
+    print(f"verdicts {verdicts}/{len(mutants)} (no test failed by an exception of the "
+          f"grader's own)")
     print(f"variants passed {passed}/{len(variants)}")
-    return 0 if killed == named == filed == len(mutants) and passed == len(variants) else 1
+    return 0 if (killed == named == filed == verdicts == len(mutants)
+                 and passed == len(variants)) else 1
 
 
 if __name__ == "__main__":

@@ -34,7 +34,8 @@ OTHER_INTERVAL = EXECUTE_STEPS // 2 or EXECUTE_STEPS + 1
 ACT = "DeterministicExpert.act"
 RUN_DAGGER = "run_dagger (provided)"
 BLANK = {"deterministic_expert": ACT, "rollout_episode": "rollout_episode",
-         "rollout_and_relabel": "rollout_and_relabel", "run_dagger": RUN_DAGGER}  # task -> blank
+         "rollout_and_relabel": "rollout_and_relabel", "run_dagger": RUN_DAGGER,
+         "run_dagger_real": RUN_DAGGER}  # task -> blank
 # What a failure blames: the first earlier piece that is wrong. tests/test_dagger.py's tests
 # register with it (`blame.needs`), in the file's order.
 blame = Blame()
@@ -73,8 +74,12 @@ def replay(difficulty, seed, executed, max_steps=None, blank="rollout_episode",
            pipe_speed=DEFAULT_PIPE_SPEED) -> np.ndarray:
     """Play `executed` in a fresh env from `seed`; the (T, 4) observations before each action.
 
-    Fails unless the episode ends exactly after the last action, as a rollout must.
+    Fails unless the episode was reset with a seed and ends exactly after the last action,
+    as a rollout must.
     """
+    if seed < 0:  # how the spy env logs env.reset() without a seed, which replays nothing
+        fail(f"{blank}: an episode was played from env.reset() without a seed, which no replay "
+             f"can follow: reset every episode with env.reset(seed=...), the seed it is given")
     env = FlappyBirdEnv(difficulty, pipe_speed)
     obs, _ = env.reset(seed=int(seed))
     seen, done = [], False
@@ -225,7 +230,7 @@ def _act_on(states: bytes):
 def blame_act(states, what="rollout_episode's labels"):
     """Fail, saying so, if the student's DeterministicExpert.act, freshly made, is wrong on
     these states: `what` comes from it. Each episode's states are asked about once."""
-    def blame(message):
+    def attributed(message):  # not `blame`: that is the module's Blame, used below
         failure = pytest.fail.Exception(cut(message), pytrace=False)
         failure.attributed = True  # needs() says it as it is
         raise failure from None
@@ -233,17 +238,17 @@ def blame_act(states, what="rollout_episode's labels"):
     try:
         labels = _act_on(np.ascontiguousarray(states, np.float64).tobytes())
     except pytest.fail.Exception as err:
-        blame(f"{what} come from {ACT}, which fails on this episode's states ({err.msg})")
+        attributed(f"{what} come from {ACT}, which fails on this episode's states ({err.msg})")
     want = reference_labels(states)
     wrong = np.flatnonzero(~(np.abs(labels - want) <= 1e-7))
     if wrong.size:
         t = int(wrong[0])
         see = next((name for name in blame.group(ACT) if blame.verdict(name) is not None),
                    None)
-        blame(f"{what} come from {ACT}, which is wrong: at step {t} of this episode a freshly "
-              f"made DeterministicExpert says {number_words(labels[t], want[t])} where it must say "
-              f"{number_words(want[t], labels[t])}, as expert.Expert choosing gap 1 does; fix {ACT} "
-              f"first" + (f": see {see}" if see else ""))
+        attributed(f"{what} come from {ACT}, which is wrong: at step {t} of this episode a "
+                   f"freshly made DeterministicExpert says {number_words(labels[t], want[t])} "
+                   f"where it must say {number_words(want[t], labels[t])}, as expert.Expert "
+                   f"choosing gap 1 does; fix {ACT} first" + (f": see {see}" if see else ""))
 
 
 def check_labels(labels, executed, replayed, expected, after_reset=""):

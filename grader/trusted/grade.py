@@ -8,9 +8,9 @@
 Each problem's autograder file runs in a pytest process of its own, with a per-test time
 limit (pytest-timeout) and a limit on the whole process, so a file that does not import or
 a blank that never returns costs that problem's tests and no others. A problem's points
-(grader.trusted.assignment) are split evenly across its tests; a test scores its share when it
-passes and 0 otherwise. Tests of provided code live outside the autograder files
-(a staff test checks it), so a blank handout scores 0.
+(grader.trusted.assignment) are split across its tests (grader/trusted/grades.py's
+`shares`); a test scores its share when it passes and 0 otherwise. Tests of provided code
+live outside the autograder files (a staff test checks it), so a blank handout scores 0.
 
 The pytest process is the trusted side: it never imports a student file. The student's
 code runs in a student process (grader/trusted/sandbox.py) that returns plain data, and the tests
@@ -39,8 +39,8 @@ from grader import protocol
 from grader.trusted import pytest_outcomes
 from grader.trusted.assignment import (PROBLEM_TIMEOUT_S, PROBLEMS, ROOT, TEST_TIMEOUT_S, Problem,
                                        select_problems)
-from grader.trusted.grades import (GradedTest, Unwritable, grade_tests, list_tests, results_writer,
-                                   shares, table)
+from grader.trusted.grades import (GradedTest, Unwritable, grade_tests, results_writer, shares,
+                                   table)
 from grader.trusted.launch import (KILLED_WAIT_S, POSIX, ROOT_GRADING_MISSING, has_root_grading,
                                    pwd, remove_own_folder, root_grading, student_python,
                                    work_folder)
@@ -81,8 +81,8 @@ def grade_problem(problem: Problem, tree: Path, test_timeout: float = TEST_TIMEO
             notes += root_grading().after_problem(student_user, work)
     finally:
         remove_own_folder(work)  # what is left of it: root's (locally: all of it)
-    return grade_tests(problem, list_tests(tree, problem.test_file), records, pytest_output,
-                        stopped, test_timeout, problem_timeout, refused), notes
+    return grade_tests(problem, shares(problem, tree), records, pytest_output, stopped,
+                       test_timeout, problem_timeout, refused), notes
 
 
 def _run_pytest(problem: Problem, tree: Path, log: Path, test_timeout: float,
@@ -173,7 +173,7 @@ def grade_submission(submission: Path, problems: list[Problem], root: Path = ROO
         if isinstance(found, str):
             note = f"{found}. {problem.name} scores 0."
             notes.append(note)
-            points = shares(problem, list_tests(root, problem.test_file))
+            points = shares(problem, root)
             results += [GradedTest(problem, name, share, Fraction(0), note)
                         for name, share in points.items()]
             continue

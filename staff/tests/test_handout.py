@@ -122,9 +122,9 @@ def test_no_shipped_file_names_a_path_or_module_that_the_handout_lacks(handout):
 
 def test_the_check_of_named_paths_finds_a_staff_file_and_a_missing_module():
     present = {"env", "env/flappy.py", "env/flappy", "grader", "grader/protocol"}
-    text = ("see benchmarks/README.md and env/flappy.py; grader/protocol.TEXT_LIMITS; "
+    text = ("see staff/benchmarks/README.md and env/flappy.py; grader/protocol.TEXT_LIMITS; "
             "python -m staff.make_handout; python -m grader")
-    assert unknown_names(text, present) == ["benchmarks/README.md", "staff/make_handout"]
+    assert unknown_names(text, present) == ["staff/benchmarks/README.md", "staff/make_handout"]
 
 
 def test_the_handouts_pyproject_names_only_the_test_paths_it_has(handout):
