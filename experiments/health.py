@@ -173,13 +173,14 @@ def sample_health(reading, trained: int) -> list[str]:
                 f"to [0, 1]"]
     ratio = own / other if other > 0 else 1.0
     if ratio > SAMPLE_RATIO:
-        return [f"likely bug: the flow's chunk at a demonstration's state lies as far from that "
-                f"demonstration's chunk ({own:.3f}) as from another state's ({other:.3f}): its "
-                f"samples ignore the state. Check euler_sample (it must give the model the "
-                f"states it samples for, at every step) and flow_matching_loss (the velocity "
-                f"target is x1 - x0, from the noise to the data)"]
-    return [f"its samples follow the state: the flow's chunk at a demonstration's state lies "
-            f"{own:.3f} from that demonstration's, {other:.3f} from another state's"]
+        return [f"likely bug: the flow's chunks ignore the state they are asked for: at a "
+                f"demonstration's state a chunk is as far from the expert's chunk there "
+                f"({own:.3f}) as from another state's ({other:.3f}). Check euler_sample (give "
+                f"the model the states it samples for, at every step) and flow_matching_loss "
+                f"(the velocity target is x1 - x0, from the noise to the data)"]
+    return [f"healthy: the flow's chunks follow the state they are asked for (at a "
+            f"demonstration's state {own / other:.0%} as far from the expert's chunk there as "
+            f"from another state's)"]
 
 
 def loss_health(method: str, difficulty: str, settings, trainings: list[tuple]) -> list[str]:

@@ -28,7 +28,6 @@ TEXT_LIMITS = {
     "record": 20_000,             # what one test's report says, as grader/trusted/pytest_outcomes
                                   # logs it
     "output": 4000,               # one test's output in results.json, and the notes
-    "summary": 300,               # a failed test's line in the grader's printed table
     "message": 1500,              # a failure message of the autograder files' checks
     "prerequisite": 600,          # of an earlier test's message, what a later test quotes
     "mutant": 400,                # a mutant's first failure (the staff's mutation check)

@@ -11,8 +11,8 @@ if str(Path(__file__).resolve().parent.parent) not in sys.path:  # the project, 
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from provided import ROOT  # noqa: E402  (importable now)
-from grader.trusted.score import (pytest_collectreport, pytest_runtest_logreport,  # noqa: E402,F401
-                                  pytest_unconfigure)  # the score at the end (a plugin)
+from grader.trusted.score import (pytest_collection_finish, pytest_collectreport,  # noqa: E402,F401
+                                  pytest_runtest_logreport, pytest_unconfigure)  # the score (a plugin)
 
 
 def pytest_configure(config):

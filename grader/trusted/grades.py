@@ -61,11 +61,11 @@ class GradedTest:
 
     @property
     def summary(self) -> str:
-        """One line: "passed" or the line of the output that says what is wrong."""
+        """One line, whole: "passed" or the line of the output that says what is wrong (the
+        output is cut where it is made, so a line is never cut mid-sentence here)."""
         lines = [line.strip() for line in self.output.splitlines() if line.strip()] or [""]
         errors = [re.sub(r"^E\s+", "", line) for line in lines if ERROR_LINE.match(line)]
-        line = (errors or lines)[0]
-        return cut(line, "summary")
+        return (errors or lines)[0]
 
 
 class Unwritable(Exception):
@@ -246,8 +246,42 @@ def results_writer(path: Path | None, notes_before: list[str] = ()):
     return save
 
 
+# A blank not filled in yet, as a test says it ("bc_loss: the student code raised
+# NotImplementedError: bc_loss: <its To do: line> (in bc_loss)"), and a test that refers to
+# an earlier one ("..., which is wrong: see test_x (<what test_x said>)").
+UNFILLED = re.compile(r"raised NotImplementedError: (?P<blank>[\w.]+): (?P<hint>.*?)"
+                      r"(?: \(in [\w.]+\))?$")
+REFERRAL = re.compile(r"^(?P<said>.*: see (?P<test>test_\w+)) \(.*\)$")
+
+
+def failure_lines(problem: Problem, mine: list[GradedTest]) -> list[str]:
+    """The table's lines of one problem's failed tests: one per blank not filled in yet,
+    with its To do: line once; one per other failed test, whole; and for a test that fails
+    as an earlier one did, or refers to one listed here, one line that names it."""
+    failed = [r for r in mine if r.output != "passed"]
+    listed = {r.test for r in failed}
+    unfilled: dict[str, list] = {}  # blank -> [its To do: line, how many tests it fails]
+    lines, first_to_say = [], {}
+    for r in failed:
+        said = shown(r.summary)
+        blank, referral = UNFILLED.search(said), REFERRAL.match(said)
+        if blank:
+            unfilled.setdefault(blank["blank"], [blank["hint"], 0])[1] += 1
+        elif said in first_to_say:
+            lines.append(f"    FAILED {r.test}: fails as {first_to_say[said]} does, above")
+        else:
+            first_to_say[said] = r.test
+            short = referral["said"] if referral and referral["test"] in listed else said
+            lines.append(f"    FAILED {r.test}: {short}")
+    blanks = [f"    {problem.student_file} {blank}: not filled in yet "
+              f"({count} test{'s' * (count > 1)}). To do: {hint}"
+              for blank, (hint, count) in unfilled.items()]
+    return blanks + lines
+
+
 def table(results: list[GradedTest], notes: list[str]) -> str:
-    """A readable report: one line per problem, one per failed test, and the total."""
+    """A readable report: one line per problem, its failures (`failure_lines`), and the
+    total."""
     lines = [shown(note) for note in notes]
     for problem in dict.fromkeys(r.problem for r in results):
         mine = [r for r in results if r.problem == problem]
@@ -255,7 +289,7 @@ def table(results: list[GradedTest], notes: list[str]) -> str:
         lines.append(f"{problem.name} {problem.student_file:10} "
                      f"{float(sum(r.score for r in mine)):5.2f} / {float(problem.points):.2f}  "
                      f"{ok}/{len(mine)} tests passed ({problem.test_file})")
-        lines += [f"    FAILED {r.test}: {shown(r.summary)}" for r in mine if r.output != "passed"]
+        lines += failure_lines(problem, mine)
     total = float(sum(r.score for r in results))
     possible = float(sum(p.points for p in dict.fromkeys(r.problem for r in results)))
     lines.append(f"total {total:.2f} / {possible:.2f}")

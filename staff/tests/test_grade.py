@@ -222,3 +222,40 @@ def test_grade_refuses_a_submitted_link_to_the_reference(tmp_path):
     assert out.returncode == 0, out.stderr
     results = json.loads((tmp_path / "results.json").read_text())
     assert results["score"] == 0 and "is a link" in results["output"]
+
+
+def graded(problem, test, output):
+    from fractions import Fraction
+
+    from grader.trusted.grades import GradedTest
+
+    return GradedTest(problem, test, Fraction(1), Fraction(0), output)
+
+
+def test_the_table_says_a_blank_not_filled_in_yet_once_with_its_to_do_line():
+    from grader.trusted.assignment import PROBLEMS
+    from grader.trusted.grades import table
+
+    p1 = PROBLEMS[0]
+    unfilled = ("bc_loss: the student code raised NotImplementedError: bc_loss: return the mean "
+                "squared error. (in bc_loss)")
+    lines = table([graded(p1, f"test_{k}", unfilled) for k in "abc"], []).splitlines()
+    assert lines[1:] == ["    bc.py bc_loss: not filled in yet (3 tests). To do: return the mean "
+                         "squared error.", "total 0.00 / 2.00"], (
+        "see failure_lines in grader/trusted/grades.py")
+
+
+def test_the_table_names_the_earlier_test_instead_of_repeating_its_failure_and_cuts_nothing():
+    from grader.trusted.assignment import PROBLEMS
+    from grader.trusted.grades import table
+
+    p3 = PROBLEMS[2]
+    long = "rollout_episode: " + "the states are not the env's, " * 20 + "append obs.copy()"
+    results = [graded(p3, "test_a", long), graded(p3, "test_b", long),
+               graded(p3, "test_c", f"rollout_and_relabel's states come from rollout_episode, "
+                                    f"which is wrong: see test_a ({long[:50]})")]
+    lines = table(results, []).splitlines()
+    assert lines[1] == f"    FAILED test_a: {long}", "a failure is given whole"
+    assert lines[2] == "    FAILED test_b: fails as test_a does, above"
+    assert lines[3] == ("    FAILED test_c: rollout_and_relabel's states come from "
+                        "rollout_episode, which is wrong: see test_a")

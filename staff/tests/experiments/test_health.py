@@ -255,12 +255,12 @@ def test_a_flow_whose_samples_ignore_the_state_names_both_blanks():
     from experiments.health import SAMPLE_RATIO, SAMPLES_TELL_AFTER, sample_health
 
     ignoring = sample_health([0.1, 0.1 / (SAMPLE_RATIO + 0.05), 0.0], SAMPLES_TELL_AFTER)
-    assert ignoring[0].startswith("likely bug: the flow's chunk at a demonstration's state")
+    assert ignoring[0].startswith("likely bug: the flow's chunks ignore the state")
     assert "euler_sample" in ignoring[0] and "flow_matching_loss" in ignoring[0]
     outside = sample_health([0.01, 0.1, 0.003], SAMPLES_TELL_AFTER)
     assert outside[0].startswith("likely bug: 0.3% of the sampled chunks' entries lie outside")
     following = sample_health([0.1, 0.1 / (SAMPLE_RATIO - 0.05), 0.0], SAMPLES_TELL_AFTER)
-    assert following and "likely bug" not in following[0]
+    assert following[0].startswith("healthy: the flow's chunks follow the state")
     assert sample_health([0.3, 0.3, 0.0], SAMPLES_TELL_AFTER - 1) == [], "too few steps to tell"
     assert sample_health(None, SAMPLES_TELL_AFTER) == [], "a file without the record"
 
@@ -305,4 +305,4 @@ def test_a_flow_runs_sample_reading_reaches_its_health_lines(tmp_path):
     write_results(path, {"method": "bc_flow", "env": "hard", "seed": "0",
                          "settings": to_json(settings_for("bc_flow", {}))}, [row])
     said = check_results(path, tmp_path / "checkpoints")
-    assert any("likely bug: the flow's chunk at a demonstration's state" in line for line in said), said
+    assert any("likely bug: the flow's chunks ignore the state" in line for line in said), said
