@@ -28,5 +28,7 @@ _seeded = _autograder._seeded  # every test starts from the same torch state, on
 
 
 def pytest_configure(config):
-    config.addinivalue_line("markers", "lesson: the homework's lesson itself, in seconds "
+    config.addinivalue_line("markers", "lesson: the homework's lesson itself, from real runs "
                             "(python -m pytest -m lesson; staff/tests/test_lesson.py)")
+    config.addinivalue_line("markers", "as_root: the grader's attacks as root, minutes of "
+                            "gradings (python -m pytest -m as_root)")

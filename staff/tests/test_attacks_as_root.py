@@ -18,6 +18,9 @@ from pathlib import Path
 import pytest
 
 from attacks import attack, handout, handout_dagger, needs_root, short_tasks  # noqa: F401
+
+# The attacks as root: their own run (python -m pytest -m as_root), which CI makes.
+pytestmark = pytest.mark.as_root
 from gradescope import TEST_USER, gradescope, student_python, submit  # noqa: F401  (fixtures)
 from grader.trusted.assignment import ROOT
 from staff.grading.users import processes_of

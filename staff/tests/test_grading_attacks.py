@@ -21,6 +21,9 @@ import pytest
 
 from gradescope import TEST_USER, student_python, student_user  # noqa: F401  (fixtures)
 from attacks import attack, handout, handout_dagger, needs_root, short_tasks  # noqa: F401
+
+# The attacks as root: their own run (python -m pytest -m as_root), which CI makes.
+pytestmark = pytest.mark.as_root
 from grader.trusted.assignment import ROOT
 from staff.grading.places import stale_folders, unshare_works, work_base
 from staff.grading.users import as_user, kill_user, processes_of, readable_by

@@ -23,6 +23,9 @@ from pathlib import Path
 import pytest
 
 from attacks import handout, needs_root, with_code  # noqa: F401  (handout: a fixture)
+
+# The attacks as root: their own run (python -m pytest -m as_root), which CI makes.
+pytestmark = pytest.mark.as_root
 from gradescope import TEST_USER, student_python, student_user  # noqa: F401  (fixtures)
 from staff.grading.users import processes_of
 from grader.trusted.assignment import ROOT

@@ -33,12 +33,24 @@ LOST = ("Traceback", "ConnectionResetError", "BrokenPipeError", "IndexError")
 
 # ---- the student process on the machines students have ---------------------------------
 
-def assert_said_in_each_test(env: dict, line: str) -> None:
-    """tests/test_bc.py run under `env` fails each of its three tests with `line`, and
-    nothing else: no traceback, no socket error, no pytest internal error."""
-    out = run("-m", "pytest", "-p", "no:cacheprovider", "tests/test_bc.py", env=env)
+def assert_said_in_each_test(env: dict, line: str, tmp_path: Path) -> None:
+    """tests/test_bc.py run under `env` fails each of its tests with `line` (its JUnit
+    report says so; the score's table once, the others pointing at it), and nothing else:
+    no traceback, no socket error, no pytest internal error."""
+    from xml.etree import ElementTree
+
+    from grader.trusted.grades import list_tests
+
+    report = tmp_path / "junit.xml"
+    out = run("-m", "pytest", "-p", "no:cacheprovider", f"--junitxml={report}",
+              "tests/test_bc.py", env=env)
     assert out.returncode == 1, out.stdout
-    assert out.stdout.split("short test summary info")[0].count(line) == 3, out.stdout
+    said = [case.find("failure").get("message") for case in
+            ElementTree.parse(report).getroot().iter("testcase")]
+    assert len(said) == len(list_tests(ROOT, "tests/test_bc.py")), out.stdout
+    assert all(line in message for message in said), said
+    assert out.stdout.count(line) == 1 and out.stdout.count("fails as ") == len(said) - 1, (
+        out.stdout)
     assert not any(word in out.stdout for word in (*LOST, "INTERNALERROR")), out.stdout
 
 
@@ -50,7 +62,8 @@ def test_a_student_process_that_cannot_start_says_why_once_in_every_test(tmp_pat
     assert_said_in_each_test(
         {"FLAPPY_STUDENT_PYTHON": str(tmp_path / "venv" / "bin" / "python"),
          "FLAPPY_SANDBOX": mode},
-        "the student process could not start: ModuleNotFoundError: No module named 'torch'")
+        "the student process could not start: ModuleNotFoundError: No module named 'torch'",
+        tmp_path)
 
 
 @pytest.mark.parametrize("mode", ["fork", "spawn"])
@@ -58,7 +71,7 @@ def test_a_student_python_that_does_not_exist_is_named_in_every_test(tmp_path, m
     missing = tmp_path / "no-such-python"
     assert_said_in_each_test(
         {"FLAPPY_STUDENT_PYTHON": str(missing), "FLAPPY_SANDBOX": mode},
-        f"the student process could not start: {missing}: No such file or directory")
+        f"the student process could not start: {missing}: No such file or directory", tmp_path)
 
 
 def test_the_student_python_is_the_file_a_check_in_another_folder_would_find(monkeypatch,
@@ -71,10 +84,10 @@ def test_the_student_python_is_the_file_a_check_in_another_folder_would_find(mon
     assert launch.student_python() == str(tmp_path / "venv" / "bin" / "python")
 
 
-def test_an_unknown_sandbox_mode_is_named_in_every_test():
+def test_an_unknown_sandbox_mode_is_named_in_every_test(tmp_path):
     assert_said_in_each_test(
         {"FLAPPY_SANDBOX": "forkserver"},
-        "the student process could not start: FLAPPY_SANDBOX=forkserver is not one of ")
+        "the student process could not start: FLAPPY_SANDBOX=forkserver is not one of ", tmp_path)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
